@@ -80,10 +80,9 @@ def _error(path: Path, line_number: int, message: str) -> ValueError:
 
 def _read_lines(path: str | Path) -> tuple[Path, list[str]]:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="ascii")
-    except UnicodeDecodeError as error:
-        raise ValueError(f"{path.name}: not an ASCII MovingAI file ({error})") from None
+    # latin-1 decodes any byte, so a stray non-ASCII byte is reported with its line number
+    # (as an unknown terrain character or a bad header) instead of as a decoding error
+    text = path.read_text(encoding="latin-1")
     # splitlines() handles \n and \r\n and a missing final newline alike
     return path, text.splitlines()
 

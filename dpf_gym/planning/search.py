@@ -19,10 +19,13 @@ stops when the goal is popped. ``nodes_expanded`` counts the closed cells, the g
 so a start equal to the goal expands 1 cell.
 
 Tie-breaking (deterministic): the open list is a binary heap keyed on ``f = g + h``; among
-equal ``f`` the larger ``g`` pops first (the cell nearer the goal, fewer A* expansions; for
-Dijkstra ``f == g`` so this rule is void). Cells still tied pop in the heap's fixed sift order;
-neighbours are generated in the fixed order N, S, W, E, then the diagonals. The same inputs
-therefore always give the same path and the same expansion count.
+equal ``f`` the larger ``g`` pops first (the cell nearer the goal, so on open ground A*
+closes little more than the path itself). For A*, ``f`` values within a relative 1e-12 count
+as equal, because cells on equally short paths get ``f`` values that differ only in the last
+bits; costs are therefore optimal up to that relative rounding. Dijkstra (``f == g``) keeps
+the exact order and the rule is void. Cells still tied pop in the heap's fixed sift order, and
+neighbours are generated in the fixed order N, S, W, E (``-row, +row, -col, +col``), then
+the diagonals, so the same inputs always give the same path and the same expansion count.
 
 Implementation: the grid is copied once into a flat ``uint8`` state array with a blocked
 one-cell border, so the inner loop uses precomputed neighbour offsets and no bounds checks.
@@ -58,6 +61,8 @@ __all__ = [
 METHODS: tuple[str, ...] = ("astar", "dijkstra")
 
 _SQRT2 = math.sqrt(2.0)
+# Relative width of an A* f-tie (see _search_kernel); far below any real cost difference.
+_TIE_REL = 1e-12
 
 # Cell states in the kernel's flat array.
 _UNSEEN = np.uint8(0)
@@ -129,6 +134,17 @@ def _unpad(flat: np.ndarray, n_rows: int, n_cols: int) -> np.ndarray:
     return out
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _pops_before(f_a: float, g_a: float, f_b: float, g_b: float, tie_rel: float) -> bool:
+    """Heap order: smaller f first; f equal within ``tie_rel`` (relative): larger g first."""
+    slack = tie_rel * f_b
+    if f_a < f_b - slack:
+        return True
+    if f_a > f_b + slack:
+        return False
+    return g_a > g_b
+
+
 @njit(cache=True, nogil=True)
 def _search_kernel(
     free: np.ndarray,
@@ -188,6 +204,10 @@ def _search_kernel(
         tc = target_c + 1
         target = tr * width + tc
     diag_extra = _SQRT2 - 2.0
+    # A*'s f = g + h of cells on equally short paths differ in the last bits (g sums 1 and
+    # sqrt(2) in different orders), so f values within _TIE_REL count as ties; Dijkstra
+    # (f == g) keeps exact order.
+    tie_rel = _TIE_REL if use_heuristic else 0.0
 
     dist[source] = 0.0
     h0 = 0.0
@@ -220,10 +240,10 @@ def _search_kernel(
                 if right < size:
                     kr = heap_key[right]
                     kc = heap_key[child]
-                    if kr < kc or (kr == kc and heap_g[right] > heap_g[child]):
+                    if _pops_before(kr, heap_g[right], kc, heap_g[child], tie_rel):
                         child = right
                 kc = heap_key[child]
-                if kc < key or (kc == key and heap_g[child] > g_last):
+                if _pops_before(kc, heap_g[child], key, g_last, tie_rel):
                     heap_key[hole] = kc
                     heap_g[hole] = heap_g[child]
                     moved = heap_node[child]
@@ -281,7 +301,7 @@ def _search_kernel(
             while hole > 0:
                 up = (hole - 1) >> 1
                 ku = heap_key[up]
-                if f_v < ku or (f_v == ku and g_v > heap_g[up]):
+                if _pops_before(f_v, g_v, ku, heap_g[up], tie_rel):
                     heap_key[hole] = ku
                     heap_g[hole] = heap_g[up]
                     moved = heap_node[up]

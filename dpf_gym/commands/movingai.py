@@ -1,0 +1,144 @@
+"""``dpf-gym movingai MAP SCEN``: check our search against a MovingAI scenario file.
+
+Runs every scenario (or the first ``--limit``), compares each cost with the file's optimal
+length (tolerance :data:`dpf_gym.maps.movingai.LENGTH_REL_TOL`), prints the mismatches, the
+total expansions and the time. Exit status: 0 all match, 1 any mismatch, 2 bad input (a
+malformed or unreadable file, or a scenario that does not fit the map).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dpf_gym.maps.movingai import Scenario, length_matches, load_map, load_scenarios
+from dpf_gym.planning import METHODS, shortest_path
+
+HELP = "check A*/Dijkstra against a MovingAI .map/.scen pair (optimal lengths)"
+
+
+@dataclass(frozen=True)
+class ScenarioOutcome:
+    """One scenario solved: what the file says and what the search found."""
+
+    index: int
+    scenario: Scenario
+    cost: float
+    nodes_expanded: int
+    time_s: float
+
+    @property
+    def matches(self) -> bool:
+        return length_matches(self.cost, self.scenario.optimal_length)
+
+
+def check_fits(free: np.ndarray, scenarios: Sequence[Scenario]) -> None:
+    """Raise ValueError if a scenario does not belong to the map (size, blocked endpoint)."""
+    height, width = free.shape
+    for index, scenario in enumerate(scenarios):
+        where = f"scenario {index} (bucket {scenario.bucket})"
+        if (scenario.width, scenario.height) != (width, height):
+            raise ValueError(
+                f"{where} declares a {scenario.width}x{scenario.height} map "
+                f"(width x height) but the map is {width}x{height}"
+            )
+        for name, (row, col) in (("start", scenario.start), ("goal", scenario.goal)):
+            if not free[row, col]:
+                raise ValueError(f"{where}: {name} (x={col}, y={row}) is a blocked map cell")
+
+
+def solve_scenarios(
+    free: np.ndarray, scenarios: Sequence[Scenario], method: str = "astar"
+) -> list[ScenarioOutcome]:
+    """Solve each scenario on ``free`` with ``method``; raises ValueError if one does not fit."""
+    check_fits(free, scenarios)
+    outcomes = []
+    for index, scenario in enumerate(scenarios):
+        start = time.perf_counter()
+        result = shortest_path(free, scenario.start, scenario.goal, method)
+        elapsed = time.perf_counter() - start
+        outcomes.append(
+            ScenarioOutcome(index, scenario, result.cost, result.nodes_expanded, elapsed)
+        )
+    return outcomes
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("map", type=Path, help="MovingAI .map file")
+    parser.add_argument("scen", type=Path, help="MovingAI .scen file for that map")
+    parser.add_argument("--method", choices=METHODS, default="astar", help="search method")
+    parser.add_argument("--limit", type=int, default=None, help="only the first N scenarios")
+    parser.add_argument("--json", action="store_true", help="print a JSON summary")
+
+
+def _mismatch_record(outcome: ScenarioOutcome) -> dict[str, object]:
+    scenario = outcome.scenario
+    return {
+        "index": outcome.index,
+        "bucket": scenario.bucket,
+        "start_xy": [scenario.start[1], scenario.start[0]],
+        "goal_xy": [scenario.goal[1], scenario.goal[0]],
+        "expected": scenario.optimal_length,
+        "computed": outcome.cost,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.limit is not None and args.limit < 0:
+        print("error: --limit must be >= 0", file=sys.stderr)
+        return 2
+    try:
+        free = load_map(args.map)
+        scenarios = load_scenarios(args.scen)[: args.limit]
+        outcomes = solve_scenarios(free, scenarios, args.method)
+    except (OSError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    mismatches = [outcome for outcome in outcomes if not outcome.matches]
+    summary = {
+        "map": str(args.map),
+        "scen": str(args.scen),
+        "method": args.method,
+        "scenarios": len(outcomes),
+        "mismatches": len(mismatches),
+        "nodes_expanded": sum(outcome.nodes_expanded for outcome in outcomes),
+        "search_time_s": sum(outcome.time_s for outcome in outcomes),
+    }
+    if args.json:
+        summary["mismatch_list"] = [_mismatch_record(outcome) for outcome in mismatches]
+        print(json.dumps(summary, indent=2))
+        return 1 if mismatches else 0
+
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    if mismatches:
+        table = Table(title=f"{len(mismatches)} mismatches")
+        for column in ("#", "bucket", "start (x,y)", "goal (x,y)", "expected", "computed"):
+            table.add_column(column, justify="right")
+        for outcome in mismatches:
+            record = _mismatch_record(outcome)
+            table.add_row(
+                str(record["index"]),
+                str(record["bucket"]),
+                str(tuple(record["start_xy"])),
+                str(tuple(record["goal_xy"])),
+                f"{record['expected']:.8f}",
+                f"{record['computed']:.8f}",
+            )
+        console.print(table)
+    console.print(
+        f"{args.method}: {summary['scenarios']} scenarios on {args.map.name} "
+        f"{free.shape[1]}x{free.shape[0]}, {summary['mismatches']} mismatches, "
+        f"{summary['nodes_expanded']} nodes expanded, "
+        f"{summary['search_time_s']:.3f} s searching"
+    )
+    return 1 if mismatches else 0
