@@ -1,0 +1,43 @@
+"""dpf_gym: a Gymnasium benchmark for path planning among moving obstacles.
+
+Importing the package registers its environments (idempotently)::
+
+    import gymnasium as gym
+    import dpf_gym  # noqa: F401
+
+    env = gym.make("dpf_gym/Dynamic600x600-v0")
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+#: env id -> preset name (see dpf_gym.maps.presets)
+ENV_IDS: dict[str, str] = {
+    "dpf_gym/Static300x150-v0": "static_300x150",
+    "dpf_gym/Dynamic300x150-v0": "dynamic_300x150",
+    "dpf_gym/Dynamic600x600-v0": "dynamic_600x600",
+    "dpf_gym/Random-v0": "random",
+}
+
+
+def _register_envs() -> None:
+    """Register every id once; importing the package again is a no-op."""
+    from gymnasium.envs.registration import register, registry
+
+    from dpf_gym.maps.presets import MAX_EPISODE_STEPS
+
+    for env_id, preset in ENV_IDS.items():
+        if env_id in registry:
+            continue
+        register(
+            id=env_id,
+            entry_point="dpf_gym.envs.dynamic_grid_env:DynamicGridEnv",
+            kwargs={"preset": preset},
+            max_episode_steps=MAX_EPISODE_STEPS[preset],
+        )
+
+
+_register_envs()
+
+__all__ = ["ENV_IDS", "__version__"]

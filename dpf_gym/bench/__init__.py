@@ -1,0 +1,1 @@
+"""Speed benchmarks. Each module has ``main(argv) -> int``; ``benchmarks/*.py`` wrap them."""

@@ -1,0 +1,615 @@
+"""``DynamicGridEnv``: a holonomic disc robot among static blocks and moving bodies.
+
+## Description
+
+The robot must drive from a start to a goal in a 2-D world (cm, origin bottom-left) whose
+static blocks are known a priori (the paper's "static offline map", handed over in
+``info["map_prior"]`` at reset) and whose moving bodies are known only as perceived by the
+robot's lidar and tracker. Physics is pymunk; the static layer is also rasterised into an
+occupancy grid at ``resolution_cm``.
+
+## Action space
+
+``Box(-1, 1, (2,), float32)``: a velocity command normalised by the robot's maximum speed,
+``v = action * max_speed_cm_s``, then clipped to the disc of radius ``max_speed_cm_s``. A NaN
+or infinite action raises ValueError.
+
+## Observation space
+
+A ``Dict`` (all float32, cm and cm/s, world frame):
+
+| key | shape | meaning |
+|---|---|---|
+| ``position`` | (2,) | robot centre |
+| ``velocity`` | (2,) | robot velocity over the last control period |
+| ``goal`` | (2,) | goal position |
+| ``lidar`` | (n_beams,) | range to the first obstacle per beam, capped at ``lidar_range_cm``; beam 0 along +x, counter-clockwise over 360 degrees |
+| ``obstacles_rel_pos`` | (max_tracked, 2) | tracked moving bodies, position relative to the robot, nearest first |
+| ``obstacles_vel`` | (max_tracked, 2) | their velocities |
+| ``obstacles_radius`` | (max_tracked,) | their bounding radii |
+| ``obstacles_mask`` | (max_tracked,) | 1 for a valid row, 0 for padding |
+
+A body is tracked when its surface is within ``tracking_range_cm`` and its centre is in line
+of sight (not hidden behind a static block).
+
+## Rewards
+
+Per step, the sum of the terms reported in ``info["reward_terms"]``: ``progress``
+(``progress_per_cm`` x decrease of the static cost-to-go to the goal, measured on the
+inflated grid, so driving into a wall never pays), ``goal`` (bonus on arrival),
+``collision`` (minus ``collision_penalty`` per new contact event), ``time``
+(minus ``time_penalty_per_s`` x control period).
+
+## Episode end
+
+``terminated`` when the robot centre is within ``goal_tolerance_cm`` of the goal (outcome
+``success``) or, with ``on_collision="terminate"`` (default), at the first collision event
+(outcome ``collision``). ``truncated`` by Gymnasium's ``TimeLimit`` at the id's
+``max_episode_steps``.
+
+## Info
+
+At reset: ``map_prior`` (occupancy, inflated occupancy, resolution_cm, origin_cm, width_cm,
+height_cm, robot_radius_cm: plain arrays and numbers; moving bodies are never in it),
+``start_cm``, ``goal_cm``, ``metrics``. Every step: ``metrics`` (outcome, path_length_cm,
+travel_time_s, collisions, min_clearance_cm, mean_clearance_cm, smoothness in rad/m,
+steps), ``reward_terms``, ``collision_events`` (new this step).
+
+## Arguments
+
+``gym.make(id, render_mode=None, **overrides)``: any field of the config dataclasses in
+:mod:`dpf_gym.config` (for example ``max_speed_cm_s=10``, ``n_beams=64``,
+``on_collision="continue"``, ``static_density=0.2`` for the random id). Unknown names raise
+TypeError listing the valid ones.
+
+## Version History
+
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from scipy import ndimage
+
+from dpf_gym.config import EnvConfig, MovingBodyConfig
+from dpf_gym.grid import cells_to_cm, cm_to_cell, make_map_prior
+from dpf_gym.maps.presets import preset as get_preset
+from dpf_gym.maps.random_world import crossing_segment, generate_random_layout
+from dpf_gym.physics import (
+    MOTION_CODES,
+    BodyArrays,
+    World,
+    WorldLayout,
+    body_is_free,
+    path_position,
+    wall_rects,
+)
+from dpf_gym.planning import distance_field, path_from_field
+from dpf_gym.rendering import OVERLAY_KEYS
+from dpf_gym.sensors import beam_angles, sense
+
+__all__ = ["DynamicGridEnv"]
+
+_VELOCITY_BOUND_CM_S = 200.0
+
+
+class DynamicGridEnv(gym.Env):
+    """Path planning among moving obstacles (see the module docstring for the full spec)."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        preset: str = "static_300x150",
+        render_mode: str | None = None,
+        config: EnvConfig | None = None,
+        **overrides: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode={render_mode!r} is not supported; use one of "
+                f"{self.metadata['render_modes']} or None"
+            )
+        base = config if config is not None else get_preset(preset)
+        self.config: EnvConfig = base.with_overrides(overrides)
+        self.preset = preset
+        self.render_mode = render_mode
+        cfg = self.config
+        self._max_speed = cfg.robot.max_speed_cm_s
+        self._beam_angles = beam_angles(cfg.sensors.n_beams)
+        self._prior_cache: dict[tuple, dict[str, Any]] = {}
+        self._fixed_bodies_checked = False
+
+        if cfg.world.random is None:
+            # Fail at construction, not at the first reset, for impossible geometry.
+            prior = self._map_prior(
+                cfg.world.static_rects_cm, cfg.world.width_cm, cfg.world.height_cm
+            )
+            self._check_endpoints(prior, np.array(cfg.world.start_cm), np.array(cfg.world.goal_cm))
+            self._check_bodies(cfg.world.moving_bodies, prior)
+        width, height = self._world_size()
+        k = cfg.sensors.max_tracked
+        extent = float(max(width, height)) * 2.0 + 100.0
+        self.observation_space = spaces.Dict(
+            {
+                "position": spaces.Box(
+                    0.0, np.array([width, height], np.float32), dtype=np.float32
+                ),
+                "velocity": spaces.Box(
+                    -_VELOCITY_BOUND_CM_S, _VELOCITY_BOUND_CM_S, (2,), np.float32
+                ),
+                "goal": spaces.Box(0.0, np.array([width, height], np.float32), dtype=np.float32),
+                "lidar": spaces.Box(
+                    0.0, cfg.sensors.lidar_range_cm, (cfg.sensors.n_beams,), np.float32
+                ),
+                "obstacles_rel_pos": spaces.Box(-extent, extent, (k, 2), np.float32),
+                "obstacles_vel": spaces.Box(
+                    -_VELOCITY_BOUND_CM_S, _VELOCITY_BOUND_CM_S, (k, 2), np.float32
+                ),
+                "obstacles_radius": spaces.Box(0.0, extent, (k,), np.float32),
+                "obstacles_mask": spaces.Box(0.0, 1.0, (k,), np.float32),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._world: World | None = None
+        self._renderer = None
+        self._overlay: dict[str, Any] = {}
+
+    # -- geometry helpers ------------------------------------------------------------
+    def _world_size(self) -> tuple[float, float]:
+        world = self.config.world
+        if world.random is not None and world.random.movingai_map is not None:
+            from dpf_gym.maps.movingai import load_map
+
+            rows, cols = load_map(world.random.movingai_map).shape
+            return cols * world.random.cell_cm, rows * world.random.cell_cm
+        return world.width_cm, world.height_cm
+
+    def _map_prior(self, rects: tuple, width: float, height: float) -> dict[str, Any]:
+        key = (rects, width, height)
+        prior = self._prior_cache.get(key)
+        if prior is None:
+            prior = make_map_prior(
+                rects,
+                width,
+                height,
+                self.config.episode.resolution_cm,
+                self.config.robot.robot_radius_cm,
+            )
+            if self.config.world.random is None:
+                self._prior_cache[key] = prior  # a fixed map: rasterise once
+        return prior
+
+    def _check_endpoints(self, prior: dict[str, Any], start: np.ndarray, goal: np.ndarray) -> None:
+        width, height = prior["width_cm"], prior["height_cm"]
+        for name, point in (("start", start), ("goal", goal)):
+            if not (0.0 <= point[0] <= width and 0.0 <= point[1] <= height):
+                raise ValueError(
+                    f"{name} {tuple(point.round(2))} cm is outside the {width:g}x{height:g} cm map; "
+                    f"move {name}_cm inside it"
+                )
+            cell = tuple(cm_to_cell(point, prior))
+            if prior["inflated"][cell]:
+                raise ValueError(
+                    f"{name} {tuple(point.round(2))} cm is inside an inflated block (the robot's "
+                    f"{prior['robot_radius_cm']:g} cm disc would overlap a block or the map edge); "
+                    f"move {name}_cm into free space"
+                )
+        free = ~prior["inflated"]
+        field = distance_field(free, tuple(cm_to_cell(goal, prior)))
+        if not math.isfinite(field[tuple(cm_to_cell(start, prior))]):
+            raise ValueError(
+                f"start {tuple(start.round(2))} and goal {tuple(goal.round(2))} are disconnected in "
+                "the inflated static map: no collision-free path exists; move one of them or "
+                "remove blocks"
+            )
+
+    def _check_bodies(self, bodies: tuple[MovingBodyConfig, ...], prior: dict[str, Any]) -> None:
+        layout_rects = np.concatenate(
+            [
+                np.array(self.config.world.static_rects_cm, dtype=np.float64).reshape(-1, 4),
+                wall_rects(prior["width_cm"], prior["height_cm"]),
+            ]
+        )
+        for index, body in enumerate(bodies):
+            hx, hy = body.half_extent_cm
+            if body.motion in ("linear", "random_walk"):
+                points = np.array([body.position_cm], dtype=np.float64)
+            else:
+                wp = np.array(body.waypoints_cm, dtype=np.float64)
+                pieces = []
+                for a, b in zip(wp[:-1], wp[1:]):
+                    n = max(int(np.hypot(*(b - a))), 1) + 1
+                    pieces.append(a + np.linspace(0, 1, n)[:, None] * (b - a))
+                points = np.concatenate(pieces)
+            for x, y in points:
+                if not body_is_free(x, y, hx, hy, body.shape == "circle", layout_rects):
+                    raise ValueError(
+                        f"moving body {index} ({body.motion}, {body.shape}) overlaps a static "
+                        f"block or the map edge at ({x:.1f}, {y:.1f}) cm; move its "
+                        "position_cm/waypoints_cm into free space"
+                    )
+
+    # -- Gymnasium API ---------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset options are not supported, got {sorted(options)}")
+        cfg = self.config
+        rng = self.np_random
+        world_cfg = cfg.world
+        n_crossing_auto = 0
+        if world_cfg.random is not None:
+            layout = generate_random_layout(
+                world_cfg.random,
+                world_cfg.width_cm,
+                world_cfg.height_cm,
+                cfg.robot.robot_radius_cm,
+                cfg.episode.resolution_cm,
+                rng,
+            )
+            rects, width, height = layout.rects_cm, layout.width_cm, layout.height_cm
+            start_nominal, goal_nominal = np.array(layout.start_cm), np.array(layout.goal_cm)
+            body_configs = layout.bodies
+            n_crossing_auto = layout.n_crossing
+            jitter = 0.0
+        else:
+            rects, width, height = (
+                world_cfg.static_rects_cm,
+                world_cfg.width_cm,
+                world_cfg.height_cm,
+            )
+            start_nominal, goal_nominal = np.array(world_cfg.start_cm), np.array(world_cfg.goal_cm)
+            body_configs = world_cfg.moving_bodies
+            jitter = world_cfg.start_goal_jitter_cm
+        prior = self._map_prior(rects, width, height)
+        free = ~prior["inflated"]
+        start = self._jitter(start_nominal, jitter, free, prior)
+        goal = self._jitter(goal_nominal, jitter, free, prior)
+        goal_cell = tuple(cm_to_cell(goal, prior))
+        start_cell = tuple(cm_to_cell(start, prior))
+        field = distance_field(free, goal_cell)
+        if not math.isfinite(field[start_cell]):
+            raise ValueError(f"start {start} and goal {goal} are disconnected in the inflated map")
+        self._cost_to_go_cm = _fill_unreachable(field) * prior["resolution_cm"]
+        self._resolution = prior["resolution_cm"]
+        self._width, self._height = float(width), float(height)
+        shortest_cm = cells_to_cm(path_from_field(field, free, start_cell), prior)
+        self._shortest_path_cm = shortest_cm
+
+        static_rects = np.array(rects, dtype=np.float64).reshape(-1, 4)
+        walls = wall_rects(prior["width_cm"], prior["height_cm"])
+        blocking = np.concatenate([static_rects, walls])
+        if n_crossing_auto:
+            radius = float(rng.uniform(*world_cfg.random.moving_radius_cm_range))
+            radius = min(radius, cfg.robot.robot_radius_cm + 2.0)
+            segment = crossing_segment(shortest_cm, blocking, radius)
+            if segment is not None:
+                body_configs = body_configs + (
+                    MovingBodyConfig(
+                        motion="crossing",
+                        radius_cm=radius,
+                        waypoints_cm=segment,
+                        speed_cm_s_range=world_cfg.random.moving_speed_cm_s_range,
+                    ),
+                )
+        bodies = self._sample_bodies(body_configs, shortest_cm, rng)
+        layout = WorldLayout(
+            width_cm=float(width),
+            height_cm=float(height),
+            static_rects_cm=static_rects,
+            robot_start_cm=start,
+            robot_radius_cm=cfg.robot.robot_radius_cm,
+            max_speed_cm_s=cfg.robot.max_speed_cm_s,
+            control_dt_s=cfg.episode.control_dt_s,
+            physics_substeps=cfg.episode.physics_substeps,
+            bodies=bodies,
+        )
+        self._world = World(layout, np.random.default_rng(rng.integers(2**63)))
+        self._start = start
+        self._goal = goal
+        self._goal_f32 = goal.astype(np.float32)
+        self._radii = np.ascontiguousarray(bodies.bounding_radius_cm, dtype=np.float64)
+        self._static_rects = static_rects
+        self._last_cost_to_go = self._cost_at(start)
+        self._trajectory = [start.copy()]
+        self._steps = 0
+        self._path_length = 0.0
+        self._turn_rad = 0.0
+        self._last_heading: float | None = None
+        self._clearance_sum = 0.0
+        obs, clearance = self._observe()
+        self._min_clearance = clearance
+        self._clearance_sum = clearance
+        self._outcome = "running"
+        self._overlay = {}
+        self._renderer = None  # the static layer may have changed
+        info = {
+            "map_prior": {
+                k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in prior.items()
+            },
+            "start_cm": start.copy(),
+            "goal_cm": goal.copy(),
+            "metrics": self._metrics(),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        if self._world is None:
+            raise RuntimeError("call reset() before step()")
+        if np.shape(action) != (2,):
+            raise ValueError(
+                f"action must have shape (2,) (a normalised velocity), got shape {np.shape(action)}"
+            )
+        ax, ay = float(action[0]), float(action[1])
+        if not (math.isfinite(ax) and math.isfinite(ay)):
+            raise ValueError(
+                f"action {[ax, ay]} contains NaN or infinity; actions must be finite "
+                "numbers in [-1, 1] (a normalised velocity)"
+            )
+        command = (
+            min(max(ax, -1.0), 1.0) * self._max_speed,
+            min(max(ay, -1.0), 1.0) * self._max_speed,
+        )
+        world = self._world
+        previous = world.robot_xy
+        new_events = world.step(command)
+        position = world.robot_xy
+        self._steps += 1
+        step_cm = float(math.hypot(position[0] - previous[0], position[1] - previous[1]))
+        self._path_length += step_cm
+        if step_cm > 1e-3:
+            heading = math.atan2(position[1] - previous[1], position[0] - previous[0])
+            if self._last_heading is not None:
+                self._turn_rad += abs(
+                    (heading - self._last_heading + math.pi) % (2 * math.pi) - math.pi
+                )
+            self._last_heading = heading
+        self._trajectory.append(position)
+        obs, clearance = self._observe()
+        self._min_clearance = min(self._min_clearance, clearance)
+        self._clearance_sum += clearance
+
+        reward_cfg = self.config.reward
+        cost_to_go = self._cost_at(position)
+        progress = (self._last_cost_to_go - cost_to_go) * reward_cfg.progress_per_cm
+        self._last_cost_to_go = cost_to_go
+        reached = math.hypot(position[0] - self._goal[0], position[1] - self._goal[1]) <= (
+            self.config.episode.goal_tolerance_cm
+        )
+        collided = new_events > 0 and self.config.episode.on_collision == "terminate"
+        terms = {
+            "progress": float(progress),
+            "goal": reward_cfg.goal_bonus if reached else 0.0,
+            "collision": -reward_cfg.collision_penalty * new_events,
+            "time": -reward_cfg.time_penalty_per_s * self.config.episode.control_dt_s,
+        }
+        if collided:
+            self._outcome = "collision"
+        elif reached:
+            self._outcome = "success"
+        terminated = reached or collided
+        info = {"metrics": self._metrics(), "reward_terms": terms, "collision_events": new_events}
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(sum(terms.values())), terminated, False, info
+
+    # -- internals -------------------------------------------------------------------
+    def _jitter(
+        self, nominal: np.ndarray, jitter: float, free: np.ndarray, prior: dict
+    ) -> np.ndarray:
+        """Nominal point moved by a uniform draw; redrawn (then nominal) if it lands blocked."""
+        if jitter <= 0:
+            return nominal.astype(np.float64)
+        for _ in range(10):
+            point = nominal + self.np_random.uniform(-jitter, jitter, 2)
+            if free[tuple(cm_to_cell(point, prior))]:
+                return point
+        return nominal.astype(np.float64)
+
+    def _cost_at(self, position: np.ndarray) -> float:
+        """Static cost-to-go (cm) at a position: a scalar lookup, no array conversion."""
+        resolution = self._resolution
+        n_rows, n_cols = self._cost_to_go_cm.shape
+        row = min(max(int(position[1] // resolution), 0), n_rows - 1)
+        col = min(max(int(position[0] // resolution), 0), n_cols - 1)
+        return float(self._cost_to_go_cm[row, col])
+
+    def _sample_bodies(
+        self,
+        configs: tuple[MovingBodyConfig, ...],
+        shortest_cm: np.ndarray,
+        rng: np.random.Generator,
+    ) -> BodyArrays:
+        """Draw every body's episode values (speed, heading, phase) from its ranges."""
+        n = len(configs)
+        if n == 0:
+            return BodyArrays.empty()
+        p_max = max(max(len(c.waypoints_cm), 2) for c in configs)
+        bodies = BodyArrays(
+            position_cm=np.zeros((n, 2)),
+            half_extent_cm=np.array([c.half_extent_cm for c in configs], dtype=np.float64),
+            is_circle=np.array([c.shape == "circle" for c in configs]),
+            motion=np.array([MOTION_CODES[c.motion] for c in configs], dtype=np.int64),
+            speed_cm_s=np.zeros(n),
+            heading_rad=np.zeros(n),
+            heading_noise_rad=np.zeros(n),
+            waypoints_cm=np.zeros((n, p_max, 2)),
+            waypoint_arc_cm=np.zeros((n, p_max)),
+            n_waypoints=np.zeros(n, dtype=np.int64),
+            arc_cm=np.zeros(n),
+        )
+        dt = self.config.episode.control_dt_s
+        path_arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(shortest_cm, axis=0).T))])
+        for k, c in enumerate(configs):
+            speed = float(rng.uniform(*c.speed_cm_s_range))
+            bodies.speed_cm_s[k] = speed
+            bodies.heading_rad[k] = math.radians(float(rng.uniform(*c.heading_deg_range)))
+            bodies.heading_noise_rad[k] = math.radians(c.heading_noise_deg_per_sqrt_s) * math.sqrt(
+                dt
+            )
+            if c.motion in ("linear", "random_walk"):
+                bodies.position_cm[k] = c.position_cm
+                continue
+            wp = np.array(c.waypoints_cm, dtype=np.float64)
+            seg = np.hypot(*np.diff(wp, axis=0).T)
+            cum = np.concatenate([[0.0], np.cumsum(seg)])
+            bodies.waypoints_cm[k, : len(wp)] = wp
+            bodies.waypoint_arc_cm[k, : len(wp)] = cum
+            bodies.n_waypoints[k] = len(wp)
+            total = cum[-1]
+            if c.motion == "patrol":
+                arc0 = float(rng.uniform(0.0, 2.0 * total))
+            else:
+                arc0 = self._crossing_phase(wp, total, speed, shortest_cm, path_arc, c, rng)
+            bodies.arc_cm[k] = arc0
+            bodies.position_cm[k] = path_position(wp, arc0)
+        return bodies
+
+    def _crossing_phase(self, wp, total, speed, shortest_cm, path_arc, c, rng) -> float:
+        """Arc phase that puts the body where its segment meets the shortest path when a
+        robot at full speed gets there (plus a uniform jitter of +-crossing_jitter_s)."""
+        a, b = wp[0], wp[1]
+        ab = b - a
+        t = np.clip(((shortest_cm - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+        nearest = a + t[:, None] * ab
+        gap = np.hypot(*(shortest_cm - nearest).T)
+        i = int(np.argmin(gap))
+        s_meet = float(t[i] * total)
+        arrival_s = (
+            path_arc[i] / self._max_speed + float(rng.uniform(-1.0, 1.0)) * c.crossing_jitter_s
+        )
+        return float((s_meet - speed * max(arrival_s, 0.0)) % (2.0 * total))
+
+    def _observe(self) -> tuple[dict[str, np.ndarray], float]:
+        world = self._world
+        x, y = world.robot_xy
+        bodies = world.bodies
+        sensors = self.config.sensors
+        frame = sense(
+            (x, y),
+            self._beam_angles,
+            sensors.lidar_range_cm,
+            world.blocking_rects_cm,
+            self._static_rects,
+            bodies.position_cm,
+            bodies.half_extent_cm,
+            bodies.is_circle,
+            world.moving_velocities_cm_s,
+            self._radii,
+            sensors.tracking_range_cm,
+            sensors.max_tracked,
+        )
+        velocity = world.robot_velocity_cm_s
+        bound = _VELOCITY_BOUND_CM_S
+        obs = {
+            "position": np.array(
+                [min(max(x, 0.0), self._width), min(max(y, 0.0), self._height)],
+                dtype=np.float32,
+            ),
+            "velocity": np.array(
+                [min(max(velocity[0], -bound), bound), min(max(velocity[1], -bound), bound)],
+                dtype=np.float32,
+            ),
+            "goal": self._goal_f32.copy(),
+            "lidar": frame.lidar_cm,
+            "obstacles_rel_pos": frame.relative_position_cm,
+            "obstacles_vel": frame.velocity_cm_s,
+            "obstacles_radius": frame.radius_cm,
+            "obstacles_mask": frame.mask,
+        }
+        return obs, frame.surface_cm - self.config.robot.robot_radius_cm
+
+    def _metrics(self) -> dict[str, Any]:
+        travelled_m = self._path_length / 100.0
+        return {
+            "outcome": self._outcome if hasattr(self, "_outcome") else "running",
+            "path_length_cm": self._path_length,
+            "travel_time_s": self._steps * self.config.episode.control_dt_s,
+            "collisions": self._world.collision_events,
+            "min_clearance_cm": self._min_clearance,
+            "mean_clearance_cm": self._clearance_sum / (self._steps + 1),
+            "smoothness": self._turn_rad / travelled_m if travelled_m > 0 else 0.0,
+            "steps": self._steps,
+        }
+
+    # -- rendering -------------------------------------------------------------------
+    def set_render_overlay(self, **overlay: Any) -> None:
+        """Data to draw over the world in the next frames (arrays in cm).
+
+        Keys: ``planned_path_cm`` (N, 2) drawn red; ``candidate_paths_cm`` and
+        ``path_net_cm`` (lists of (N, 2)) drawn grey dotted; ``markers_cm`` (N, 2), e.g.
+        where the agent switched paths. Call with no arguments to clear. The env never
+        imports agents: a runner reads an agent's plan and passes it here.
+        """
+        unknown = sorted(set(overlay) - set(OVERLAY_KEYS))
+        if unknown:
+            raise ValueError(f"unknown overlay keys {unknown}; valid keys: {list(OVERLAY_KEYS)}")
+        self._overlay = {k: v for k, v in overlay.items() if v is not None}
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                "You can specify the render_mode at initialization, "
+                f'e.g. gym.make("{self.spec.id if self.spec else "dpf_gym/..."}", render_mode="rgb_array")'
+            )
+            return None
+        if self._world is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            from dpf_gym.rendering import WorldRenderer
+
+            self._renderer = WorldRenderer(
+                self._world.layout.width_cm,
+                self._world.layout.height_cm,
+                self._static_rects,
+                self.config.robot.robot_radius_cm,
+                interactive=self.render_mode == "human",
+            )
+        world = self._world
+        self._renderer.draw(
+            robot_cm=world.robot_position_cm,
+            start_cm=self._start,
+            goal_cm=self._goal,
+            body_positions_cm=world.bodies.position_cm,
+            body_half_extents_cm=world.bodies.half_extent_cm,
+            body_is_circle=world.bodies.is_circle,
+            body_velocities_cm_s=world.moving_velocities_cm_s,
+            trajectory_cm=np.array(self._trajectory),
+            overlay=self._overlay,
+            title=f"{self.config.world.name}  t={world.time_s:5.1f} s  {self._outcome}",
+        )
+        if self.render_mode == "human":
+            self._renderer.show(self.metadata["render_fps"])
+            return None
+        return self._renderer.to_rgb_array()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # figures are not picklable; rebuilt on the next render
+        return state
+
+
+def _fill_unreachable(field: np.ndarray) -> np.ndarray:
+    """Give inf cells (blocks, inflated margins) the value of the nearest finite cell plus the
+    distance to it, so the progress reward is defined even when contact pushes the robot's
+    centre into the inflated margin."""
+    finite = np.isfinite(field)
+    if finite.all():
+        return field
+    distance, (rows, cols) = ndimage.distance_transform_edt(~finite, return_indices=True)
+    return np.where(finite, field, field[rows, cols] + distance)

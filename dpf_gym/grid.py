@@ -1,0 +1,118 @@
+"""Occupancy grids: rasterise the static layer, inflate it, convert between cm and cells.
+
+Conventions (used by every module that touches a grid):
+
+* A grid is a 2-D array indexed ``[row, col]``; ``row`` grows with ``y`` and ``col`` with
+  ``x``. Row 0 is the *bottom* of the world (``y = origin_y``), so ``imshow(..., origin="lower")``
+  draws it the right way up.
+* Cell ``(row, col)`` covers ``[x0 + col*res, x0 + (col+1)*res) x [y0 + row*res, y0 + (row+1)*res)``
+  and its centre is at ``(x0 + (col + 0.5)*res, y0 + (row + 0.5)*res)``.
+* ``occupancy`` is True where a cell's centre lies inside a static block or outside the map;
+  ``inflated`` is True where a robot centre would put the robot's disc into a block, that is,
+  cells within ``robot_radius_cm`` of an occupied cell or of the map edge.
+
+The map prior that the env hands agents at reset (``info["map_prior"]``) is built by
+:func:`make_map_prior` and holds only plain arrays and numbers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+__all__ = [
+    "rasterize_rects",
+    "inflate",
+    "make_map_prior",
+    "cm_to_cell",
+    "cells_to_cm",
+]
+
+
+def rasterize_rects(
+    rects_cm: Iterable[tuple[float, float, float, float]],
+    width_cm: float,
+    height_cm: float,
+    resolution_cm: float,
+) -> np.ndarray:
+    """Rasterise axis-aligned rectangles ``(xmin, ymin, xmax, ymax)`` in cm.
+
+    Returns a bool array of shape ``(ceil(height/res), ceil(width/res))``, True where the
+    cell centre lies inside (or on the edge of) a rectangle. Each rectangle is written as one
+    slice, so the cost is one numpy assignment per rectangle, never a loop over cells.
+    """
+    n_rows = int(np.ceil(height_cm / resolution_cm - 1e-9))
+    n_cols = int(np.ceil(width_cm / resolution_cm - 1e-9))
+    occupancy = np.zeros((n_rows, n_cols), dtype=bool)
+    for xmin, ymin, xmax, ymax in rects_cm:
+        # centre (c + 0.5) * res in [xmin, xmax]  <=>  c in [xmin/res - 0.5, xmax/res - 0.5]
+        c0 = max(int(np.ceil(xmin / resolution_cm - 0.5)), 0)
+        c1 = min(int(np.floor(xmax / resolution_cm - 0.5)), n_cols - 1)
+        r0 = max(int(np.ceil(ymin / resolution_cm - 0.5)), 0)
+        r1 = min(int(np.floor(ymax / resolution_cm - 0.5)), n_rows - 1)
+        if c0 <= c1 and r0 <= r1:
+            occupancy[r0 : r1 + 1, c0 : c1 + 1] = True
+    return occupancy
+
+
+def inflate(occupancy: np.ndarray, radius_cm: float, resolution_cm: float) -> np.ndarray:
+    """Inflate an occupancy grid by a disc of ``radius_cm`` (configuration space).
+
+    A free cell becomes blocked when its centre lies within ``radius_cm`` of the boundary of
+    an occupied cell or of the map edge. Computed with scipy's exact Euclidean distance
+    transform on a grid padded by one occupied ring (the map edge), so no Python loop runs
+    over cells. The distance between cell centres overestimates the distance to the occupied
+    cell's boundary by half a cell, which is subtracted.
+    """
+    padded = np.pad(occupancy, 1, mode="constant", constant_values=True)
+    distance_cells = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
+    clearance_cm = (distance_cells - 0.5) * resolution_cm
+    return occupancy | (clearance_cm < radius_cm)
+
+
+def make_map_prior(
+    rects_cm: Iterable[tuple[float, float, float, float]],
+    width_cm: float,
+    height_cm: float,
+    resolution_cm: float,
+    robot_radius_cm: float,
+) -> dict[str, Any]:
+    """The static map as an agent may know it a priori: plain arrays and numbers only."""
+    occupancy = rasterize_rects(rects_cm, width_cm, height_cm, resolution_cm)
+    inflated = inflate(occupancy, robot_radius_cm, resolution_cm)
+    return {
+        "occupancy": occupancy,
+        "inflated": inflated,
+        "resolution_cm": float(resolution_cm),
+        "origin_cm": np.zeros(2, dtype=np.float64),
+        "width_cm": float(width_cm),
+        "height_cm": float(height_cm),
+        "robot_radius_cm": float(robot_radius_cm),
+    }
+
+
+def cm_to_cell(xy_cm: np.ndarray, map_prior: Mapping[str, Any]) -> np.ndarray:
+    """Convert points ``(..., 2)`` in cm (x, y) to integer cells ``(..., 2)`` as (row, col).
+
+    Points are clipped into the grid, so a point on the far edge maps to the last cell.
+    """
+    xy = np.asarray(xy_cm, dtype=np.float64)
+    resolution = float(map_prior["resolution_cm"])
+    origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
+    n_rows, n_cols = np.shape(map_prior["occupancy"])
+    col = np.floor((xy[..., 0] - origin[0]) / resolution).astype(np.int64)
+    row = np.floor((xy[..., 1] - origin[1]) / resolution).astype(np.int64)
+    return np.stack([np.clip(row, 0, n_rows - 1), np.clip(col, 0, n_cols - 1)], axis=-1)
+
+
+def cells_to_cm(cells_rc: np.ndarray, map_prior: Mapping[str, Any]) -> np.ndarray:
+    """Convert cells ``(..., 2)`` as (row, col) to their centres ``(..., 2)`` in cm (x, y)."""
+    cells = np.asarray(cells_rc, dtype=np.float64)
+    resolution = float(map_prior["resolution_cm"])
+    origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
+    x = origin[0] + (cells[..., 1] + 0.5) * resolution
+    y = origin[1] + (cells[..., 0] + 0.5) * resolution
+    return np.stack([x, y], axis=-1)

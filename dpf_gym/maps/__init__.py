@@ -1,0 +1,1 @@
+"""Maps: the paper's presets, the seeded random generator and MovingAI import."""

@@ -1,0 +1,214 @@
+"""The seeded random scenario generator (``dpf_gym/Random-v0``) and MovingAI worlds.
+
+Every draw comes from the generator passed in (the env's ``np_random``), so the same seed
+gives the same world. Layouts are always solvable: start and goal lie in one 4-connected
+component of the inflated free grid (4-connectivity implies a path under the 8-connected,
+no-corner-cutting move rule), otherwise the generator draws again, up to
+``max_attempts`` times, then raises ValueError.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from dpf_gym.config import MovingBodyConfig, RandomWorldConfig, Rect
+from dpf_gym.grid import cells_to_cm, inflate, rasterize_rects
+
+__all__ = ["RandomLayout", "generate_random_layout", "grid_to_rects", "movingai_world_rects"]
+
+#: motion models of the generated bodies, cycled (one ``crossing`` is placed by the env on
+#: the shortest path once it is known)
+_FREE_MOTIONS = ("linear", "random_walk")
+
+
+@dataclass(frozen=True)
+class RandomLayout:
+    width_cm: float
+    height_cm: float
+    rects_cm: tuple[Rect, ...]
+    start_cm: tuple[float, float]
+    goal_cm: tuple[float, float]
+    bodies: tuple[MovingBodyConfig, ...]
+    #: how many crossing bodies the env should place across the shortest path
+    n_crossing: int
+
+
+def grid_to_rects(blocked: np.ndarray, cell_cm: float) -> tuple[Rect, ...]:
+    """Cover the blocked cells of a grid (row 0 = bottom) with few axis-aligned rectangles.
+
+    Runs of blocked cells in each row are merged, then identical runs in consecutive rows
+    are merged into one rectangle: a vectorised run-length pass per row, no loop per cell.
+    """
+    rects: list[Rect] = []
+    open_runs: dict[tuple[int, int], int] = {}  # (c0, c1) -> first row
+    n_rows = blocked.shape[0]
+    for row in range(n_rows + 1):
+        runs: set[tuple[int, int]] = set()
+        if row < n_rows:
+            padded = np.concatenate([[False], blocked[row], [False]]).astype(np.int8)
+            edges = np.flatnonzero(np.diff(padded))
+            runs = {(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2])}
+        for run in list(open_runs):
+            if run not in runs:
+                r0 = open_runs.pop(run)
+                rects.append((run[0] * cell_cm, r0 * cell_cm, run[1] * cell_cm, row * cell_cm))
+        for run in runs:
+            open_runs.setdefault(run, row)
+    return tuple(sorted(rects))
+
+
+def movingai_world_rects(path: str, cell_cm: float) -> tuple[np.ndarray, tuple[Rect, ...]]:
+    """Read a MovingAI map as a world: ``(free grid with row 0 at the bottom, rectangles)``.
+
+    The file's first map line is the top of the world (MovingAI's y grows downwards).
+    """
+    from dpf_gym.maps.movingai import load_map
+
+    free_top_first = load_map(path)
+    free = np.ascontiguousarray(free_top_first[::-1])
+    return free, grid_to_rects(~free, cell_cm)
+
+
+def _random_rects(
+    options: RandomWorldConfig, width_cm: float, height_cm: float, rng: np.random.Generator
+) -> list[Rect]:
+    target_area = options.static_density * width_cm * height_cm
+    low, high = options.block_size_cm_range
+    rects: list[Rect] = []
+    area = 0.0
+    while area < target_area and len(rects) < options.n_blocks_max:
+        w, h = rng.uniform(low, high, 2)
+        x = rng.uniform(0.0, max(width_cm - w, 1e-9))
+        y = rng.uniform(0.0, max(height_cm - h, 1e-9))
+        rects.append((float(x), float(y), float(x + w), float(y + h)))
+        area += w * h
+    return rects
+
+
+def generate_random_layout(
+    options: RandomWorldConfig,
+    width_cm: float,
+    height_cm: float,
+    robot_radius_cm: float,
+    resolution_cm: float,
+    rng: np.random.Generator,
+) -> RandomLayout:
+    """Draw a solvable random layout (or a MovingAI one with drawn start, goal, bodies)."""
+    fixed_free: np.ndarray | None = None
+    if options.movingai_map is not None:
+        fixed_free, fixed_rects = movingai_world_rects(options.movingai_map, options.cell_cm)
+        height_cm = fixed_free.shape[0] * options.cell_cm
+        width_cm = fixed_free.shape[1] * options.cell_cm
+    for _ in range(options.max_attempts):
+        rects = (
+            list(fixed_rects)
+            if fixed_free is not None
+            else _random_rects(options, width_cm, height_cm, rng)
+        )
+        occupancy = rasterize_rects(rects, width_cm, height_cm, resolution_cm)
+        # a margin beyond the radius keeps start and goal off the blocks' very edge
+        free = ~inflate(occupancy, robot_radius_cm + 2.0, resolution_cm)
+        labels, n_labels = ndimage.label(free)
+        if n_labels == 0:
+            continue
+        sizes = np.bincount(labels.ravel())
+        sizes[0] = 0
+        component = labels == int(np.argmax(sizes))
+        cells = np.argwhere(component)
+        prior = {"resolution_cm": resolution_cm, "origin_cm": np.zeros(2), "occupancy": occupancy}
+        points = cells_to_cm(cells, prior)
+        start = points[rng.integers(len(points))]
+        distance = np.hypot(*(points - start).T)
+        far = np.flatnonzero(distance >= min(options.min_start_goal_distance_cm, distance.max()))
+        goal = points[far[rng.integers(len(far))]]
+        bodies = _random_bodies(options, points, start, goal, robot_radius_cm, rng)
+        return RandomLayout(
+            width_cm=float(width_cm),
+            height_cm=float(height_cm),
+            rects_cm=tuple(rects),
+            start_cm=(float(start[0]), float(start[1])),
+            goal_cm=(float(goal[0]), float(goal[1])),
+            bodies=bodies,
+            n_crossing=1 if options.n_moving > 0 else 0,
+        )
+    raise ValueError(
+        f"could not draw a solvable random layout in {options.max_attempts} attempts "
+        f"(static_density={options.static_density}); lower static_density or raise max_attempts"
+    )
+
+
+def _random_bodies(
+    options: RandomWorldConfig,
+    free_points: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    robot_radius_cm: float,
+    rng: np.random.Generator,
+) -> tuple[MovingBodyConfig, ...]:
+    """Free-moving bodies at free points away from start and goal (one slot is the crossing)."""
+    bodies = []
+    keep_away_cm = 4.0 * robot_radius_cm + options.moving_radius_cm_range[1]
+    away = (np.hypot(*(free_points - start).T) > keep_away_cm) & (
+        np.hypot(*(free_points - goal).T) > keep_away_cm
+    )
+    candidates = free_points[away] if away.any() else free_points
+    low, high = options.moving_speed_cm_s_range
+    for index in range(max(options.n_moving - 1, 0)):
+        radius = float(rng.uniform(*options.moving_radius_cm_range))
+        # keep the body's disc inside the free region the robot's disc fits in
+        radius = min(radius, robot_radius_cm + 2.0)
+        position = candidates[rng.integers(len(candidates))]
+        bodies.append(
+            MovingBodyConfig(
+                motion=_FREE_MOTIONS[index % len(_FREE_MOTIONS)],
+                radius_cm=radius,
+                position_cm=(float(position[0]), float(position[1])),
+                speed_cm_s_range=(float(low), float(high)),
+            )
+        )
+    return tuple(bodies)
+
+
+def crossing_segment(
+    path_cm: np.ndarray,
+    blocking_rects: np.ndarray,
+    body_radius_cm: float,
+    half_length_cm: float = 80.0,
+    fraction: float = 0.5,
+) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """A free segment across a path at ``fraction`` of its length, for a crossing body.
+
+    The segment is perpendicular to the path there and extends on each side until the body
+    would touch a block (at most ``half_length_cm``). None if no room.
+    """
+    from dpf_gym.geometry import circle_hits_rects
+
+    if len(path_cm) < 3:
+        return None
+    steps = np.hypot(*np.diff(path_cm, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(steps)])
+    i = int(np.clip(np.searchsorted(arc, fraction * arc[-1]), 1, len(path_cm) - 2))
+    centre = path_cm[i]
+    direction = path_cm[min(i + 3, len(path_cm) - 1)] - path_cm[max(i - 3, 0)]
+    norm = math.hypot(*direction)
+    if norm == 0:
+        return None
+    normal = np.array([-direction[1], direction[0]]) / norm
+    if circle_hits_rects(centre[0], centre[1], body_radius_cm, blocking_rects):
+        return None
+    ends = []
+    for sign in (1.0, -1.0):
+        reach = 0.0
+        for t in np.arange(1.0, half_length_cm + 1.0, 1.0):
+            p = centre + sign * t * normal
+            if circle_hits_rects(p[0], p[1], body_radius_cm + 0.5, blocking_rects):
+                break
+            reach = t
+        ends.append(centre + sign * reach * normal)
+    if math.hypot(*(ends[0] - ends[1])) < 2 * body_radius_cm:
+        return None
+    return (float(ends[0][0]), float(ends[0][1])), (float(ends[1][0]), float(ends[1][1]))

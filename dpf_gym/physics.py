@@ -1,0 +1,432 @@
+"""The pymunk world: static blocks, moving bodies, the robot, contacts and clearance.
+
+Knows nothing of Gymnasium. The env builds a :class:`WorldLayout` at each reset (all the
+episode's random draws already made) and a fresh :class:`World` (a fresh ``pymunk.Space``)
+from it.
+
+Units are cm and s; origin bottom-left, x right, y up.
+
+* Static blocks are axis-aligned boxes on the space's static body; the map edge is four
+  thick boxes just outside the map, so the robot and the lidar meet it like any block.
+* Moving bodies are circles or axis-aligned boxes on kinematic bodies. Their motion models
+  (see :class:`dpf_gym.config.MovingBodyConfig`) run in one compiled kernel per control step,
+  which checks each move against the static boxes and the map edge: a body never enters a
+  block or leaves the map (it reflects, or waits a step when boxed in). Moving bodies pass
+  through each other.
+* The robot is a dynamic disc with infinite moment, driven holonomically: its velocity is
+  set to the (speed-clipped) command at every physics substep, and contacts push it back.
+* Collisions are pymunk contacts, counted by a ``begin`` collision handler as events on the
+  rising edge, per obstacle: touching a block for many steps is one event.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+import pymunk
+
+from dpf_gym.geometry import box_hits_rects, circle_hits_rects, surface_distance
+
+__all__ = ["BodyArrays", "WorldLayout", "World", "MOTION_CODES", "wall_rects", "body_is_free"]
+
+#: motion model name -> code used by the compiled kernel
+MOTION_CODES = {"linear": 0, "patrol": 1, "crossing": 2, "random_walk": 3}
+
+_ROBOT = 1
+_STATIC = 2
+_MOVING = 3
+_WALL_THICKNESS_CM = 50.0
+
+
+@dataclass
+class BodyArrays:
+    """The moving bodies of one episode, one row each (all draws already made)."""
+
+    position_cm: np.ndarray  # (K, 2)
+    half_extent_cm: np.ndarray  # (K, 2): box half sizes; (r, r) for circles
+    is_circle: np.ndarray  # (K,) bool
+    motion: np.ndarray  # (K,) int: MOTION_CODES
+    speed_cm_s: np.ndarray  # (K,)
+    heading_rad: np.ndarray  # (K,)
+    heading_noise_rad: np.ndarray  # (K,): std of the heading change per control step
+    waypoints_cm: np.ndarray  # (K, P, 2), padded
+    waypoint_arc_cm: np.ndarray  # (K, P): cumulative arc length at each waypoint
+    n_waypoints: np.ndarray  # (K,) int
+    arc_cm: np.ndarray  # (K,): position on the back-and-forth cycle, in [0, 2L)
+
+    @property
+    def count(self) -> int:
+        return int(self.position_cm.shape[0])
+
+    @property
+    def bounding_radius_cm(self) -> np.ndarray:
+        """Radius of the circle around each body (what a tracker reports)."""
+        return np.where(self.is_circle, self.half_extent_cm[:, 0], np.hypot(*self.half_extent_cm.T))
+
+    def copy(self) -> BodyArrays:
+        return BodyArrays(**{k: np.array(v, copy=True) for k, v in self.__dict__.items()})
+
+    @staticmethod
+    def empty() -> BodyArrays:
+        return BodyArrays(
+            position_cm=np.zeros((0, 2)),
+            half_extent_cm=np.zeros((0, 2)),
+            is_circle=np.zeros(0, dtype=bool),
+            motion=np.zeros(0, dtype=np.int64),
+            speed_cm_s=np.zeros(0),
+            heading_rad=np.zeros(0),
+            heading_noise_rad=np.zeros(0),
+            waypoints_cm=np.zeros((0, 2, 2)),
+            waypoint_arc_cm=np.zeros((0, 2)),
+            n_waypoints=np.zeros(0, dtype=np.int64),
+            arc_cm=np.zeros(0),
+        )
+
+
+@dataclass
+class WorldLayout:
+    """Everything needed to build the world of one episode."""
+
+    width_cm: float
+    height_cm: float
+    static_rects_cm: np.ndarray  # (M, 4) xmin, ymin, xmax, ymax
+    robot_start_cm: np.ndarray  # (2,)
+    robot_radius_cm: float
+    max_speed_cm_s: float
+    control_dt_s: float
+    physics_substeps: int
+    bodies: BodyArrays = field(default_factory=BodyArrays.empty)
+
+    @property
+    def wall_rects_cm(self) -> np.ndarray:
+        return wall_rects(self.width_cm, self.height_cm)
+
+
+def wall_rects(width_cm: float, height_cm: float) -> np.ndarray:
+    """The four boxes just outside a map that form its edge, ``(4, 4)``."""
+    w, h, t = width_cm, height_cm, _WALL_THICKNESS_CM
+    return np.array(
+        [[-t, -t, w + t, 0.0], [-t, h, w + t, h + t], [-t, 0.0, 0.0, h], [w, 0.0, w + t, h]],
+        dtype=np.float64,
+    )
+
+
+@numba.njit(cache=True)
+def body_is_free(x, y, hx, hy, circle, rects):
+    if circle:
+        return not circle_hits_rects(x, y, hx, rects)
+    return not box_hits_rects(x, y, hx, hy, rects)
+
+
+@numba.njit(cache=True)
+def _advance_bodies(
+    pos,
+    half,
+    is_circle,
+    motion,
+    speed,
+    heading,
+    noise,
+    wp,
+    wp_arc,
+    n_wp,
+    arc,
+    rects,
+    dt,
+    out,
+    vel,
+    changed,
+):
+    """Move every body by one control period; write new positions to ``out``.
+
+    Also writes each body's velocity for the period to ``vel`` and flags in ``changed`` the
+    bodies whose velocity differs from the previous period (the only ones whose pymunk
+    body needs updating).
+
+    Free bodies (linear, random walk) try their move, then the move with x reflected, with y
+    reflected, with both; the first that keeps the body out of every box wins and sets the
+    new heading. Boxed in, the body waits. Path bodies (patrol, crossing) advance their arc
+    position on a back-and-forth cycle of length 2L along their polyline.
+    """
+    for k in range(pos.shape[0]):
+        m = motion[k]
+        if m == 0 or m == 3:
+            if m == 3:
+                heading[k] += noise[k]
+            vx = speed[k] * math.cos(heading[k])
+            vy = speed[k] * math.sin(heading[k])
+            out[k, 0] = pos[k, 0]
+            out[k, 1] = pos[k, 1]
+            for attempt in range(4):
+                sx = -1.0 if attempt == 1 or attempt == 3 else 1.0
+                sy = -1.0 if attempt >= 2 else 1.0
+                nx = pos[k, 0] + sx * vx * dt
+                ny = pos[k, 1] + sy * vy * dt
+                if body_is_free(nx, ny, half[k, 0], half[k, 1], is_circle[k], rects):
+                    out[k, 0] = nx
+                    out[k, 1] = ny
+                    if attempt > 0:
+                        heading[k] = math.atan2(sy * vy, sx * vx)
+                    break
+            else:
+                heading[k] += math.pi
+        else:
+            n = n_wp[k]
+            total = wp_arc[k, n - 1]
+            if total <= 0.0:
+                out[k, 0] = pos[k, 0]
+                out[k, 1] = pos[k, 1]
+                continue
+            arc[k] = (arc[k] + speed[k] * dt) % (2.0 * total)
+            u = arc[k] if arc[k] <= total else 2.0 * total - arc[k]
+            i = 0
+            while i < n - 2 and wp_arc[k, i + 1] < u:
+                i += 1
+            seg = wp_arc[k, i + 1] - wp_arc[k, i]
+            f = 0.0 if seg <= 0.0 else (u - wp_arc[k, i]) / seg
+            out[k, 0] = wp[k, i, 0] + f * (wp[k, i + 1, 0] - wp[k, i, 0])
+            out[k, 1] = wp[k, i, 1] + f * (wp[k, i + 1, 1] - wp[k, i, 1])
+    for k in range(pos.shape[0]):
+        vx = (out[k, 0] - pos[k, 0]) / dt
+        vy = (out[k, 1] - pos[k, 1]) / dt
+        changed[k] = vx != vel[k, 0] or vy != vel[k, 1]
+        vel[k, 0] = vx
+        vel[k, 1] = vy
+
+
+def path_position(waypoints: np.ndarray, arc_cm: float) -> np.ndarray:
+    """Point at arc length ``arc_cm`` (folded back and forth) along a polyline."""
+    seg = np.diff(waypoints, axis=0)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+    total = cum[-1]
+    if total <= 0:
+        return waypoints[0].copy()
+    arc = arc_cm % (2 * total)
+    u = arc if arc <= total else 2 * total - arc
+    i = int(min(np.searchsorted(cum, u, side="right") - 1, len(cum) - 2))
+    f = (u - cum[i]) / max(cum[i + 1] - cum[i], 1e-12)
+    return waypoints[i] + f * (waypoints[i + 1] - waypoints[i])
+
+
+class World:
+    """One episode's physics: build from a layout, then :meth:`step` with velocity commands."""
+
+    def __init__(self, layout: WorldLayout, rng: np.random.Generator) -> None:
+        self.layout = layout
+        self.rng = rng
+        self.bodies = layout.bodies.copy()
+        self.time_s = 0.0
+        self.collision_events = 0
+        self._touching: set[int] = set()
+        self._restored_touching: set[int] = set()
+        self._velocity = np.zeros(2)
+        self._prepare()
+        self._build_space(layout.robot_start_cm, np.zeros(2))
+
+    def _prepare(self) -> None:
+        """Derived arrays that are not pickled."""
+        self._blocking_rects = np.ascontiguousarray(
+            np.concatenate([self.layout.static_rects_cm.reshape(-1, 4), self.layout.wall_rects_cm]),
+            dtype=np.float64,
+        )
+        self._next_positions = np.zeros_like(self.bodies.position_cm)
+        self._body_velocities = np.zeros_like(self.bodies.position_cm)
+        self._changed = np.zeros(self.bodies.count, dtype=np.bool_)
+        self._has_random_walk = bool(np.any(self.bodies.motion == MOTION_CODES["random_walk"]))
+
+    # -- construction -----------------------------------------------------------------
+    def _build_space(
+        self,
+        robot_position: np.ndarray,
+        robot_velocity: np.ndarray,
+        body_positions: np.ndarray | None = None,
+    ) -> None:
+        if body_positions is None:
+            body_positions = self.bodies.position_cm
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        for key, (xmin, ymin, xmax, ymax) in enumerate(self._blocking_rects):
+            shape = pymunk.Poly(
+                space.static_body, [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
+            )
+            shape.collision_type = _STATIC
+            shape.obstacle_key = key
+            shape.elasticity = 0.0
+            shape.friction = 0.0
+            space.add(shape)
+        self._moving_bodies: list[pymunk.Body] = []
+        n_static = len(self._blocking_rects)
+        for k in range(self.bodies.count):
+            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            body.position = tuple(body_positions[k])
+            body.velocity = (float(self._body_velocities[k, 0]), float(self._body_velocities[k, 1]))
+            hx, hy = self.bodies.half_extent_cm[k]
+            if self.bodies.is_circle[k]:
+                shape = pymunk.Circle(body, float(hx))
+            else:
+                shape = pymunk.Poly.create_box(body, (2 * float(hx), 2 * float(hy)))
+            shape.collision_type = _MOVING
+            shape.obstacle_key = n_static + k
+            shape.elasticity = 0.0
+            shape.friction = 0.0
+            space.add(body, shape)
+            self._moving_bodies.append(body)
+        robot = pymunk.Body(mass=1.0, moment=math.inf)
+        robot.position = tuple(robot_position)
+        robot.velocity = tuple(robot_velocity)
+        robot_shape = pymunk.Circle(robot, self.layout.robot_radius_cm)
+        robot_shape.collision_type = _ROBOT
+        robot_shape.elasticity = 0.0
+        robot_shape.friction = 0.0
+        space.add(robot, robot_shape)
+        for other in (_STATIC, _MOVING):
+            space.on_collision(_ROBOT, other, begin=self._on_begin, separate=self._on_separate)
+        self.space = space
+        self.robot = robot
+        #: robot centre after the last step, as a plain tuple (cheap to read)
+        self.robot_xy = (float(robot_position[0]), float(robot_position[1]))
+
+    @staticmethod
+    def _obstacle_key(arbiter: pymunk.Arbiter) -> int:
+        first, second = arbiter.shapes
+        return (second if first.collision_type == _ROBOT else first).obstacle_key
+
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        key = self._obstacle_key(arbiter)
+        if key in self._restored_touching:
+            self._restored_touching.discard(key)  # contact that existed before unpickling
+        elif key not in self._touching:
+            self.collision_events += 1
+        self._touching.add(key)
+
+    def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self._touching.discard(self._obstacle_key(arbiter))
+
+    # -- stepping ---------------------------------------------------------------------
+    def step(self, velocity_cmd_cm_s: np.ndarray) -> int:
+        """Advance one control period under a velocity command (clipped to max speed).
+
+        Returns:
+            The number of new collision events during this period.
+        """
+        layout = self.layout
+        vx, vy = float(velocity_cmd_cm_s[0]), float(velocity_cmd_cm_s[1])
+        speed = math.hypot(vx, vy)
+        if speed > layout.max_speed_cm_s:
+            vx, vy = vx * layout.max_speed_cm_s / speed, vy * layout.max_speed_cm_s / speed
+        dt = layout.control_dt_s
+        bodies = self.bodies
+        if bodies.count:
+            noise = (
+                self.rng.normal(0.0, 1.0, bodies.count) * bodies.heading_noise_rad
+                if self._has_random_walk
+                else np.zeros(bodies.count)
+            )
+            _advance_bodies(
+                bodies.position_cm,
+                bodies.half_extent_cm,
+                bodies.is_circle,
+                bodies.motion,
+                bodies.speed_cm_s,
+                bodies.heading_rad,
+                noise,
+                bodies.waypoints_cm,
+                bodies.waypoint_arc_cm,
+                bodies.n_waypoints,
+                bodies.arc_cm,
+                self._blocking_rects,
+                dt,
+                self._next_positions,
+                self._body_velocities,
+                self._changed,
+            )
+            # pymunk's attribute setters are slow: only touch bodies whose velocity changed
+            velocities = self._body_velocities
+            for k in np.flatnonzero(self._changed).tolist():
+                self._moving_bodies[k].velocity = (float(velocities[k, 0]), float(velocities[k, 1]))
+        events_before = self.collision_events
+        command_tuple = (vx, vy)
+        substep = dt / layout.physics_substeps
+        robot = self.robot
+        start_x, start_y = self.robot_xy
+        for _ in range(layout.physics_substeps):
+            robot.velocity = command_tuple
+            self.space.step(substep)
+        if bodies.count:
+            # Kinematic bodies integrate the same velocity exactly (up to rounding), so the
+            # arrays stay the reference and pymunk positions are not reset every step.
+            bodies.position_cm, self._next_positions = self._next_positions, bodies.position_cm
+        end = robot.position
+        self.robot_xy = (end.x, end.y)
+        self._velocity = np.array([(end.x - start_x) / dt, (end.y - start_y) / dt])
+        self._restored_touching.clear()
+        self.time_s += dt
+        return self.collision_events - events_before
+
+    # -- queries ----------------------------------------------------------------------
+    @property
+    def robot_position_cm(self) -> np.ndarray:
+        return np.array(self.robot_xy)
+
+    @property
+    def robot_velocity_cm_s(self) -> np.ndarray:
+        """Average velocity over the last control period."""
+        return self._velocity.copy()
+
+    @property
+    def touching(self) -> bool:
+        """Whether the robot is in contact with any obstacle now."""
+        return bool(self._touching)
+
+    @property
+    def blocking_rects_cm(self) -> np.ndarray:
+        """Static blocks and the map edge as ``(M, 4)`` boxes."""
+        return self._blocking_rects
+
+    @property
+    def moving_velocities_cm_s(self) -> np.ndarray:
+        """Velocity of each moving body over the last control period, ``(K, 2)``."""
+        return self._body_velocities
+
+    def clearance_cm(self) -> float:
+        """Distance from the robot's surface to the nearest obstacle surface (<= 0 touching)."""
+        p = self.robot.position
+        b = self.bodies
+        surface = surface_distance(
+            p.x, p.y, self._blocking_rects, b.position_cm, b.half_extent_cm, b.is_circle
+        )
+        return float(surface) - self.layout.robot_radius_cm
+
+    # -- pickling ---------------------------------------------------------------------
+    def __getstate__(self) -> dict:
+        return {
+            "layout": self.layout,
+            "rng": self.rng,
+            "bodies": self.bodies,
+            "time_s": self.time_s,
+            "collision_events": self.collision_events,
+            "touching": set(self._touching),
+            "robot_position": self.robot_position_cm,
+            "robot_velocity_raw": np.array(tuple(self.robot.velocity)),
+            "velocity": self.robot_velocity_cm_s,
+            "body_velocities": self._body_velocities.copy(),
+            "pymunk_body_positions": np.array([tuple(b.position) for b in self._moving_bodies]),
+        }
+
+    def __setstate__(self, state: dict) -> None:
+        self.layout = state["layout"]
+        self.rng = state["rng"]
+        self.bodies = state["bodies"]
+        self.time_s = state["time_s"]
+        self.collision_events = state["collision_events"]
+        self._touching = set(state["touching"])
+        self._restored_touching = set(state["touching"])
+        self._velocity = state["velocity"]
+        self._prepare()
+        self._body_velocities = state["body_velocities"]
+        self._build_space(
+            state["robot_position"], state["robot_velocity_raw"], state["pymunk_body_positions"]
+        )
