@@ -1,0 +1,99 @@
+"""Run one agent through one episode and score it."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+
+from dpf_gym.evaluation.records import EpisodeRecord
+
+__all__ = ["run_episode"]
+
+#: called after every step with (env, agent, observation, info); e.g. to render frames
+StepCallback = Callable[[gym.Env, Any, dict, dict], None]
+
+
+def run_episode(
+    env_id: str,
+    agent_name: str,
+    seed: int,
+    env_kwargs: dict[str, Any] | None = None,
+    agent_params: dict[str, Any] | None = None,
+    on_step: StepCallback | None = None,
+    env: gym.Env | None = None,
+) -> EpisodeRecord:
+    """Play one episode of ``agent_name`` on ``env_id`` with ``seed`` and score it.
+
+    The agent is built from the env's spaces alone. Planning time is the wall-clock time
+    spent inside the agent's ``reset`` and ``predict``, measured here, apart from the env's
+    time. The episode ends on termination, truncation (outcome ``timeout``) or when the agent
+    reports ``stuck`` (outcome ``stuck``, e.g. a potential field in a local minimum).
+
+    Args:
+        env_id: a registered id, e.g. ``"dpf_gym/Static300x150-v0"``.
+        agent_name: a key of :data:`dpf_gym.agents.AGENTS`.
+        seed: the env's reset seed.
+        env_kwargs: overrides for ``gym.make``.
+        agent_params: parameters for :func:`dpf_gym.agents.make_agent`.
+        on_step: optional callback after each step (rendering, tracing).
+        env: an already made env to reuse (its id must be ``env_id``).
+    """
+    from dpf_gym.agents import make_agent
+
+    own_env = env is None
+    if env is None:
+        env = gym.make(env_id, **(env_kwargs or {}))
+    try:
+        agent = make_agent(
+            agent_name, env.observation_space, env.action_space, **(agent_params or {})
+        )
+        observation, info = env.reset(seed=seed)
+        plan_time = 0.0
+        started = time.perf_counter()
+        agent.reset(observation, info)
+        plan_time += time.perf_counter() - started
+        if on_step is not None:
+            on_step(env, agent, observation, info)
+        outcome = "timeout"
+        while True:
+            started = time.perf_counter()
+            action, _ = agent.predict(observation, deterministic=True)
+            plan_time += time.perf_counter() - started
+            observation, _reward, terminated, truncated, info = env.step(action)
+            if on_step is not None:
+                on_step(env, agent, observation, info)
+            stats = agent.stats()
+            if terminated:
+                outcome = info["metrics"]["outcome"]
+                break
+            if truncated:
+                outcome = "timeout"
+                break
+            if stats.get("stuck", False):
+                outcome = "stuck"
+                break
+        metrics = info["metrics"]
+        stats = agent.stats()
+        return EpisodeRecord(
+            agent=agent_name,
+            env_id=env_id,
+            seed=int(seed),
+            outcome=outcome,
+            path_length_cm=float(metrics["path_length_cm"]),
+            travel_time_s=float(metrics["travel_time_s"]),
+            plan_time_s=float(plan_time),
+            nodes_expanded=int(stats.get("nodes_expanded", 0)),
+            switches=int(stats.get("switches", 0)),
+            replans=int(stats.get("replans", 0)),
+            collisions=int(metrics["collisions"]),
+            min_clearance_cm=float(metrics["min_clearance_cm"]),
+            mean_clearance_cm=float(metrics["mean_clearance_cm"]),
+            smoothness=float(metrics["smoothness"]),
+            steps=int(metrics["steps"]),
+        )
+    finally:
+        if own_env:
+            env.close()
