@@ -207,6 +207,8 @@ def _print_records(records: list[tuple[str, dict]], fresh: dict[str, dict]) -> N
     from rich.table import Table
 
     console = Console()
+    if not console.is_terminal:
+        console.width = 120  # piped output: keep the tables unwrapped
     table = Table(title="distance_field vs scipy.sparse.csgraph.dijkstra (median)")
     for column in ("grid", "free", "edges", "scipy build", "scipy", "ours", "ours/scipy"):
         table.add_column(column, justify="right")

@@ -59,6 +59,8 @@ def solve_scenarios(
 ) -> list[ScenarioOutcome]:
     """Solve each scenario on ``free`` with ``method``; raises ValueError if one does not fit."""
     check_fits(free, scenarios)
+    # load (or compile) the kernel before timing, so time_s is search time only
+    shortest_path(np.ones((1, 1), dtype=bool), (0, 0), (0, 0), method)
     outcomes = []
     for index, scenario in enumerate(scenarios):
         start = time.perf_counter()

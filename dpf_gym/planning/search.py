@@ -24,8 +24,9 @@ closes little more than the path itself). For A*, ``f`` values within a relative
 as equal, because cells on equally short paths get ``f`` values that differ only in the last
 bits; costs are therefore optimal up to that relative rounding. Dijkstra (``f == g``) keeps
 the exact order and the rule is void. Cells still tied pop in the heap's fixed sift order, and
-neighbours are generated in the fixed order N, S, W, E (``-row, +row, -col, +col``), then
-the diagonals, so the same inputs always give the same path and the same expansion count.
+neighbours are generated in the fixed ``(drow, dcol)`` order (-1,0), (+1,0), (0,-1), (0,+1),
+then the diagonals (-1,-1), (-1,+1), (+1,-1), (+1,+1), so the same inputs always give the
+same path and the same expansion count.
 
 Implementation: the grid is copied once into a flat ``uint8`` state array with a blocked
 one-cell border, so the inner loop uses precomputed neighbour offsets and no bounds checks.
@@ -441,6 +442,8 @@ def _as_free(free: Any) -> np.ndarray:
             f"free must be a 2-D bool array (True = passable); got {array.ndim} dimensions "
             f"with shape {array.shape}"
         )
+    if (array.shape[0] + 2) * (array.shape[1] + 2) >= 2**31:
+        raise ValueError(f"free has shape {array.shape}: grids past 2**31 cells are not supported")
     if array.dtype == np.bool_:
         return np.ascontiguousarray(array)
     if array.dtype.kind in "iuf":
@@ -594,8 +597,8 @@ def path_from_field(
 
     Each step moves to the legal neighbour (8 moves, no corner cutting) minimising
     ``move_cost + field[neighbour]``, which for a field from :func:`distance_field` is an
-    optimal next step. Ties go to the first neighbour in the order N, S, W, E, NW, NE, SW, SE
-    (in ``(row, col)`` terms: ``-row, +row, -col, +col`` then diagonals), so the path is
+    optimal next step. Ties go to the first neighbour in the ``(drow, dcol)`` order (-1,0),
+    (+1,0), (0,-1), (0,+1), (-1,-1), (-1,+1), (+1,-1), (+1,+1), so the path is
     deterministic.
 
     Args:
