@@ -49,7 +49,7 @@ class WorldRenderer:
             self.figure = Figure(figsize=size, dpi=dpi)
             FigureCanvasAgg(self.figure)
         self.interactive = interactive
-        ax = self.figure.add_axes((0.06, 0.06, 0.92, 0.88))
+        ax = self.figure.add_axes((0.08, 0.09, 0.9, 0.85))
         self.ax = ax
         ax.set_xlim(0, width_cm)
         ax.set_ylim(0, height_cm)
@@ -65,8 +65,8 @@ class WorldRenderer:
         (self._planned_line,) = ax.plot([], [], "-", color="red", lw=1.6, label="planned path")
         (self._trajectory_line,) = ax.plot([], [], ":", color="black", lw=1.8, label="executed")
         (self._markers,) = ax.plot([], [], "x", color="magenta", ms=8, mew=2, label="switch")
-        self._start = ax.scatter([], [], s=90, color="orange", zorder=5, label="start")
-        self._goal = ax.scatter([], [], s=90, color="green", zorder=5, label="goal")
+        self._start = ax.scatter([], [], s=90, color="orange", zorder=7, label="start")
+        self._goal = ax.scatter([], [], s=90, color="green", zorder=7, label="goal")
         self._robot = None
         self._body_patches: list = []
         self._arrows = None
@@ -145,6 +145,12 @@ class WorldRenderer:
         markers = overlay.get("markers_cm")
         _set_path(self._markers, markers)
         self._title.set_text(title)
+
+    def pixel_of(self, xy_cm: np.ndarray) -> tuple[int, int]:
+        """Image ``(row, col)`` of a world point in frames from :meth:`to_rgb_array`."""
+        x_px, y_px = self.ax.transData.transform(np.asarray(xy_cm, dtype=float))
+        height_px = int(round(self.figure.bbox.height))
+        return height_px - 1 - int(round(y_px)), int(round(x_px))
 
     def to_rgb_array(self) -> np.ndarray:
         """The current frame as ``uint8 (H, W, 3)``."""

@@ -1,0 +1,29 @@
+"""``dpf-gym render``: play one episode with a goal-seeking controller, save a GIF or PNG."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "play one episode with a simple goal-seeking controller and write a .gif or .png"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--env", default="dpf_gym/Dynamic600x600-v0", help="env id (dpf-gym envs)")
+    parser.add_argument("--seed", type=int, default=0, help="reset seed")
+    parser.add_argument("--out", required=True, help="output file: .gif (animation) or .png")
+    parser.add_argument(
+        "--every", type=int, default=0, help="keep every N-th frame in a GIF (default: auto)"
+    )
+    parser.add_argument("--fps", type=int, default=15, help="GIF frames per second")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dpf_gym.envs.rendering_io import render_episode
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".gif", ".png"):
+        raise SystemExit(f"--out must end in .gif or .png, got {out.name!r}")
+    summary = render_episode(args.env, args.seed, out, every=args.every, fps=args.fps)
+    print(summary)
+    return 0
