@@ -286,19 +286,10 @@ class DynamicGridEnv(gym.Env):
         static_rects = np.array(rects, dtype=np.float64).reshape(-1, 4)
         walls = wall_rects(prior["width_cm"], prior["height_cm"])
         blocking = np.concatenate([static_rects, walls])
-        if n_crossing_auto:
-            radius = float(rng.uniform(*world_cfg.random.moving_radius_cm_range))
-            radius = min(radius, cfg.robot.robot_radius_cm + 2.0)
-            segment = crossing_segment(shortest_cm, blocking, radius)
-            if segment is not None:
-                body_configs = body_configs + (
-                    MovingBodyConfig(
-                        motion="crossing",
-                        radius_cm=radius,
-                        waypoints_cm=segment,
-                        speed_cm_s_range=world_cfg.random.moving_speed_cm_s_range,
-                    ),
-                )
+        for _ in range(n_crossing_auto):
+            body_configs = body_configs + (
+                self._auto_crossing(shortest_cm, blocking, world_cfg.random, rng),
+            )
         bodies = self._sample_bodies(body_configs, shortest_cm, rng)
         layout = WorldLayout(
             width_cm=float(width),
@@ -473,6 +464,32 @@ class DynamicGridEnv(gym.Env):
             bodies.arc_cm[k] = arc0
             bodies.position_cm[k] = path_position(wp, arc0)
         return bodies
+
+    def _auto_crossing(self, shortest_cm, blocking, options, rng) -> MovingBodyConfig:
+        """A crossing body across the shortest path of a generated world.
+
+        Tries the middle of the path, then points nearer its ends; where no free segment
+        fits, a linear body starting on the path takes its place.
+        """
+        radius = min(
+            float(rng.uniform(*options.moving_radius_cm_range)), self.config.robot.robot_radius_cm
+        )
+        for fraction in (0.5, 0.4, 0.6, 0.3, 0.7):
+            segment = crossing_segment(shortest_cm, blocking, radius, fraction=fraction)
+            if segment is not None:
+                return MovingBodyConfig(
+                    motion="crossing",
+                    radius_cm=radius,
+                    waypoints_cm=segment,
+                    speed_cm_s_range=options.moving_speed_cm_s_range,
+                )
+        middle = shortest_cm[len(shortest_cm) // 2]
+        return MovingBodyConfig(
+            motion="linear",
+            radius_cm=radius,
+            position_cm=(float(middle[0]), float(middle[1])),
+            speed_cm_s_range=options.moving_speed_cm_s_range,
+        )
 
     def _crossing_phase(self, wp, total, speed, shortest_cm, path_arc, c, rng) -> float:
         """Arc phase that puts the body where its segment meets the shortest path when a
