@@ -1,12 +1,33 @@
-"""One record per episode: the metrics every agent is scored on (DESIGN.md, "Metrics")."""
+"""One record per episode: the metrics every agent is scored on (DESIGN.md, "Metrics").
+
+Records are stored one per line in ``records.csv`` (columns :data:`RECORD_FIELDS`). The file
+is written append-only, one flushed line per finished episode, so a run killed at any point
+leaves every finished episode on disk and at most one torn (unterminated) last line, which
+:func:`read_records` drops. Floats are written with ``repr``, so a record read back equals
+the record written.
+"""
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import io
+import os
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import Any, TextIO
 
-__all__ = ["EpisodeRecord", "OUTCOMES", "RECORD_FIELDS"]
+__all__ = [
+    "EpisodeRecord",
+    "OUTCOMES",
+    "RECORD_FIELDS",
+    "TIMING_FIELDS",
+    "RecordsFileError",
+    "RecordWriter",
+    "read_records",
+    "write_records",
+]
 
 #: possible episode outcomes
 OUTCOMES = ("success", "collision", "timeout", "stuck")
@@ -35,6 +56,130 @@ class EpisodeRecord:
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    @property
+    def key(self) -> tuple[str, str, int]:
+        """``(env_id, agent, seed)``: what identifies an episode in a sweep."""
+        return (self.env_id, self.agent, self.seed)
+
+    def without_timing(self) -> dict[str, Any]:
+        """The record minus wall-clock columns: equal across runs of the same episode."""
+        return {k: v for k, v in self.as_dict().items() if k not in TIMING_FIELDS}
+
 
 #: column order of records.csv
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(EpisodeRecord))
+
+#: columns that hold wall-clock measurements (differ between otherwise identical runs)
+TIMING_FIELDS: tuple[str, ...] = ("plan_time_s",)
+
+# field types as written in the class (strings under ``from __future__ import annotations``)
+_FIELD_TYPES = {
+    f.name: {"str": str, "int": int, "float": float}[str(f.type)]
+    for f in dataclasses.fields(EpisodeRecord)
+}
+
+
+class RecordsFileError(ValueError):
+    """A records file that cannot be read back (wrong header, malformed row)."""
+
+
+def _format(value: Any) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _row_text(record: EpisodeRecord) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerow(
+        [_format(getattr(record, name)) for name in RECORD_FIELDS]
+    )
+    return buffer.getvalue()
+
+
+def _header_text() -> str:
+    return ",".join(RECORD_FIELDS) + "\n"
+
+
+def _parse_row(values: list[str], path: Path, line_number: int) -> EpisodeRecord:
+    if len(values) != len(RECORD_FIELDS):
+        raise RecordsFileError(
+            f"{path}:{line_number}: expected {len(RECORD_FIELDS)} columns, got {len(values)}"
+        )
+    try:
+        fields = {
+            name: _FIELD_TYPES[name](value)
+            for name, value in zip(RECORD_FIELDS, values, strict=True)
+        }
+    except ValueError as error:
+        raise RecordsFileError(f"{path}:{line_number}: {error}") from None
+    return EpisodeRecord(**fields)
+
+
+def read_records(path: str | os.PathLike, repair: bool = False) -> list[EpisodeRecord]:
+    """Read ``records.csv``; a missing file reads as no records.
+
+    Args:
+        path: the file.
+        repair: drop a torn last line (one without its newline, left by a killed run) from
+            the file itself, so that appending continues on a clean line. Without it the
+            torn line is only ignored.
+
+    Raises:
+        RecordsFileError: the header is not :data:`RECORD_FIELDS`, or a complete line is
+            malformed.
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    data = path.read_bytes()
+    complete = data[: data.rfind(b"\n") + 1]  # everything up to the last newline
+    if repair and len(complete) != len(data):
+        with open(path, "r+b") as handle:
+            handle.truncate(len(complete))
+    text = complete.decode("utf-8")
+    if not text:
+        return []
+    lines = text.splitlines()
+    if lines[0] != ",".join(RECORD_FIELDS):
+        raise RecordsFileError(
+            f"{path} is not a dpf_gym records file: its header is {lines[0]!r}, "
+            f"expected {','.join(RECORD_FIELDS)!r}"
+        )
+    rows = csv.reader(lines[1:])
+    return [_parse_row(values, path, number) for number, values in enumerate(rows, start=2)]
+
+
+class RecordWriter:
+    """Appends records to a CSV file, one flushed line per record (crash-safe)."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self._handle: TextIO = open(self.path, "a", encoding="utf-8", newline="")
+        if new:
+            self._handle.write(_header_text())
+            self._handle.flush()
+
+    def write(self, record: EpisodeRecord) -> None:
+        # one write call per line, so a kill leaves at most one unterminated line
+        self._handle.write(_row_text(record))
+        self._handle.flush()
+
+    def close(self) -> None:
+        self._handle.close()
+
+    def __enter__(self) -> RecordWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def write_records(path: str | os.PathLike, records: Iterable[EpisodeRecord]) -> None:
+    """Write a whole records file atomically (a temporary file, then a rename)."""
+    path = Path(path)
+    temporary = path.with_name(path.name + ".tmp")
+    with open(temporary, "w", encoding="utf-8", newline="") as handle:
+        handle.write(_header_text())
+        for record in records:
+            handle.write(_row_text(record))
+    os.replace(temporary, path)

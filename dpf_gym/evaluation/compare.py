@@ -1,0 +1,492 @@
+"""Comparison sweeps: every agent on every env id over the same seeds, resumable, parallel.
+
+A sweep is planned (:func:`make_plan`: names checked, episodes per env, the agents that can
+run on each env), then run (:func:`sweep`) into ``records.csv``, one flushed line per
+finished episode. :func:`run_compare` does the whole ``dpf-gym compare``: plan, resume or
+start ``DIR``, sweep, statistics, figures, report.
+
+Fairness: every agent of an env meets the same seeds ``seed, seed + 1, ...``, so the same
+start/goal jitter and the same moving-body draws. Records are identical whatever the number
+of worker processes (timing columns aside), because an episode depends only on its env id,
+agent and seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dpf_gym.evaluation.records import (
+    EpisodeRecord,
+    RecordsFileError,
+    RecordWriter,
+    read_records,
+    write_records,
+)
+from dpf_gym.evaluation.runner import run_episode
+
+__all__ = [
+    "AGENT_ORDER",
+    "CONFIG_NAME",
+    "CompareError",
+    "ComparePlan",
+    "DEFAULT_EPISODES",
+    "Job",
+    "PAPER_EPISODES",
+    "RECORDS_NAME",
+    "SweepInterrupted",
+    "agent_params_for",
+    "make_plan",
+    "prepare_out_dir",
+    "run_job",
+    "sweep",
+]
+
+#: the paper's two experiments: env id -> number of runs (Table I, Table II)
+PAPER_EPISODES: dict[str, int] = {
+    "dpf_gym/Static300x150-v0": 100,
+    "dpf_gym/Dynamic600x600-v0": 50,
+}
+#: episodes per env id when neither ``--episodes`` nor the paper fixes the number
+DEFAULT_EPISODES = 50
+#: the order agents appear in tables and figures (agents not listed follow, in registry order)
+AGENT_ORDER: tuple[str, ...] = ("dpf", "astar", "dijkstra", "pf", "rl")
+
+RECORDS_NAME = "records.csv"
+CONFIG_NAME = "config.json"
+#: version of the layout of config.json and records.csv
+FORMAT_VERSION = 1
+
+
+class CompareError(ValueError):
+    """A comparison that cannot start: bad names, bad numbers, a foreign results folder."""
+
+
+class SweepInterrupted(RuntimeError):
+    """The sweep was stopped (Ctrl-C) after ``done`` of ``total`` episodes were saved."""
+
+    def __init__(self, done: int, total: int, records_path: Path) -> None:
+        super().__init__(
+            f"interrupted: {done} of {total} episodes are saved in {records_path}; run the "
+            "same command again to resume"
+        )
+        self.done = done
+        self.total = total
+        self.records_path = records_path
+
+
+@dataclass(frozen=True)
+class Job:
+    """One episode of a sweep."""
+
+    env_id: str
+    agent: str
+    seed: int
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return (self.env_id, self.agent, self.seed)
+
+
+@dataclass(frozen=True)
+class ComparePlan:
+    """What a sweep runs: env ids, agents per env, episodes per env, seeds.
+
+    ``skipped[env_id][agent]`` says why a requested agent does not run on an env (for
+    example an RL agent without a shipped policy for that id).
+    """
+
+    env_ids: tuple[str, ...]
+    agents: tuple[str, ...]
+    episodes: dict[str, int]
+    seed: int
+    agents_by_env: dict[str, tuple[str, ...]]
+    skipped: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def seeds(self, env_id: str) -> list[int]:
+        """The seeds every agent meets on ``env_id``."""
+        return [self.seed + index for index in range(self.episodes[env_id])]
+
+    def jobs(self) -> list[Job]:
+        """Every episode, in the canonical order of ``records.csv`` (env, agent, seed)."""
+        return [
+            Job(env_id, agent, seed)
+            for env_id in self.env_ids
+            for agent in self.agents_by_env[env_id]
+            for seed in self.seeds(env_id)
+        ]
+
+    def to_json(self) -> dict[str, Any]:
+        """The run configuration stored in ``DIR/config.json`` (what a resume must match)."""
+        return {
+            "format": FORMAT_VERSION,
+            "env_ids": list(self.env_ids),
+            "agents": list(self.agents),
+            "episodes": {env_id: self.episodes[env_id] for env_id in self.env_ids},
+            "seed": self.seed,
+            "agents_by_env": {env_id: list(self.agents_by_env[env_id]) for env_id in self.env_ids},
+        }
+
+
+# -- names ---------------------------------------------------------------------------------
+def valid_env_ids() -> list[str]:
+    """The env ids a comparison accepts: dpf_gym's registered ids."""
+    from dpf_gym import ENV_IDS
+
+    return list(ENV_IDS)
+
+
+def resolve_env_id(name: str) -> str:
+    """``name`` as a full env id (``dpf_gym/`` may be left out); CompareError if unknown."""
+    valid = valid_env_ids()
+    for candidate in (name, f"dpf_gym/{name}"):
+        if candidate in valid:
+            return candidate
+    raise CompareError(f"unknown env id {name!r}; valid env ids: {', '.join(valid)}")
+
+
+def registered_agents() -> list[str]:
+    """The agent names of :data:`dpf_gym.agents.AGENTS`, in :data:`AGENT_ORDER`."""
+    try:
+        from dpf_gym.agents import AGENTS
+    except ImportError:  # the agents package is not built yet
+        return []
+    known = [name for name in AGENT_ORDER if name in AGENTS]
+    return known + [name for name in AGENTS if name not in known]
+
+
+def resolve_agents(names: Iterable[str] | None) -> tuple[str, ...]:
+    """The requested agents (all registered ones for None); CompareError if one is unknown."""
+    valid = registered_agents()
+    if names is None:
+        if not valid:
+            raise CompareError("no agents are registered in dpf_gym.agents.AGENTS")
+        return tuple(valid)
+    requested: list[str] = []
+    for name in names:
+        name = name.strip()
+        if not name:
+            continue
+        if name not in valid:
+            raise CompareError(
+                f"unknown agent {name!r}; valid agents: {', '.join(valid) or '(none registered)'}"
+            )
+        if name not in requested:
+            requested.append(name)
+    if not requested:
+        raise CompareError(f"no agents given; valid agents: {', '.join(valid)}")
+    return tuple(requested)
+
+
+def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
+    """Parameters an agent needs for an env: ``env_id`` for an agent whose ``Params`` has
+    that field (a learned policy is trained per env id), none otherwise."""
+    from dpf_gym.agents import AGENTS
+
+    params_cls = getattr(AGENTS[agent], "Params", None)
+    if params_cls is not None and dataclasses.is_dataclass(params_cls):
+        if "env_id" in {f.name for f in dataclasses.fields(params_cls)}:
+            return {"env_id": env_id}
+    elif agent == "rl":
+        return {"env_id": env_id}
+    return {}
+
+
+def _needs_env_id(agent: str, env_id: str) -> bool:
+    return "env_id" in agent_params_for(agent, env_id)
+
+
+def make_plan(
+    env_ids: Sequence[str] | None = None,
+    agents: Sequence[str] | None = None,
+    episodes: int | None = None,
+    seed: int = 0,
+    note: Callable[[str], None] | None = None,
+) -> ComparePlan:
+    """Check every name and number and decide what runs, before any episode runs.
+
+    Args:
+        env_ids: env ids (``dpf_gym/`` may be left out); None for the paper's two.
+        agents: agent names; None for every registered agent.
+        episodes: episodes per env id; None for the paper's numbers (100 on the static map,
+            50 on the dynamic one, :data:`DEFAULT_EPISODES` elsewhere).
+        seed: first seed; env ``e`` runs seeds ``seed .. seed + episodes(e) - 1``.
+        note: called with a line for each agent skipped on an env (default: print to stderr).
+
+    Raises:
+        CompareError: an unknown env id or agent (the message lists the valid names), or an
+            episode count below 1, or a seed below 0.
+    """
+    if episodes is not None and (
+        isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1
+    ):
+        raise CompareError(f"--episodes must be a whole number >= 1, got {episodes!r}")
+    if int(seed) != seed or seed < 0:
+        raise CompareError(f"--seed must be a whole number >= 0, got {seed!r}")
+    resolved_envs: list[str] = []
+    for name in env_ids if env_ids else list(PAPER_EPISODES):
+        env_id = resolve_env_id(name)
+        if env_id not in resolved_envs:
+            resolved_envs.append(env_id)
+    resolved_agents = resolve_agents(agents)
+    counts = {
+        env_id: int(episodes)
+        if episodes is not None
+        else PAPER_EPISODES.get(env_id, DEFAULT_EPISODES)
+        for env_id in resolved_envs
+    }
+    if note is None:
+
+        def note(line: str) -> None:
+            print(line, file=sys.stderr)
+
+    agents_by_env: dict[str, tuple[str, ...]] = {}
+    skipped: dict[str, dict[str, str]] = {}
+    for env_id in resolved_envs:
+        runnable = []
+        for agent in resolved_agents:
+            reason = _cannot_run(agent, env_id)
+            if reason is None:
+                runnable.append(agent)
+            else:
+                skipped.setdefault(env_id, {})[agent] = reason
+                note(f"note: skipping agent {agent!r} on {env_id}: {reason}")
+        agents_by_env[env_id] = tuple(runnable)
+    if not any(agents_by_env.values()):
+        raise CompareError("none of the requested agents can run on the requested envs")
+    return ComparePlan(
+        env_ids=tuple(resolved_envs),
+        agents=resolved_agents,
+        episodes=counts,
+        seed=int(seed),
+        agents_by_env=agents_by_env,
+        skipped=skipped,
+    )
+
+
+def _cannot_run(agent: str, env_id: str) -> str | None:
+    """None if ``agent`` can be built for ``env_id``; else why not.
+
+    Only an agent that takes the env id (a learned policy) may be unavailable for an env,
+    when no policy is shipped for it: it is skipped with a note. Any other agent that fails
+    to build is a bug, and the error propagates.
+    """
+    import gymnasium as gym
+
+    from dpf_gym.agents import make_agent
+
+    env = gym.make(env_id)
+    try:
+        params = agent_params_for(agent, env_id)
+        try:
+            make_agent(agent, env.observation_space, env.action_space, **params)
+        except Exception as error:  # noqa: BLE001 - a missing policy may raise anything
+            if "env_id" not in params:
+                raise
+            return f"{type(error).__name__}: {error}"
+    finally:
+        env.close()
+    return None
+
+
+# -- running ---------------------------------------------------------------------------------
+# per process: env id -> env, made once and reset with each episode's seed
+_ENVS: dict[str, Any] = {}
+
+
+def run_job(job: Job) -> EpisodeRecord:
+    """Run one episode of a sweep (top-level, so worker processes can run it)."""
+    import gymnasium as gym
+
+    env = _ENVS.get(job.env_id)
+    if env is None:
+        env = _ENVS[job.env_id] = gym.make(job.env_id)
+    try:
+        return run_episode(
+            job.env_id,
+            job.agent,
+            job.seed,
+            agent_params=agent_params_for(job.agent, job.env_id),
+            env=env,
+        )
+    except Exception as error:
+        raise RuntimeError(
+            f"agent {job.agent!r} on {job.env_id} with seed {job.seed} failed: "
+            f"{type(error).__name__}: {error}"
+        ) from error
+
+
+def _worker_init() -> None:
+    import dpf_gym  # noqa: F401 - registers the env ids in a spawned process
+
+
+def _progress_bar(total: int, initial: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        initial=initial,
+        desc="episodes",
+        unit="ep",
+        disable=not enabled,
+        dynamic_ncols=True,
+        file=sys.stderr,
+    )
+
+
+def sweep(
+    jobs: Sequence[Job],
+    records_path: str | os.PathLike,
+    workers: int = 1,
+    progress: bool = True,
+) -> list[EpisodeRecord]:
+    """Run every job not yet in ``records_path``, appending one flushed line per episode.
+
+    Finished episodes already in the file are kept and not rerun (resume), a torn last
+    line is dropped first. At the end the file is rewritten in job order, so its content
+    does not depend on ``workers``. Returns the records in job order.
+
+    Args:
+        jobs: the episodes, e.g. :meth:`ComparePlan.jobs`.
+        records_path: the ``records.csv`` to resume from and append to.
+        workers: worker processes; 1 runs in this process.
+        progress: show a progress bar on stderr.
+
+    Raises:
+        SweepInterrupted: on Ctrl-C; the finished episodes stay in the file.
+        RuntimeError: an episode failed (names the agent, env and seed); the finished
+            episodes stay in the file.
+    """
+    if workers < 1:
+        raise CompareError(f"--workers must be >= 1, got {workers}")
+    records_path = Path(records_path)
+    wanted = {job.key: job for job in jobs}
+    done: dict[tuple[str, str, int], EpisodeRecord] = {}
+    for record in read_records(records_path, repair=True):
+        if record.key not in wanted:
+            raise CompareError(
+                f"{records_path} holds an episode that is not part of this comparison "
+                f"({record.agent} on {record.env_id}, seed {record.seed}); use another --out "
+                "folder or delete that file"
+            )
+        done.setdefault(record.key, record)
+    todo = [job for job in jobs if job.key not in done]
+    bar = _progress_bar(len(wanted), len(done), progress)
+    writer = RecordWriter(records_path)
+    try:
+
+        def finish(record: EpisodeRecord) -> None:
+            writer.write(record)
+            done[record.key] = record
+            bar.set_postfix_str(f"{record.agent} {record.env_id.split('/')[-1]}", refresh=False)
+            bar.update(1)
+
+        try:
+            if workers == 1 or len(todo) <= 1:
+                for job in todo:
+                    finish(run_job(job))
+            else:
+                _run_parallel(todo, workers, finish)
+        except KeyboardInterrupt:
+            raise SweepInterrupted(len(done), len(wanted), records_path) from None
+    finally:
+        writer.close()
+        bar.close()
+    records = [done[job.key] for job in jobs]
+    write_records(records_path, records)
+    return records
+
+
+def _run_parallel(
+    todo: Sequence[Job], workers: int, finish: Callable[[EpisodeRecord], None]
+) -> None:
+    import multiprocessing
+
+    # spawn, not fork: no inherited locks or threads from the parent (tqdm, numba, BLAS)
+    context = multiprocessing.get_context("spawn")
+    executor = ProcessPoolExecutor(
+        max_workers=min(workers, len(todo)), mp_context=context, initializer=_worker_init
+    )
+    pending: set[Future] = set()
+    queue = list(reversed(todo))
+    try:
+        # keep a few jobs per worker in flight, so that an interrupt loses little work
+        while queue or pending:
+            while queue and len(pending) < 2 * workers:
+                pending.add(executor.submit(run_job, queue.pop()))
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                finish(future.result())
+    except BaseException:
+        for future in pending:
+            future.cancel()
+        executor.shutdown(wait=False, cancel_futures=True)
+        raise
+    executor.shutdown(wait=True)
+
+
+# -- the results folder -------------------------------------------------------------------------
+def prepare_out_dir(out_dir: str | os.PathLike, plan: ComparePlan) -> int:
+    """Create ``out_dir`` or check that it holds this plan's run; returns episodes done.
+
+    Writes ``config.json`` for a new folder. A folder whose ``config.json`` (or whose
+    ``records.csv`` without a ``config.json``) belongs to another configuration is refused,
+    so that a resume never mixes two comparisons.
+
+    Raises:
+        CompareError: the folder holds another comparison (the message says what differs).
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CompareError(f"--out {out_dir} exists and is not a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    config_path = out_dir / CONFIG_NAME
+    records_path = out_dir / RECORDS_NAME
+    wanted = plan.to_json()
+    if config_path.exists():
+        try:
+            stored = json.loads(config_path.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise CompareError(
+                f"{config_path} is unreadable ({error}); delete it or use another --out"
+            ) from None
+        differences = _config_differences(stored, wanted)
+        if differences:
+            raise CompareError(
+                f"{out_dir} holds results of another configuration ({'; '.join(differences)}); "
+                "rerun with the same options to resume it, or use another --out folder"
+            )
+    elif records_path.exists() and records_path.stat().st_size > 0:
+        raise CompareError(
+            f"{records_path} exists but {config_path} does not, so its configuration is "
+            "unknown; use another --out folder or delete that file"
+        )
+    else:
+        config_path.write_text(json.dumps(wanted, indent=2) + "\n")
+    try:
+        return len({r.key for r in read_records(records_path)})
+    except RecordsFileError as error:
+        raise CompareError(f"cannot resume: {error}") from None
+
+
+def _config_differences(stored: dict[str, Any], wanted: dict[str, Any]) -> list[str]:
+    labels = {
+        "format": "file format",
+        "env_ids": "env ids",
+        "agents": "agents",
+        "episodes": "episodes per env",
+        "seed": "seed",
+        "agents_by_env": "agents that run on each env",
+    }
+    return [
+        f"{labels[key]}: stored {stored.get(key)!r}, now {wanted[key]!r}"
+        for key in wanted
+        if stored.get(key) != wanted[key]
+    ]
