@@ -35,6 +35,10 @@ __all__ = ["BodyArrays", "WorldLayout", "World", "MOTION_CODES", "wall_rects", "
 #: motion model name -> code used by the compiled kernel
 MOTION_CODES = {"linear": 0, "patrol": 1, "crossing": 2, "random_walk": 3}
 
+#: the descriptor's setter, called directly: pymunk 7 routes ``body.velocity = v`` through
+#: a slow generic ``__setattr__`` hook, and this runs several times per control step
+_set_velocity = pymunk.Body.velocity.fset
+
 _ROBOT = 1
 _STATIC = 2
 _MOVING = 3
@@ -189,12 +193,17 @@ def _advance_bodies(
             f = 0.0 if seg <= 0.0 else (u - wp_arc[k, i]) / seg
             out[k, 0] = wp[k, i, 0] + f * (wp[k, i + 1, 0] - wp[k, i, 0])
             out[k, 1] = wp[k, i, 1] + f * (wp[k, i + 1, 1] - wp[k, i, 1])
+    n_changed = 0
     for k in range(pos.shape[0]):
         vx = (out[k, 0] - pos[k, 0]) / dt
         vy = (out[k, 1] - pos[k, 1]) / dt
-        changed[k] = vx != vel[k, 0] or vy != vel[k, 1]
-        vel[k, 0] = vx
-        vel[k, 1] = vy
+        # rounding makes a constant velocity wobble in the last bits: ignore that
+        changed[k] = abs(vx - vel[k, 0]) > 1e-9 or abs(vy - vel[k, 1]) > 1e-9
+        if changed[k]:
+            vel[k, 0] = vx
+            vel[k, 1] = vy
+            n_changed += 1
+    return n_changed
 
 
 def path_position(waypoints: np.ndarray, arc_cm: float) -> np.ndarray:
@@ -222,7 +231,7 @@ class World:
         self.collision_events = 0
         self._touching: set[int] = set()
         self._restored_touching: set[int] = set()
-        self._velocity = np.zeros(2)
+        self._velocity = (0.0, 0.0)
         self._prepare()
         self._build_space(layout.robot_start_cm, np.zeros(2))
 
@@ -235,6 +244,9 @@ class World:
         self._next_positions = np.zeros_like(self.bodies.position_cm)
         self._body_velocities = np.zeros_like(self.bodies.position_cm)
         self._changed = np.zeros(self.bodies.count, dtype=np.bool_)
+        self._no_noise = np.zeros(self.bodies.count)
+        self._noise = np.zeros((0, self.bodies.count))
+        self._noise_index = 0
         self._has_random_walk = bool(np.any(self.bodies.motion == MOTION_CODES["random_walk"]))
 
     # -- construction -----------------------------------------------------------------
@@ -306,6 +318,18 @@ class World:
         self._touching.discard(self._obstacle_key(arbiter))
 
     # -- stepping ---------------------------------------------------------------------
+    def _next_noise(self) -> np.ndarray:
+        """Heading changes of this period: rows of a block drawn from the world's RNG at once
+        (one generator call per 256 periods instead of one per period)."""
+        if self._noise_index >= self._noise.shape[0]:
+            self._noise = (
+                self.rng.normal(0.0, 1.0, (256, self.bodies.count)) * self.bodies.heading_noise_rad
+            )
+            self._noise_index = 0
+        row = self._noise[self._noise_index]
+        self._noise_index += 1
+        return row
+
     def step(self, velocity_cmd_cm_s: np.ndarray) -> int:
         """Advance one control period under a velocity command (clipped to max speed).
 
@@ -315,17 +339,14 @@ class World:
         layout = self.layout
         vx, vy = float(velocity_cmd_cm_s[0]), float(velocity_cmd_cm_s[1])
         speed = math.hypot(vx, vy)
-        if speed > layout.max_speed_cm_s:
-            vx, vy = vx * layout.max_speed_cm_s / speed, vy * layout.max_speed_cm_s / speed
+        max_speed = layout.max_speed_cm_s
+        if speed > max_speed:
+            vx, vy = vx * max_speed / speed, vy * max_speed / speed
         dt = layout.control_dt_s
         bodies = self.bodies
-        if bodies.count:
-            noise = (
-                self.rng.normal(0.0, 1.0, bodies.count) * bodies.heading_noise_rad
-                if self._has_random_walk
-                else np.zeros(bodies.count)
-            )
-            _advance_bodies(
+        if self._moving_bodies:
+            noise = self._next_noise() if self._has_random_walk else self._no_noise
+            changed = _advance_bodies(
                 bodies.position_cm,
                 bodies.half_extent_cm,
                 bodies.is_circle,
@@ -343,26 +364,31 @@ class World:
                 self._body_velocities,
                 self._changed,
             )
-            # pymunk's attribute setters are slow: only touch bodies whose velocity changed
-            velocities = self._body_velocities
-            for k in np.flatnonzero(self._changed).tolist():
-                self._moving_bodies[k].velocity = (float(velocities[k, 0]), float(velocities[k, 1]))
+            if changed:
+                # pymunk's attribute setters are slow: only touch bodies whose velocity changed
+                velocities = self._body_velocities
+                for k in np.flatnonzero(self._changed).tolist():
+                    _set_velocity(
+                        self._moving_bodies[k], (float(velocities[k, 0]), float(velocities[k, 1]))
+                    )
         events_before = self.collision_events
-        command_tuple = (vx, vy)
+        command = (vx, vy)
         substep = dt / layout.physics_substeps
         robot = self.robot
+        space = self.space
         start_x, start_y = self.robot_xy
         for _ in range(layout.physics_substeps):
-            robot.velocity = command_tuple
-            self.space.step(substep)
-        if bodies.count:
+            _set_velocity(robot, command)  # contacts change it: drive it every substep
+            space.step(substep)
+        if self._moving_bodies:
             # Kinematic bodies integrate the same velocity exactly (up to rounding), so the
             # arrays stay the reference and pymunk positions are not reset every step.
             bodies.position_cm, self._next_positions = self._next_positions, bodies.position_cm
         end = robot.position
         self.robot_xy = (end.x, end.y)
-        self._velocity = np.array([(end.x - start_x) / dt, (end.y - start_y) / dt])
-        self._restored_touching.clear()
+        self._velocity = ((end.x - start_x) / dt, (end.y - start_y) / dt)
+        if self._restored_touching:
+            self._restored_touching.clear()
         self.time_s += dt
         return self.collision_events - events_before
 
@@ -372,9 +398,9 @@ class World:
         return np.array(self.robot_xy)
 
     @property
-    def robot_velocity_cm_s(self) -> np.ndarray:
+    def robot_velocity_cm_s(self) -> tuple[float, float]:
         """Average velocity over the last control period."""
-        return self._velocity.copy()
+        return self._velocity
 
     @property
     def touching(self) -> bool:
@@ -411,7 +437,9 @@ class World:
             "touching": set(self._touching),
             "robot_position": self.robot_position_cm,
             "robot_velocity_raw": np.array(tuple(self.robot.velocity)),
-            "velocity": self.robot_velocity_cm_s,
+            "velocity": self._velocity,
+            "noise": self._noise.copy(),
+            "noise_index": self._noise_index,
             "body_velocities": self._body_velocities.copy(),
             "pymunk_body_positions": np.array([tuple(b.position) for b in self._moving_bodies]),
         }
@@ -427,6 +455,8 @@ class World:
         self._velocity = state["velocity"]
         self._prepare()
         self._body_velocities = state["body_velocities"]
+        self._noise = state["noise"]
+        self._noise_index = state["noise_index"]
         self._build_space(
             state["robot_position"], state["robot_velocity_raw"], state["pymunk_body_positions"]
         )

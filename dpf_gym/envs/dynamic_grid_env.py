@@ -75,7 +75,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from scipy import ndimage
 
 from dpf_gym.config import EnvConfig, MovingBodyConfig
 from dpf_gym.grid import cells_to_cm, cm_to_cell, make_map_prior
@@ -182,6 +181,9 @@ class DynamicGridEnv(gym.Env):
                 self.config.episode.resolution_cm,
                 self.config.robot.robot_radius_cm,
             )
+            for value in prior.values():
+                if isinstance(value, np.ndarray):
+                    value.flags.writeable = False  # agents share it: nobody may edit it
             if self.config.world.random is None:
                 self._prior_cache[key] = prior  # a fixed map: rasterise once
         return prior
@@ -277,7 +279,7 @@ class DynamicGridEnv(gym.Env):
         field = distance_field(free, goal_cell)
         if not math.isfinite(field[start_cell]):
             raise ValueError(f"start {start} and goal {goal} are disconnected in the inflated map")
-        self._cost_to_go_cm = _fill_unreachable(field) * prior["resolution_cm"]
+        self._cost_to_go_cm = field * prior["resolution_cm"]
         self._resolution = prior["resolution_cm"]
         self._width, self._height = float(width), float(height)
         shortest_cm = cells_to_cm(path_from_field(field, free, start_cell), prior)
@@ -412,7 +414,10 @@ class DynamicGridEnv(gym.Env):
         n_rows, n_cols = self._cost_to_go_cm.shape
         row = min(max(int(position[1] // resolution), 0), n_rows - 1)
         col = min(max(int(position[0] // resolution), 0), n_cols - 1)
-        return float(self._cost_to_go_cm[row, col])
+        value = float(self._cost_to_go_cm[row, col])
+        if value == math.inf:
+            value = _nearest_finite(self._cost_to_go_cm, row, col, resolution)
+        return value
 
     def _sample_bodies(
         self,
@@ -621,12 +626,21 @@ class DynamicGridEnv(gym.Env):
         return state
 
 
-def _fill_unreachable(field: np.ndarray) -> np.ndarray:
-    """Give inf cells (blocks, inflated margins) the value of the nearest finite cell plus the
-    distance to it, so the progress reward is defined even when contact pushes the robot's
-    centre into the inflated margin."""
-    finite = np.isfinite(field)
-    if finite.all():
-        return field
-    distance, (rows, cols) = ndimage.distance_transform_edt(~finite, return_indices=True)
-    return np.where(finite, field, field[rows, cols] + distance)
+def _nearest_finite(cost_cm: np.ndarray, row: int, col: int, resolution_cm: float) -> float:
+    """Cost-to-go for a cell without one (contact pushed the robot centre into the inflated
+    margin): the nearest finite cell's value plus the distance to it, searched in a window
+    that grows until it finds one. Only runs while the robot touches something."""
+    n_rows, n_cols = cost_cm.shape
+    half = 8
+    while True:
+        r0, r1 = max(row - half, 0), min(row + half + 1, n_rows)
+        c0, c1 = max(col - half, 0), min(col + half + 1, n_cols)
+        window = cost_cm[r0:r1, c0:c1]
+        finite = np.isfinite(window)
+        if finite.any():
+            rr, cc = np.nonzero(finite)
+            gap = np.hypot(rr + r0 - row, cc + c0 - col) * resolution_cm
+            return float(np.min(window[rr, cc] + gap))
+        if r0 == 0 and c0 == 0 and r1 == n_rows and c1 == n_cols:
+            return 0.0  # no finite cell at all (cannot happen after reset's checks)
+        half *= 2
