@@ -1,7 +1,15 @@
-"""Planning algorithms on plain arrays (no env, no agents): grid search and distance fields."""
+"""Planning algorithms on plain arrays (no env, no agents).
+
+Grid search and distance fields (:mod:`~dpf_gym.planning.search`), potential fields
+(:mod:`~dpf_gym.planning.fields`), perceived bodies against paths and grids
+(:mod:`~dpf_gym.planning.obstacles`), smoothing (:mod:`~dpf_gym.planning.smoothing`) and
+candidate paths with the path-net (:mod:`~dpf_gym.planning.alternatives`).
+"""
 
 from __future__ import annotations
 
+from dpf_gym.planning.fields import StaticField, repulsive_potential, static_field
+from dpf_gym.planning.obstacles import carve_disc, first_conflict, stamp_discs
 from dpf_gym.planning.search import (
     METHODS,
     PathResult,
@@ -10,6 +18,13 @@ from dpf_gym.planning.search import (
     path_length,
     path_to_cm,
     shortest_path,
+)
+from dpf_gym.planning.smoothing import (
+    polyline_length,
+    resample_polyline,
+    segment_is_free,
+    segments_free,
+    shortcut_path,
 )
 
 __all__ = [
@@ -20,4 +35,18 @@ __all__ = [
     "path_length",
     "path_to_cm",
     "shortest_path",
+    # fields
+    "StaticField",
+    "static_field",
+    "repulsive_potential",
+    # obstacles
+    "first_conflict",
+    "stamp_discs",
+    "carve_disc",
+    # smoothing
+    "shortcut_path",
+    "segment_is_free",
+    "segments_free",
+    "polyline_length",
+    "resample_polyline",
 ]

@@ -1,0 +1,159 @@
+"""Perceived moving bodies against paths and grids (arrays in, arrays out; numba kernels).
+
+* :func:`first_conflict` finds where a path ahead of the robot meets a perceived body, in
+  space and time: the robot is assumed to reach a point ``a`` cm ahead after
+  ``a / speed`` seconds, each body is placed where constant velocity takes it by then (the
+  prediction capped at ``predict_s``; the tracker's velocity estimate, never a future
+  trajectory), and a conflict is a predicted centre distance below the sum of the radii
+  plus a margin.
+* :func:`stamp_discs` writes bodies into a copy of a free grid as temporary obstacles
+  (discs, optionally swept along a short constant-velocity prediction), for replanning.
+* :func:`carve_disc` frees the cells around a point that the base grid allows, so a search
+  can start from a robot that stands inside a margin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["first_conflict", "stamp_discs", "carve_disc"]
+
+
+@njit(cache=True, nogil=True)
+def first_conflict(
+    samples_cm: np.ndarray,
+    arc_ahead_cm: np.ndarray,
+    robot_x: float,
+    robot_y: float,
+    rel_pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
+    mask: np.ndarray,
+    robot_radius_cm: float,
+    margin_cm: float,
+    speed_cm_s: float,
+    predict_s: float,
+):
+    """First path sample in conflict with a perceived body.
+
+    Args:
+        samples_cm: ``(N, 2)`` points along the path ahead, in order.
+        arc_ahead_cm: ``(N,)`` their arc length ahead of the robot.
+        robot_x, robot_y: robot position (the observation's positions are relative to it).
+        rel_pos, vel, radius, mask: the observation's ``obstacles_*`` arrays.
+        robot_radius_cm: robot radius.
+        margin_cm: extra clearance that still counts as a conflict.
+        speed_cm_s: the robot's assumed speed along the path.
+        predict_s: cap of the constant-velocity prediction.
+
+    Returns:
+        ``(index, body)``: the first conflicting sample and body, ``(-1, -1)`` if none.
+    """
+    for i in range(samples_cm.shape[0]):
+        t = min(arc_ahead_cm[i] / speed_cm_s, predict_s)
+        for k in range(mask.shape[0]):
+            if mask[k] < 0.5:
+                continue
+            bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
+            by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
+            limit = radius[k] + robot_radius_cm + margin_cm
+            if (samples_cm[i, 0] - bx) ** 2 + (samples_cm[i, 1] - by) ** 2 < limit * limit:
+                return i, k
+    return -1, -1
+
+
+@njit(cache=True, nogil=True)
+def _stamp_kernel(
+    free: np.ndarray,
+    centres: np.ndarray,
+    velocities: np.ndarray,
+    radii: np.ndarray,
+    sweep_s: float,
+    origin_x: float,
+    origin_y: float,
+    res: float,
+) -> None:
+    n_rows, n_cols = free.shape
+    for k in range(centres.shape[0]):
+        ax = centres[k, 0]
+        ay = centres[k, 1]
+        bx = ax + velocities[k, 0] * sweep_s
+        by = ay + velocities[k, 1] * sweep_s
+        r = radii[k]
+        c0 = max(int(math.floor((min(ax, bx) - r - origin_x) / res)), 0)
+        c1 = min(int(math.floor((max(ax, bx) + r - origin_x) / res)), n_cols - 1)
+        r0 = max(int(math.floor((min(ay, by) - r - origin_y) / res)), 0)
+        r1 = min(int(math.floor((max(ay, by) + r - origin_y) / res)), n_rows - 1)
+        dx = bx - ax
+        dy = by - ay
+        seg2 = dx * dx + dy * dy
+        for row in range(r0, r1 + 1):
+            y = origin_y + (row + 0.5) * res
+            for col in range(c0, c1 + 1):
+                x = origin_x + (col + 0.5) * res
+                t = 0.0
+                if seg2 > 0.0:
+                    t = min(max(((x - ax) * dx + (y - ay) * dy) / seg2, 0.0), 1.0)
+                qx = ax + t * dx - x
+                qy = ay + t * dy - y
+                if qx * qx + qy * qy < r * r:
+                    free[row, col] = False
+
+
+def stamp_discs(
+    free: np.ndarray,
+    centres_cm: np.ndarray,
+    radii_cm: np.ndarray,
+    origin_cm: np.ndarray,
+    resolution_cm: float,
+    velocities_cm_s: np.ndarray | None = None,
+    sweep_s: float = 0.0,
+) -> np.ndarray:
+    """A copy of ``free`` with discs (swept by ``velocity * sweep_s``) marked blocked."""
+    out = np.array(free, dtype=np.bool_, copy=True)
+    centres = np.ascontiguousarray(np.reshape(centres_cm, (-1, 2)), dtype=np.float64)
+    if velocities_cm_s is None:
+        velocities = np.zeros_like(centres)
+    else:
+        velocities = np.ascontiguousarray(np.reshape(velocities_cm_s, (-1, 2)), dtype=np.float64)
+    radii = np.ascontiguousarray(np.reshape(radii_cm, -1), dtype=np.float64)
+    origin = np.asarray(origin_cm, dtype=np.float64)
+    _stamp_kernel(
+        out,
+        centres,
+        velocities,
+        radii,
+        float(sweep_s),
+        float(origin[0]),
+        float(origin[1]),
+        float(resolution_cm),
+    )
+    return out
+
+
+def carve_disc(
+    free: np.ndarray,
+    allowed: np.ndarray,
+    centre_cm: np.ndarray,
+    radius_cm: float,
+    origin_cm: np.ndarray,
+    resolution_cm: float,
+) -> np.ndarray:
+    """A copy of ``free`` with the cells within ``radius_cm`` of ``centre_cm`` set to
+    ``allowed`` (e.g. free in the map inflated by the robot radius only)."""
+    out = np.array(free, dtype=np.bool_, copy=True)
+    n_rows, n_cols = out.shape
+    origin = np.asarray(origin_cm, dtype=np.float64)
+    cx = (float(centre_cm[0]) - origin[0]) / resolution_cm
+    cy = (float(centre_cm[1]) - origin[1]) / resolution_cm
+    r = radius_cm / resolution_cm
+    c0, c1 = max(int(cx - r) - 1, 0), min(int(cx + r) + 1, n_cols - 1)
+    r0, r1 = max(int(cy - r) - 1, 0), min(int(cy + r) + 1, n_rows - 1)
+    rows, cols = np.mgrid[r0 : r1 + 1, c0 : c1 + 1]
+    inside = (cols + 0.5 - cx) ** 2 + (rows + 0.5 - cy) ** 2 <= r * r
+    window = out[r0 : r1 + 1, c0 : c1 + 1]
+    window[inside] = allowed[r0 : r1 + 1, c0 : c1 + 1][inside]
+    return out

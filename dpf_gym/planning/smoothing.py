@@ -1,0 +1,213 @@
+"""Path smoothing on an occupancy grid: exact segment tests and line-of-sight shortcutting.
+
+Grid conventions are those of :mod:`dpf_gym.grid`: ``free[row, col]``, row 0 at the bottom,
+cell ``(r, c)`` covering ``[c, c + 1) x [r, r + 1)`` in *cell coordinates* (cm divided by the
+resolution, origin subtracted). Points here are ``(x, y)`` in cm and converted with the map
+prior's ``resolution_cm`` and ``origin_cm``.
+
+* :func:`segment_is_free` walks every cell a straight segment passes through (an
+  Amanatides-Woo traversal; where the segment passes exactly through a grid corner, both
+  side cells are checked too), so a segment reported free never touches a blocked cell, not
+  even at a corner. On a grid inflated by the robot radius plus a margin, a free segment
+  means the robot's disc can drive it with at least that margin.
+* :func:`shortcut_path` is greedy line-of-sight shortcutting (post-smoothing as in Theta*'s
+  comparison, Daniel et al. 2010): from the current anchor, keep the farthest later path
+  point that the anchor sees, make it the next anchor. The result is a polyline through a
+  subset of the input points, every segment free on the grid, never longer than the input.
+  It removes the zig-zag of 8-connected grid paths, so the length a robot travels on it is
+  realistic (within a few percent of the true Euclidean shortest path on open ground) rather
+  than the octile length.
+
+Both run in numba; a 600 x 600 cm path of ~800 cells smooths in well under a millisecond.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "segment_is_free",
+    "segments_free",
+    "shortcut_path",
+    "resample_polyline",
+    "polyline_length",
+    "to_cell_coords",
+]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _cell_free(free: np.ndarray, row: int, col: int) -> bool:
+    if row < 0 or row >= free.shape[0] or col < 0 or col >= free.shape[1]:
+        return False
+    return free[row, col]
+
+
+@njit(cache=True, nogil=True)
+def _segment_free_cells(free: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> bool:
+    """Whether every cell the segment (cell coordinates) touches is free.
+
+    Cells outside the grid count as blocked.
+    """
+    n_rows, n_cols = free.shape
+    col = int(math.floor(x0))
+    row = int(math.floor(y0))
+    end_col = int(math.floor(x1))
+    end_row = int(math.floor(y1))
+    if row < 0 or row >= n_rows or col < 0 or col >= n_cols:
+        return False
+    if end_row < 0 or end_row >= n_rows or end_col < 0 or end_col >= n_cols:
+        return False
+    if not free[row, col]:
+        return False
+    dx = x1 - x0
+    dy = y1 - y0
+    step_c = 1 if dx > 0 else -1
+    step_r = 1 if dy > 0 else -1
+    if dx != 0.0:
+        t_delta_x = abs(1.0 / dx)
+        boundary_x = col + 1.0 if dx > 0 else float(col)
+        t_max_x = (boundary_x - x0) / dx
+    else:
+        t_delta_x = math.inf
+        t_max_x = math.inf
+    if dy != 0.0:
+        t_delta_y = abs(1.0 / dy)
+        boundary_y = row + 1.0 if dy > 0 else float(row)
+        t_max_y = (boundary_y - y0) / dy
+    else:
+        t_delta_y = math.inf
+        t_max_y = math.inf
+    n_steps = abs(end_col - col) + abs(end_row - row)
+    guard = n_steps + 4
+    while (row != end_row or col != end_col) and guard > 0:
+        guard -= 1
+        if abs(t_max_x - t_max_y) < 1e-12:
+            # Through a grid corner: both side cells are touched (at a point), check them
+            # so that a segment never slips diagonally between two blocked cells.
+            if not _cell_free(free, row, col + step_c) or not _cell_free(free, row + step_r, col):
+                return False
+            col += step_c
+            row += step_r
+            t_max_x += t_delta_x
+            t_max_y += t_delta_y
+        elif t_max_x < t_max_y:
+            col += step_c
+            t_max_x += t_delta_x
+        else:
+            row += step_r
+            t_max_y += t_delta_y
+        if not _cell_free(free, row, col):
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _segments_free_kernel(free: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    out = np.empty(starts.shape[0], np.bool_)
+    for i in range(starts.shape[0]):
+        out[i] = _segment_free_cells(free, starts[i, 0], starts[i, 1], ends[i, 0], ends[i, 1])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _shortcut_kernel(free: np.ndarray, points: np.ndarray, patience: int) -> np.ndarray:
+    """Indices of the points kept by greedy line-of-sight shortcutting.
+
+    From each anchor, later points are tested in order; the farthest visible one wins. The
+    scan stops ``patience`` points after the last visible one (visibility along a path is
+    almost monotone; the patience skips over single points hidden by rasterisation).
+    """
+    n = points.shape[0]
+    keep = np.empty(n, np.int64)
+    keep[0] = 0
+    count = 1
+    anchor = 0
+    while anchor < n - 1:
+        best = anchor + 1
+        j = anchor + 2
+        while j < n and j - best <= patience:
+            if _segment_free_cells(
+                free, points[anchor, 0], points[anchor, 1], points[j, 0], points[j, 1]
+            ):
+                best = j
+            j += 1
+        keep[count] = best
+        count += 1
+        anchor = best
+    return keep[:count].copy()
+
+
+def to_cell_coords(points_cm: np.ndarray, map_prior: Mapping[str, Any]) -> np.ndarray:
+    """Points ``(N, 2)`` in cm ``(x, y)`` to continuous cell coordinates ``(col, row)``."""
+    origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
+    resolution = float(map_prior["resolution_cm"])
+    return np.ascontiguousarray((np.asarray(points_cm, dtype=np.float64) - origin) / resolution)
+
+
+def segment_is_free(
+    free: np.ndarray, a_cm: np.ndarray, b_cm: np.ndarray, map_prior: Mapping[str, Any]
+) -> bool:
+    """Whether the straight segment ``a -> b`` (cm) crosses only free cells of ``free``."""
+    cells = to_cell_coords(np.array([a_cm, b_cm], dtype=np.float64), map_prior)
+    return bool(_segment_free_cells(free, cells[0, 0], cells[0, 1], cells[1, 0], cells[1, 1]))
+
+
+def segments_free(
+    free: np.ndarray, starts_cm: np.ndarray, ends_cm: np.ndarray, map_prior: Mapping[str, Any]
+) -> np.ndarray:
+    """Vectorised :func:`segment_is_free` over ``(N, 2)`` start and end points: ``(N,)`` bool."""
+    starts = to_cell_coords(np.reshape(starts_cm, (-1, 2)), map_prior)
+    ends = to_cell_coords(np.reshape(ends_cm, (-1, 2)), map_prior)
+    return _segments_free_kernel(np.ascontiguousarray(free, dtype=np.bool_), starts, ends)
+
+
+def shortcut_path(
+    path_cm: np.ndarray,
+    free: np.ndarray,
+    map_prior: Mapping[str, Any],
+    patience: int = 32,
+) -> np.ndarray:
+    """Greedy line-of-sight shortcutting of a polyline on the grid ``free``.
+
+    Args:
+        path_cm: ``(N, 2)`` points in cm, consecutive points joined by free segments (e.g.
+            the cell centres of a grid path from :func:`dpf_gym.planning.shortest_path`).
+        free: bool grid (True = passable) on which every output segment is free.
+        map_prior: gives ``resolution_cm`` and ``origin_cm``.
+        patience: how many points past the last visible one the scan keeps testing.
+
+    Returns:
+        ``(M, 2)`` float64 points, a subset of the input in order, first and last kept.
+    """
+    points = np.asarray(path_cm, dtype=np.float64).reshape(-1, 2)
+    if len(points) <= 2:
+        return points.copy()
+    cells = to_cell_coords(points, map_prior)
+    keep = _shortcut_kernel(np.ascontiguousarray(free, dtype=np.bool_), cells, int(patience))
+    return points[keep]
+
+
+def polyline_length(points_cm: np.ndarray) -> float:
+    """Summed Euclidean length of a polyline ``(N, 2)``."""
+    points = np.asarray(points_cm, dtype=np.float64).reshape(-1, 2)
+    if len(points) < 2:
+        return 0.0
+    return float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
+
+
+def resample_polyline(points_cm: np.ndarray, spacing_cm: float) -> np.ndarray:
+    """Points along a polyline at most ``spacing_cm`` apart (vertices kept), ``(M, 2)``."""
+    points = np.asarray(points_cm, dtype=np.float64).reshape(-1, 2)
+    if len(points) < 2:
+        return points.copy()
+    pieces = []
+    for a, b in zip(points[:-1], points[1:]):
+        n = max(int(math.ceil(math.hypot(*(b - a)) / spacing_cm)), 1)
+        pieces.append(a + np.linspace(0.0, 1.0, n, endpoint=False)[:, None] * (b - a))
+    pieces.append(points[-1:])
+    return np.concatenate(pieces)
