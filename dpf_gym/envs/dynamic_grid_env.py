@@ -73,6 +73,7 @@ import math
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium import spaces
 
@@ -91,11 +92,88 @@ from dpf_gym.physics import (
 )
 from dpf_gym.planning import distance_field, path_from_field
 from dpf_gym.rendering import OVERLAY_KEYS
-from dpf_gym.sensors import beam_angles, sense
+from dpf_gym.sensors import SensorFrame, _sense_kernel, beam_angles
 
 __all__ = ["DynamicGridEnv"]
 
 _VELOCITY_BOUND_CM_S = 200.0
+
+# slots of the episode-metric state array advanced by _observe_kernel
+_PATH_LENGTH, _TURN, _HEADING, _HAS_HEADING, _MIN_CLEARANCE, _CLEARANCE_SUM, _LAST_COST = range(7)
+_N_METRICS = 7
+
+
+@numba.njit(cache=True)
+def _observe_kernel(
+    x,
+    y,
+    px,
+    py,
+    stepped,
+    state,
+    cost_cm,
+    resolution,
+    robot_radius,
+    angles,
+    lidar_range,
+    blocking_rects,
+    static_rects,
+    body_pos,
+    body_half,
+    body_circle,
+    body_vel,
+    body_radius,
+    tracking_range,
+    lidar_out,
+    rel_out,
+    vel_out,
+    radius_out,
+    mask_out,
+):
+    """Sense, advance the episode metrics and look up the cost-to-go in one compiled call.
+
+    Metrics: path length, summed absolute heading change (of steps longer than 1e-3 cm),
+    minimum and summed clearance (robot surface to nearest obstacle surface).
+    Returns the static cost-to-go (cm) of the robot's cell (inf inside the inflated margin).
+    """
+    surface = _sense_kernel(
+        x,
+        y,
+        angles,
+        lidar_range,
+        blocking_rects,
+        static_rects,
+        body_pos,
+        body_half,
+        body_circle,
+        body_vel,
+        body_radius,
+        tracking_range,
+        lidar_out,
+        rel_out,
+        vel_out,
+        radius_out,
+        mask_out,
+    )
+    clearance = surface - robot_radius
+    if stepped:
+        dx = x - px
+        dy = y - py
+        step = math.sqrt(dx * dx + dy * dy)
+        state[_PATH_LENGTH] += step
+        if step > 1e-3:
+            heading = math.atan2(dy, dx)
+            if state[_HAS_HEADING] > 0.0:
+                turn = (heading - state[_HEADING] + math.pi) % (2.0 * math.pi) - math.pi
+                state[_TURN] += abs(turn)
+            state[_HEADING] = heading
+            state[_HAS_HEADING] = 1.0
+    state[_MIN_CLEARANCE] = min(state[_MIN_CLEARANCE], clearance)
+    state[_CLEARANCE_SUM] += clearance
+    n_rows, n_cols = cost_cm.shape
+    row = min(max(int(y // resolution), 0), n_rows - 1)
+    col = min(max(int(x // resolution), 0), n_cols - 1)
+    return cost_cm[row, col]
 
 
 class DynamicGridEnv(gym.Env):
@@ -183,7 +261,7 @@ class DynamicGridEnv(gym.Env):
             )
             for value in prior.values():
                 if isinstance(value, np.ndarray):
-                    value.flags.writeable = False  # agents share it: nobody may edit it
+                    value.flags.writeable = False  # the cached copy: nobody may edit it
             if self.config.world.random is None:
                 self._prior_cache[key] = prior  # a fixed map: rasterise once
         return prior
@@ -310,20 +388,19 @@ class DynamicGridEnv(gym.Env):
         self._goal_f32 = goal.astype(np.float32)
         self._radii = np.ascontiguousarray(bodies.bounding_radius_cm, dtype=np.float64)
         self._static_rects = static_rects
-        self._last_cost_to_go = self._cost_at(start)
-        self._trajectory = [start.copy()]
+        self._trajectory = [(float(start[0]), float(start[1]))]
         self._steps = 0
-        self._path_length = 0.0
-        self._turn_rad = 0.0
-        self._last_heading: float | None = None
-        self._clearance_sum = 0.0
-        obs, clearance = self._observe()
-        self._min_clearance = clearance
-        self._clearance_sum = clearance
         self._outcome = "running"
+        self._metric_state = np.zeros(_N_METRICS)
+        self._metric_state[_MIN_CLEARANCE] = math.inf
+        obs, cost_to_go = self._observe()
+        self._metric_state[_LAST_COST] = (
+            cost_to_go if cost_to_go != math.inf else self._cost_at(start)
+        )
         self._overlay = {}
         self._renderer = None  # the static layer may have changed
         info = {
+            # a fresh copy each reset: users keep what reset returns (Gymnasium's contract)
             "map_prior": {
                 k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in prior.items()
             },
@@ -357,24 +434,13 @@ class DynamicGridEnv(gym.Env):
         new_events = world.step(command)
         position = world.robot_xy
         self._steps += 1
-        step_cm = float(math.hypot(position[0] - previous[0], position[1] - previous[1]))
-        self._path_length += step_cm
-        if step_cm > 1e-3:
-            heading = math.atan2(position[1] - previous[1], position[0] - previous[0])
-            if self._last_heading is not None:
-                self._turn_rad += abs(
-                    (heading - self._last_heading + math.pi) % (2 * math.pi) - math.pi
-                )
-            self._last_heading = heading
         self._trajectory.append(position)
-        obs, clearance = self._observe()
-        self._min_clearance = min(self._min_clearance, clearance)
-        self._clearance_sum += clearance
-
+        obs, cost_to_go = self._observe(previous)
+        if cost_to_go == math.inf:
+            cost_to_go = self._cost_at(position)
         reward_cfg = self.config.reward
-        cost_to_go = self._cost_at(position)
-        progress = (self._last_cost_to_go - cost_to_go) * reward_cfg.progress_per_cm
-        self._last_cost_to_go = cost_to_go
+        progress = (self._metric_state[_LAST_COST] - cost_to_go) * reward_cfg.progress_per_cm
+        self._metric_state[_LAST_COST] = cost_to_go
         reached = math.hypot(position[0] - self._goal[0], position[1] - self._goal[1]) <= (
             self.config.episode.goal_tolerance_cm
         )
@@ -511,13 +577,28 @@ class DynamicGridEnv(gym.Env):
         )
         return float((s_meet - speed * max(arrival_s, 0.0)) % (2.0 * total))
 
-    def _observe(self) -> tuple[dict[str, np.ndarray], float]:
+    def _observe(self, previous_xy: tuple[float, float] | None = None) -> tuple[dict, float]:
+        """Observation of the current state, and the static cost-to-go (cm) at the robot.
+
+        With ``previous_xy`` (a step was taken), the episode metrics advance too: the one
+        compiled call senses, scores and looks up the cost-to-go.
+        """
         world = self._world
         x, y = world.robot_xy
         bodies = world.bodies
         sensors = self.config.sensors
-        frame = sense(
-            (x, y),
+        frame = SensorFrame(sensors.n_beams, sensors.max_tracked)
+        px, py = previous_xy if previous_xy is not None else (x, y)
+        cost_to_go = _observe_kernel(
+            x,
+            y,
+            px,
+            py,
+            previous_xy is not None,
+            self._metric_state,
+            self._cost_to_go_cm,
+            self._resolution,
+            self.config.robot.robot_radius_cm,
             self._beam_angles,
             sensors.lidar_range_cm,
             world.blocking_rects_cm,
@@ -528,18 +609,20 @@ class DynamicGridEnv(gym.Env):
             world.moving_velocities_cm_s,
             self._radii,
             sensors.tracking_range_cm,
-            sensors.max_tracked,
+            frame.lidar_cm,
+            frame.relative_position_cm,
+            frame.velocity_cm_s,
+            frame.radius_cm,
+            frame.mask,
         )
-        velocity = world.robot_velocity_cm_s
+        vx, vy = world.robot_velocity_cm_s
         bound = _VELOCITY_BOUND_CM_S
         obs = {
             "position": np.array(
-                [min(max(x, 0.0), self._width), min(max(y, 0.0), self._height)],
-                dtype=np.float32,
+                [min(max(x, 0.0), self._width), min(max(y, 0.0), self._height)], dtype=np.float32
             ),
             "velocity": np.array(
-                [min(max(velocity[0], -bound), bound), min(max(velocity[1], -bound), bound)],
-                dtype=np.float32,
+                [min(max(vx, -bound), bound), min(max(vy, -bound), bound)], dtype=np.float32
             ),
             "goal": self._goal_f32.copy(),
             "lidar": frame.lidar_cm,
@@ -548,18 +631,19 @@ class DynamicGridEnv(gym.Env):
             "obstacles_radius": frame.radius_cm,
             "obstacles_mask": frame.mask,
         }
-        return obs, frame.surface_cm - self.config.robot.robot_radius_cm
+        return obs, cost_to_go
 
     def _metrics(self) -> dict[str, Any]:
-        travelled_m = self._path_length / 100.0
+        state = self._metric_state
+        travelled_m = state[_PATH_LENGTH] / 100.0
         return {
-            "outcome": self._outcome if hasattr(self, "_outcome") else "running",
-            "path_length_cm": self._path_length,
+            "outcome": self._outcome,
+            "path_length_cm": float(state[_PATH_LENGTH]),
             "travel_time_s": self._steps * self.config.episode.control_dt_s,
             "collisions": self._world.collision_events,
-            "min_clearance_cm": self._min_clearance,
-            "mean_clearance_cm": self._clearance_sum / (self._steps + 1),
-            "smoothness": self._turn_rad / travelled_m if travelled_m > 0 else 0.0,
+            "min_clearance_cm": float(state[_MIN_CLEARANCE]),
+            "mean_clearance_cm": float(state[_CLEARANCE_SUM]) / (self._steps + 1),
+            "smoothness": float(state[_TURN]) / travelled_m if travelled_m > 0 else 0.0,
             "steps": self._steps,
         }
 
