@@ -490,3 +490,262 @@ def _config_differences(stored: dict[str, Any], wanted: dict[str, Any]) -> list[
         for key in wanted
         if stored.get(key) != wanted[key]
     ]
+
+
+# -- the whole comparison ---------------------------------------------------------------------
+@dataclass
+class CompareResult:
+    """What :func:`run_compare` produced."""
+
+    plan: ComparePlan
+    records: list[EpisodeRecord]
+    summary: dict[str, Any]
+    notes: dict[str, list[str]]
+    files: dict[str, Path]
+    timings_s: dict[str, float]
+
+
+def _jsonable(value: Any) -> Any:
+    """JSON-safe copy: NaN and infinities become null, numpy scalars plain numbers."""
+    import math
+
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def env_facts(env_id: str, seed: int) -> dict[str, Any]:
+    """Facts the report quotes about an env: speed, grid, shortest path at ``seed``."""
+    import gymnasium as gym
+    import numpy as np
+
+    from dpf_gym.grid import cm_to_cell
+    from dpf_gym.planning import shortest_path
+
+    env = gym.make(env_id)
+    try:
+        _, info = env.reset(seed=seed)
+        prior = info["map_prior"]
+        free = ~np.asarray(prior["inflated"], dtype=bool)
+        start = tuple(int(v) for v in cm_to_cell(info["start_cm"], prior))
+        goal = tuple(int(v) for v in cm_to_cell(info["goal_cm"], prior))
+        result = shortest_path(free, start, goal, "astar")
+        config = env.unwrapped.config
+        return {
+            "max_speed_cm_s": float(config.robot.max_speed_cm_s),
+            "control_dt_s": float(config.episode.control_dt_s),
+            "resolution_cm": float(prior["resolution_cm"]),
+            "free_cells": int(free.sum()),
+            "shortest_cm": float(result.cost * prior["resolution_cm"]) if result.found else None,
+            "n_moving_bodies": len(config.world.moving_bodies),
+        }
+    finally:
+        env.close()
+
+
+def _figure_targets(plan: ComparePlan) -> tuple[str, str, str | None]:
+    """(static env, dynamic env, showcase agent on the dynamic env) for the figures."""
+    from dpf_gym.evaluation.report import DYNAMIC_ENV, STATIC_ENV
+
+    static_env = STATIC_ENV if STATIC_ENV in plan.env_ids else plan.env_ids[0]
+    dynamic_env = DYNAMIC_ENV if DYNAMIC_ENV in plan.env_ids else plan.env_ids[-1]
+    agents = plan.agents_by_env[dynamic_env]
+    showcase = "dpf" if "dpf" in agents else (agents[0] if agents else None)
+    return static_env, dynamic_env, showcase
+
+
+def make_figures(
+    plan: ComparePlan,
+    records: Sequence[EpisodeRecord],
+    out_dir: Path,
+    gif_frames: int = 100,
+) -> tuple[list[tuple[str, str]], list[str]]:
+    """Write every figure into ``out_dir``; returns ``[(file name, caption)]`` and warnings.
+
+    Traced episodes use the plan's first seed, so they replay episodes of ``records.csv``;
+    a replay that differs from its record is reported as a warning (non-determinism).
+    """
+    import math
+
+    from dpf_gym.evaluation import plots
+    from dpf_gym.evaluation.animation import save_gif
+    from dpf_gym.evaluation.trace import trace_episode
+
+    by_key = {r.key: r for r in records}
+    figures: list[tuple[str, str]] = []
+    warnings: list[str] = []
+    seed = plan.seed
+
+    def check(trace) -> None:
+        stored = by_key.get(trace.record.key)
+        if stored is not None and stored.without_timing() != trace.record.without_timing():
+            warnings.append(
+                f"replaying {trace.record.agent} on {trace.record.env_id} seed {seed} for a "
+                "figure gave another episode than records.csv: the agent or env is not "
+                "deterministic"
+            )
+
+    static_env, dynamic_env, showcase = _figure_targets(plan)
+    static_slug = static_env.split("/")[-1]
+    dynamic_slug = dynamic_env.split("/")[-1]
+    traces = {}
+    for agent in plan.agents_by_env[static_env]:
+        traces[agent] = trace_episode(
+            static_env, agent, seed, agent_params=agent_params_for(agent, static_env)
+        )
+        check(traces[agent])
+    if traces:
+        name = f"fig7_paths_{static_slug}.png"
+        plots.plot_static_paths(traces, out_dir / name, static_env)
+        figures.append(
+            (name, f"Fig. 7: planned and executed paths of every agent, {static_env}, seed {seed}")
+        )
+        first = next(iter(traces.values()))
+        name = f"fig4_potential_{static_slug}.png"
+        plots.plot_potential_surface(first.map_prior, first.goal_cm, out_dir / name)
+        figures.append(
+            (name, f"Fig. 4: potential field of the static map of {static_env} (2-D and 3-D)")
+        )
+    if showcase is not None:
+        stored = by_key.get((dynamic_env, showcase, seed))
+        steps = stored.steps if stored is not None else 1000
+        every = max(1, math.ceil(steps / gif_frames))
+        trace = trace_episode(
+            dynamic_env,
+            showcase,
+            seed,
+            agent_params=agent_params_for(showcase, dynamic_env),
+            frame_every=every,
+        )
+        check(trace)
+        name = f"fig5_heatmap_{dynamic_slug}.png"
+        plots.plot_potential_heatmap(trace, out_dir / name)
+        figures.append(
+            (name, f"Fig. 5: potential heat map with the perceived moving obstacles, {dynamic_env}")
+        )
+        name = f"fig8_snapshots_{showcase}_{dynamic_slug}.png"
+        plots.plot_snapshots(trace, out_dir / name)
+        figures.append((name, f"Fig. 8: snapshots of {showcase} on {dynamic_env}, seed {seed}"))
+        name = f"episode_{showcase}_{dynamic_slug}.gif"
+        save_gif(trace.frames, out_dir / name, max_frames=gif_frames)
+        figures.append((name, f"One {showcase} episode on {dynamic_env}, seed {seed} (animated)"))
+    for env_id in plan.env_ids:
+        if not plan.agents_by_env[env_id]:
+            continue
+        name = f"metrics_{env_id.split('/')[-1]}.png"
+        plots.plot_metric_boxes(records, env_id, out_dir / name)
+        figures.append((name, f"Metrics per agent on {env_id}"))
+    return figures, warnings
+
+
+def run_compare(
+    plan: ComparePlan,
+    out_dir: str | os.PathLike = "results",
+    workers: int = 1,
+    progress: bool = True,
+    figures: bool = True,
+    console: Any = None,
+) -> CompareResult:
+    """Run a planned comparison into ``out_dir`` and report it.
+
+    Resumes ``out_dir`` if it holds an interrupted run of the same plan, writes
+    ``records.csv``, ``config.json``, ``summary.json``, ``report.md`` and the figures, and
+    prints the tables (paper beside ours) to ``console`` (a rich Console; None for stdout).
+
+    Raises:
+        CompareError: ``out_dir`` holds another comparison, or ``workers < 1``.
+        SweepInterrupted, RuntimeError: see :func:`sweep`.
+    """
+    import time
+
+    from rich.console import Console
+
+    from dpf_gym.evaluation import report
+    from dpf_gym.evaluation.stats import summarize
+
+    if workers < 1:
+        raise CompareError(f"--workers must be >= 1, got {workers}")
+    console = console or Console()
+    out_dir = Path(out_dir)
+    started = time.perf_counter()
+    done_before = prepare_out_dir(out_dir, plan)
+    total = len(plan.jobs())
+    if done_before:
+        console.print(f"resuming {out_dir}: {done_before} of {total} episodes already done")
+    records = sweep(plan.jobs(), out_dir / RECORDS_NAME, workers=workers, progress=progress)
+    timings = {"sweep": time.perf_counter() - started}
+    summary = summarize(records, seed=plan.seed)
+    facts = {env_id: env_facts(env_id, plan.seed) for env_id in plan.env_ids}
+    notes = report.difference_notes(summary, facts)
+    figure_list: list[tuple[str, str]] = []
+    warnings: list[str] = []
+    if figures:
+        figures_started = time.perf_counter()
+        figure_list, warnings = make_figures(plan, records, out_dir)
+        timings["figures"] = time.perf_counter() - figures_started
+    timings["total"] = time.perf_counter() - started
+    files = {
+        "records": out_dir / RECORDS_NAME,
+        "config": out_dir / CONFIG_NAME,
+        "summary": out_dir / "summary.json",
+        "report": out_dir / "report.md",
+    }
+    files.update({name: out_dir / name for name, _ in figure_list})
+    payload = {
+        "config": plan.to_json(),
+        "skipped": plan.skipped,
+        "workers": workers,
+        "episodes_resumed": done_before,
+        "wall_time_s": timings,
+        "env_facts": facts,
+        "paper": {"table_i": report.PAPER_TABLE_I, "table_ii": report.PAPER_TABLE_II},
+        "notes": notes,
+        "warnings": warnings,
+        "figures": [name for name, _ in figure_list],
+        "stats": summary,
+    }
+    files["summary"].write_text(json.dumps(_jsonable(payload), indent=2) + "\n")
+    markdown = report.render_markdown(
+        plan.to_json(), summary, notes, figure_list, timings, plan.skipped
+    )
+    if warnings:
+        markdown += "\n## Warnings\n\n" + "\n".join(f"- {w}" for w in warnings) + "\n"
+    files["report"].write_text(markdown)
+    result = CompareResult(plan, records, summary, notes, files, timings)
+    print_report(result, console, workers)
+    for warning in warnings:
+        console.print(f"[yellow]warning:[/] {warning}")
+    return result
+
+
+def print_report(result: CompareResult, console: Any, workers: int) -> None:
+    """The tables, the notes on differences and the timings, on a rich console."""
+    from dpf_gym.evaluation import report
+
+    summary = result.summary
+    first = report.table_i(summary)
+    if first is not None:
+        console.print(first.to_rich())
+        for note in result.notes.get("table_i", []):
+            console.print(f"  • {note}", highlight=False)
+    second = report.table_ii(summary)
+    if second is not None:
+        console.print(second.to_rich())
+        for note in result.notes.get("table_ii", []):
+            console.print(f"  • {note}", highlight=False)
+    for env_id in result.plan.env_ids:
+        table = report.metrics_table(summary, env_id)
+        if table is not None:
+            console.print(table.to_rich())
+    timings = ", ".join(f"{k} {v:.1f} s" for k, v in result.timings_s.items())
+    console.print(
+        f"{len(result.records)} episodes, --workers {workers}: {timings}. "
+        f"Results in {result.files['report'].parent}/ (report.md, records.csv, summary.json)",
+        highlight=False,
+    )

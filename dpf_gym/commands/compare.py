@@ -1,0 +1,112 @@
+"""``dpf-gym compare``: every agent on the paper's experiments, ours beside the paper's tables.
+
+With no options it runs Table I (``dpf_gym/Static300x150-v0``, 100 episodes) and Table II
+(``dpf_gym/Dynamic600x600-v0``, 50 episodes) with every registered agent, prints the tables
+with the paper's figures beside ours and writes ``records.csv``, ``config.json``,
+``summary.json``, ``report.md``, the figures and a GIF into ``--out`` (default
+``results/``). Started again with the same ``--out``, an interrupted run resumes.
+
+Exit status: 0 done, 1 an episode failed, 2 bad options or a foreign ``--out`` folder,
+130 interrupted (finished episodes are kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from dpf_gym.evaluation.compare import (
+    CompareError,
+    SweepInterrupted,
+    make_plan,
+    run_compare,
+)
+
+HELP = "compare agents on the paper's experiments (Tables I and II) and write a report"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--env",
+        dest="env_ids",
+        action="append",
+        metavar="ID",
+        help="env id (repeatable; 'dpf_gym/' may be left out); default: the paper's "
+        "Static300x150-v0 and Dynamic600x600-v0",
+    )
+    parser.add_argument(
+        "--agents",
+        metavar="LIST",
+        help="comma-separated agent names (default: every registered agent, e.g. "
+        "dpf,astar,dijkstra,pf,rl)",
+    )
+    parser.add_argument(
+        "--episodes",
+        type=_positive_int,
+        metavar="N",
+        help="episodes per env (default: the paper's 100 on the static map, 50 on the "
+        "dynamic one, 50 elsewhere)",
+    )
+    parser.add_argument("--seed", type=_seed, default=0, metavar="S", help="first seed (default 0)")
+    parser.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="episodes run in parallel processes (default 1); records do not depend on it",
+    )
+    parser.add_argument(
+        "--out", default="results", metavar="DIR", help="results folder (default results/)"
+    )
+    parser.add_argument(
+        "--no-figures", action="store_true", help="skip the figures and the GIF (faster)"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    agents = args.agents.split(",") if args.agents is not None else None
+    try:
+        plan = make_plan(args.env_ids, agents, args.episodes, args.seed)
+        run_compare(
+            plan,
+            args.out,
+            workers=args.workers,
+            progress=not args.quiet,
+            figures=not args.no_figures,
+        )
+    except CompareError as error:
+        print(f"dpf-gym compare: error: {error}", file=sys.stderr)
+        return 2
+    except SweepInterrupted as stop:
+        print(f"dpf-gym compare: {stop}", file=sys.stderr)
+        return 130
+    except RuntimeError as error:
+        print(f"dpf-gym compare: error: {error}", file=sys.stderr)
+        print(
+            f"finished episodes are kept in {args.out}; fix the cause and run the same "
+            "command again to resume",
+            file=sys.stderr,
+        )
+        return 1
+    return 0

@@ -1,0 +1,420 @@
+"""Tables and the written report of a comparison: ours beside the paper's figures.
+
+Tables are built once as plain data (:class:`Table`) and rendered twice: to the terminal
+with rich and to ``report.md`` as Markdown. The paper's numbers are in :data:`PAPER_TABLE_I`
+and :data:`PAPER_TABLE_II`; :func:`difference_notes` explains, one line each, where ours
+differ and why.
+
+The paper's "Time" is the duration of a run in its ROS/Rviz simulation, so it is set beside
+our simulated travel time (``travel_time_s``); our planning wall time (``plan_time_s``) is a
+column of its own. Paper-comparable columns are means over the *successful* episodes (a
+collided run stops short, which would shorten the mean path); rates count every episode.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = [
+    "PAPER_TABLE_I",
+    "PAPER_TABLE_II",
+    "STATIC_ENV",
+    "DYNAMIC_ENV",
+    "Table",
+    "difference_notes",
+    "metrics_table",
+    "table_i",
+    "table_ii",
+    "render_markdown",
+]
+
+STATIC_ENV = "dpf_gym/Static300x150-v0"
+DYNAMIC_ENV = "dpf_gym/Dynamic600x600-v0"
+
+#: Table I of the paper (static 300x150 cm map, 100 runs): our agent -> its row
+PAPER_TABLE_I: dict[str, dict[str, Any]] = {
+    "astar": {"method": "A*", "time_s": 3.40, "nodes": 311, "length_cm": 350.0},
+    "dijkstra": {"method": "Dijkstra", "time_s": 7.88, "nodes": 453, "length_cm": 365.0},
+    # our Dynamic D-PF stands in the paper's Dijkstra-PF row
+    "dpf": {"method": "Dijkstra-PF", "time_s": 6.04, "nodes": 440, "length_cm": 335.0},
+}
+
+#: Table II of the paper (Dynamic D-PF, 600x600 cm, robot 8 cm/s, 50 runs)
+PAPER_TABLE_II: dict[str, dict[str, float]] = {
+    "time_s": {"std": 2.2, "mean": 114.5, "median": 113.2, "min": 112.0},
+    "nodes": {"std": 34.6, "mean": 1040.0, "median": 1025.0, "min": 1004.0},
+    "length_cm": {"std": 18.3, "mean": 820.0, "median": 810.0, "min": 800.0},
+}
+
+_DASH = "—"
+
+
+def fmt(value: Any, digits: int = 1) -> str:
+    """A number for a table: fixed decimals, a dash for None/NaN."""
+    if value is None:
+        return _DASH
+    value = float(value)
+    if not math.isfinite(value):
+        return _DASH if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    return f"{value:.{digits}f}"
+
+
+def fmt_rate(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return _DASH
+    return f"{100.0 * float(value):.0f}%"
+
+
+@dataclass
+class Table:
+    """A titled table of strings, rendered to the terminal (rich) or to Markdown."""
+
+    title: str
+    columns: list[str]
+    rows: list[list[str]] = field(default_factory=list)
+    caption: str = ""
+
+    def to_markdown(self) -> str:
+        lines = [f"### {self.title}", ""]
+        lines.append("| " + " | ".join(self.columns) + " |")
+        lines.append(
+            "|" + "|".join("---" if i == 0 else "---:" for i in range(len(self.columns))) + "|"
+        )
+        for row in self.rows:
+            lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |")
+        if self.caption:
+            lines += ["", self.caption]
+        return "\n".join(lines) + "\n"
+
+    def to_rich(self):
+        from rich.markup import escape
+        from rich.table import Table as RichTable
+
+        table = RichTable(
+            title=escape(self.title),
+            caption=escape(self.caption) if self.caption else None,
+            caption_justify="left",
+        )
+        for index, column in enumerate(self.columns):
+            table.add_column(
+                escape(column), justify="left" if index == 0 else "right", overflow="fold"
+            )
+        for row in self.rows:
+            table.add_row(*(escape(cell) for cell in row))
+        return table
+
+
+def _metric(entry: Mapping[str, Any] | None, name: str, subset: str = "success") -> dict:
+    if entry is None:
+        return {}
+    return entry["metrics"][name][subset]
+
+
+def _ordered(agents: Sequence[str]) -> list[str]:
+    from dpf_gym.evaluation.compare import AGENT_ORDER
+
+    known = [a for a in AGENT_ORDER if a in agents]
+    return known + [a for a in agents if a not in known]
+
+
+def _paper_rows_order(by_agent: Mapping[str, Any]) -> list[str]:
+    agents = _ordered(list(by_agent))
+    return [a for a in PAPER_TABLE_I if a in by_agent] + [
+        a for a in agents if a not in PAPER_TABLE_I
+    ]
+
+
+def table_i(summary: Mapping[str, Any], env_id: str = STATIC_ENV) -> Table | None:
+    """The paper's Table I beside ours, one column per method (None if ``env_id`` was not run).
+
+    Rows pair each paper figure with ours: Time with our travel time (and our plan time),
+    Cost (node) with our nodes expanded, Length with our path length.
+    """
+    by_agent = summary.get(env_id)
+    if not by_agent:
+        return None
+    agents = _paper_rows_order(by_agent)
+    headers = [f"{PAPER_TABLE_I[a]['method']} ({a})" if a in PAPER_TABLE_I else a for a in agents]
+    table = Table(
+        title=f"Table I: static map {env_id.split('/')[-1]}, paper vs ours",
+        columns=["", *headers],
+        caption=(
+            "Ours: means over the successful episodes. Paper Time = duration of a ROS/Rviz "
+            "run; ours: simulated travel time, and planning wall time apart."
+        ),
+    )
+
+    def paper(key: str, digits: int) -> list[str]:
+        return [fmt(PAPER_TABLE_I[a][key], digits) if a in PAPER_TABLE_I else _DASH for a in agents]
+
+    def ours(name: str, digits: int) -> list[str]:
+        return [fmt(_metric(by_agent[a], name).get("mean"), digits) for a in agents]
+
+    table.rows = [
+        ["success (ours)"]
+        + [f"{by_agent[a]['counts']['success']}/{by_agent[a]['episodes']}" for a in agents],
+        ["Time (s), paper", *paper("time_s", 2)],
+        ["travel time (s), ours", *ours("travel_time_s", 2)],
+        ["plan time (s), ours", *ours("plan_time_s", 3)],
+        ["Cost (node), paper", *paper("nodes", 0)],
+        ["nodes expanded, ours", *ours("nodes_expanded", 0)],
+        ["Length (cm), paper", *paper("length_cm", 0)],
+        ["length (cm), ours", *ours("path_length_cm", 1)],
+    ]
+    return table
+
+
+def table_ii(
+    summary: Mapping[str, Any], env_id: str = DYNAMIC_ENV, agent: str = "dpf"
+) -> Table | None:
+    """The paper's Table II beside ours for one agent (None if it was not run)."""
+    entry = summary.get(env_id, {}).get(agent)
+    if entry is None:
+        return None
+    n_ok = entry["counts"]["success"]
+    statistics = (("STD", "std"), ("Mean", "mean"), ("Median", "median"), ("Lowest", "min"))
+    table = Table(
+        title=f"Table II: Dynamic D-PF ({agent}) on {env_id.split('/')[-1]}, paper vs ours",
+        columns=["", *(label for label, _ in statistics)],
+        caption=(
+            f"Ours: the {n_ok} successful of {entry['episodes']} episodes "
+            f"(success rate {fmt_rate(entry['rates']['success'])}); std with ddof=1."
+        ),
+    )
+
+    def paper(key: str, digits: int) -> list[str]:
+        return [fmt(PAPER_TABLE_II[key][s], digits) for _, s in statistics]
+
+    def ours(name: str, digits: int) -> list[str]:
+        stats = _metric(entry, name)
+        return [fmt(stats.get(s), digits) for _, s in statistics]
+
+    table.rows = [
+        ["Time (s), paper", *paper("time_s", 1)],
+        ["travel time (s), ours", *ours("travel_time_s", 1)],
+        ["plan time (s), ours", *ours("plan_time_s", 3)],
+        ["Cost (node), paper", *paper("nodes", 1)],
+        ["nodes expanded, ours", *ours("nodes_expanded", 1)],
+        ["Length (cm), paper", *paper("length_cm", 1)],
+        ["length (cm), ours", *ours("path_length_cm", 1)],
+    ]
+    return table
+
+
+#: (row label, metric, subset, decimals) of the per-env table
+_FULL_ROWS: tuple[tuple[str, str, str, int], ...] = (
+    ("travel time (s) [ok]", "travel_time_s", "success", 1),
+    ("plan time (s)", "plan_time_s", "all", 3),
+    ("nodes expanded", "nodes_expanded", "all", 0),
+    ("path length (cm) [ok]", "path_length_cm", "success", 1),
+    ("switches", "switches", "all", 2),
+    ("replans", "replans", "all", 2),
+    ("collision events", "collisions", "all", 2),
+    ("min clearance (cm)", "min_clearance_cm", "all", 1),
+    ("mean clearance (cm)", "mean_clearance_cm", "all", 1),
+    ("smoothness (rad/m) [ok]", "smoothness", "success", 2),
+)
+
+
+def metrics_table(summary: Mapping[str, Any], env_id: str, with_ci: bool = False) -> Table | None:
+    """Every agent on one env (one column each): outcome rates and every metric's mean.
+
+    With ``with_ci`` each mean carries its 95% bootstrap interval ``[low, high]``.
+    """
+    by_agent = summary.get(env_id)
+    if not by_agent:
+        return None
+    agents = _ordered(list(by_agent))
+    table = Table(
+        title=f"All agents on {env_id.split('/')[-1]}",
+        columns=["", *agents],
+        caption=(
+            "Means; [ok] over the successful episodes only, the rest over all."
+            + (" Brackets: 95% bootstrap CI of the mean." if with_ci else "")
+        ),
+    )
+    table.rows.append(["episodes", *(str(by_agent[a]["episodes"]) for a in agents)])
+    for outcome in ("success", "collision", "timeout", "stuck"):
+        table.rows.append(
+            [f"{outcome} rate", *(fmt_rate(by_agent[a]["rates"][outcome]) for a in agents)]
+        )
+    for label, name, subset, digits in _FULL_ROWS:
+        row = [label]
+        for agent in agents:
+            stats = _metric(by_agent[agent], name, subset)
+            cell = fmt(stats.get("mean"), digits)
+            if with_ci and stats.get("n", 0) > 1:
+                cell += f" [{fmt(stats['ci_low'], digits)}, {fmt(stats['ci_high'], digits)}]"
+            row.append(cell)
+        table.rows.append(row)
+    return table
+
+
+def _mean(summary: Mapping[str, Any], env_id: str, agent: str, name: str, subset="success"):
+    entry = summary.get(env_id, {}).get(agent)
+    if entry is None:
+        return None
+    value = entry["metrics"][name][subset]["mean"]
+    return None if value is None or math.isnan(value) else value
+
+
+def difference_notes(
+    summary: Mapping[str, Any], env_facts: Mapping[str, Mapping[str, Any]] | None = None
+) -> dict[str, list[str]]:
+    """One line per place where our figures differ from the paper's, and why.
+
+    Args:
+        summary: :func:`dpf_gym.evaluation.stats.summarize` of the sweep.
+        env_facts: per env id, ``resolution_cm``, ``max_speed_cm_s``, ``free_cells`` and
+            ``shortest_cm`` (the shortest collision-free path at reset), when known.
+
+    Returns:
+        ``{"table_i": [...], "table_ii": [...]}``; a table that was not run has no notes.
+    """
+    env_facts = env_facts or {}
+    notes: dict[str, list[str]] = {"table_i": [], "table_ii": []}
+    if STATIC_ENV in summary:
+        facts = env_facts.get(STATIC_ENV, {})
+        speed = facts.get("max_speed_cm_s", 8.0)
+        out = notes["table_i"]
+        out.append(
+            "Time: the paper's 3.40-7.88 s cannot be driving time (335-365 cm at "
+            f"{speed:g} cm/s takes {335 / speed:.0f}-{365 / speed:.0f} s), so it is likely "
+            "their planning/visualisation wall time; our travel time is simulated driving "
+            "time, our plan time is wall-clock time inside the agent (numba search, 1 core)."
+        )
+        resolution = facts.get("resolution_cm")
+        free = facts.get("free_cells")
+        grid = (
+            f" on a {resolution:g} cm grid ({free} free cells after inflation)"
+            if resolution is not None and free is not None
+            else ""
+        )
+        out.append(
+            "Nodes: the paper does not define its node count; ours is the number of cells "
+            f"closed by the search{grid}, summed over every search of the episode, so it "
+            "scales with the grid resolution and with replanning."
+        )
+        astar = _mean(summary, STATIC_ENV, "astar", "path_length_cm")
+        dijkstra = _mean(summary, STATIC_ENV, "dijkstra", "path_length_cm")
+        if astar is not None and dijkstra is not None:
+            if abs(astar - dijkstra) <= 0.01 * max(astar, dijkstra):
+                out.append(
+                    f"Length: A* ({astar:.1f} cm) and Dijkstra ({dijkstra:.1f} cm) are both "
+                    "optimal searches on the same grid and share one tracker, so they drive "
+                    "the same length; the paper's 350 vs 365 cm is not what two optimal "
+                    "searches give."
+                )
+            else:
+                out.append(
+                    f"Length: our A* ({astar:.1f} cm) and Dijkstra ({dijkstra:.1f} cm) differ "
+                    "although both searches are optimal: equal-cost paths broken differently "
+                    "by tie-breaking, then tracked."
+                )
+        shortest = facts.get("shortest_cm")
+        dpf = _mean(summary, STATIC_ENV, "dpf", "path_length_cm")
+        if dpf is not None and astar is not None:
+            if dpf > astar:
+                out.append(
+                    f"Length: our D-PF ({dpf:.1f} cm) is longer than A* ({astar:.1f} cm), not "
+                    "shorter as the paper's 335 vs 350 cm: its path cost adds the repulsive "
+                    "potential (eq. 6), which trades length for clearance; a path shorter than "
+                    "the grid-optimal one is only possible by cutting corners."
+                )
+            else:
+                out.append(
+                    f"Length: our D-PF ({dpf:.1f} cm) is as short as or shorter than A* "
+                    f"({astar:.1f} cm), as in the paper: its smoothed path cuts the grid's "
+                    "8-direction zig-zags."
+                )
+        if shortest is not None and astar is not None:
+            out.append(
+                f"Length: our map's shortest collision-free path is {shortest:.0f} cm (robot "
+                "radius inflated), so lengths near the paper's 335-365 cm are expected; the "
+                "paper's map layout is not published, ours is a reconstruction."
+            )
+    if DYNAMIC_ENV in summary and "dpf" in summary[DYNAMIC_ENV]:
+        facts = env_facts.get(DYNAMIC_ENV, {})
+        speed = facts.get("max_speed_cm_s", 8.0)
+        out = notes["table_ii"]
+        travel = _mean(summary, DYNAMIC_ENV, "dpf", "travel_time_s")
+        length = _mean(summary, DYNAMIC_ENV, "dpf", "path_length_cm")
+        out.append(
+            f"Time: the paper's 114.5 s is about 103 s of driving ({820 / speed:.0f} s for "
+            f"820 cm at {speed:g} cm/s) plus decision time in ROS; our simulation waits for "
+            "the planner, so travel time holds no decision time, which is the plan time "
+            "column instead"
+            + (f" (ours: {travel:.1f} s for {length:.0f} cm)." if travel and length else ".")
+        )
+        out.append(
+            "Cost (node): ours counts the cells closed by every search of an episode (the "
+            "alternatives and each re-evaluation after a switch included); the paper does "
+            "not say what it counts."
+        )
+        shortest = facts.get("shortest_cm")
+        if shortest is not None:
+            out.append(
+                f"Length: the shortest collision-free path of our reconstructed map is "
+                f"{shortest:.0f} cm, so our lengths sit near the paper's 800-840 cm; the spread "
+                "comes from the ±5 cm start/goal jitter and from detours around moving bodies."
+            )
+        std = summary[DYNAMIC_ENV]["dpf"]["metrics"]["travel_time_s"]["success"]["std"]
+        if std is not None and not math.isnan(std) and std > 2 * PAPER_TABLE_II["time_s"]["std"]:
+            out.append(
+                f"Spread: our travel-time std ({std:.1f} s) exceeds the paper's 2.2 s because "
+                "our moving bodies are drawn at random per seed (speeds, headings, phases), "
+                "some runs wait or detour, others do not."
+            )
+    return notes
+
+
+def render_markdown(
+    plan_json: Mapping[str, Any],
+    summary: Mapping[str, Any],
+    notes: Mapping[str, list[str]],
+    figures: Sequence[tuple[str, str]],
+    timings: Mapping[str, float],
+    skipped: Mapping[str, Mapping[str, str]] | None = None,
+) -> str:
+    """The whole ``report.md``: configuration, both paper tables, every agent, figures."""
+    lines = ["# dpf-gym compare", ""]
+    lines.append(
+        f"Env ids: {', '.join(plan_json['env_ids'])}; episodes per env: "
+        + ", ".join(f"{k.split('/')[-1]} {v}" for k, v in plan_json["episodes"].items())
+        + f"; seeds from {plan_json['seed']}; agents: {', '.join(plan_json['agents'])}."
+    )
+    lines.append("")
+    if timings:
+        lines.append(
+            "Wall time: "
+            + ", ".join(
+                f"{name} {value:.1f} s" for name, value in timings.items() if value is not None
+            )
+            + "."
+        )
+        lines.append("")
+    for env_id, by_agent in (skipped or {}).items():
+        for agent, reason in by_agent.items():
+            lines.append(f"- Skipped {agent} on {env_id}: {reason}")
+    if skipped:
+        lines.append("")
+    first = table_i(summary)
+    if first is not None:
+        lines.append(first.to_markdown())
+        lines += [f"- {note}" for note in notes.get("table_i", [])] + [""]
+    second = table_ii(summary)
+    if second is not None:
+        lines.append(second.to_markdown())
+        lines += [f"- {note}" for note in notes.get("table_ii", [])] + [""]
+    for env_id in plan_json["env_ids"]:
+        table = metrics_table(summary, env_id, with_ci=True)
+        if table is not None:
+            lines.append(table.to_markdown())
+    if figures:
+        lines += ["## Figures", ""]
+        for file_name, caption in figures:
+            lines += [f"**{caption}**", "", f"![{caption}]({file_name})", ""]
+    return "\n".join(lines)
