@@ -337,6 +337,8 @@ def _progress_bar(total: int, initial: int, enabled: bool):
         unit="ep",
         disable=not enabled,
         dynamic_ncols=True,
+        # a log file gets a line per update: fewer of them when stderr is not a terminal
+        mininterval=0.1 if sys.stderr.isatty() else 5.0,
         file=sys.stderr,
     )
 
@@ -564,7 +566,7 @@ def make_figures(
     plan: ComparePlan,
     records: Sequence[EpisodeRecord],
     out_dir: Path,
-    gif_frames: int = 100,
+    gif_frames: int = 75,
 ) -> tuple[list[tuple[str, str]], list[str]]:
     """Write every figure into ``out_dir``; returns ``[(file name, caption)]`` and warnings.
 
@@ -680,6 +682,11 @@ def run_compare(
         console.print(f"resuming {out_dir}: {done_before} of {total} episodes already done")
     records = sweep(plan.jobs(), out_dir / RECORDS_NAME, workers=workers, progress=progress)
     timings = {"sweep": time.perf_counter() - started}
+    if done_before:
+        console.print(
+            f"{total - done_before} episodes run now, {done_before} resumed: the sweep time "
+            "covers only the episodes run now"
+        )
     summary = summarize(records, seed=plan.seed)
     facts = {env_id: env_facts(env_id, plan.seed) for env_id in plan.env_ids}
     notes = report.difference_notes(summary, facts)

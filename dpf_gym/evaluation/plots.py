@@ -5,11 +5,13 @@ follow the paper's legend: start orange, goal green, static blocks black, moving
 blue with velocity arrows, planned path red, executed path black dotted, path-net grey
 dotted, switches magenta crosses.
 
-The potential field comes from the D-PF agent's own field code when
-:mod:`dpf_gym.planning.fields` provides one (see :func:`potential_field`); otherwise it is the
-standard Khatib field computed here from the map prior: a quadratic attraction to the goal
-plus ``0.5 * k_rep * (1/d - 1/d0)^2`` for ``d < d0`` from every static block (distance from
-:func:`scipy.ndimage.distance_transform_edt`) and every perceived moving obstacle.
+The potential field (:func:`potential_field`) is built with the D-PF agent's field code,
+:mod:`dpf_gym.planning.fields` (its distance field and Khatib repulsion, with the D-PF
+agent's parameters where it defines them), when that module exists; otherwise it is the
+standard Khatib field computed here from the map prior (:func:`khatib_field`): a quadratic
+attraction to the goal plus ``0.5 * k_rep * (1/d - 1/d0)^2`` for ``d < d0`` from every static
+block (distance from :func:`scipy.ndimage.distance_transform_edt`) and every perceived moving
+obstacle. Figures show ``log(1 + U)``, since the repulsion dwarfs the attraction slope.
 """
 
 from __future__ import annotations
@@ -253,7 +255,8 @@ def plot_static_paths(traces: Mapping[str, EpisodeTrace], path: Path, env_id: st
         )
     for ax in axes[panels:]:
         ax.set_visible(False)
-    axes[min(1, panels - 1)].legend(loc="lower right", fontsize=7)
+    handles, labels = axes[min(1, panels - 1)].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
     figure.suptitle(f"Executed paths on {env_id}" if env_id else "Executed paths")
     return _save(figure, path)
 

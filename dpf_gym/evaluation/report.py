@@ -59,7 +59,8 @@ def fmt(value: Any, digits: int = 1) -> str:
     value = float(value)
     if not math.isfinite(value):
         return _DASH if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    return f"{value:.{digits}f}"
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text  # no "-0.0"
 
 
 def fmt_rate(value: Any) -> str:
@@ -330,11 +331,13 @@ def difference_notes(
                     f"({astar:.1f} cm), as in the paper: its smoothed path cuts the grid's "
                     "8-direction zig-zags."
                 )
-        if shortest is not None and astar is not None:
+        if shortest is not None:
+            where = "below" if shortest < 335 else ("within" if shortest <= 365 else "above")
             out.append(
-                f"Length: our map's shortest collision-free path is {shortest:.0f} cm (robot "
-                "radius inflated), so lengths near the paper's 335-365 cm are expected; the "
-                "paper's map layout is not published, ours is a reconstruction."
+                f"Length: the shortest grid path of our map is {shortest:.0f} cm (8-connected, "
+                f"robot radius inflated; smoothing shortens it further), {where} the paper's "
+                "335-365 cm: the paper does not publish its map, ours is a reconstruction of "
+                "its size and layout, so lengths compare in ranking, not in value."
             )
     if DYNAMIC_ENV in summary and "dpf" in summary[DYNAMIC_ENV]:
         facts = env_facts.get(DYNAMIC_ENV, {})
@@ -355,11 +358,12 @@ def difference_notes(
             "not say what it counts."
         )
         shortest = facts.get("shortest_cm")
-        if shortest is not None:
+        if shortest is not None and length is not None:
             out.append(
-                f"Length: the shortest collision-free path of our reconstructed map is "
-                f"{shortest:.0f} cm, so our lengths sit near the paper's 800-840 cm; the spread "
-                "comes from the ±5 cm start/goal jitter and from detours around moving bodies."
+                f"Length: the shortest grid path of our reconstructed map is {shortest:.0f} cm "
+                f"and our D-PF drives {length:.0f} cm on average (paper: 820 cm); the spread "
+                "comes from the ±5 cm start/goal jitter and from detours and switches around "
+                "moving bodies."
             )
         std = summary[DYNAMIC_ENV]["dpf"]["metrics"]["travel_time_s"]["success"]["std"]
         if std is not None and not math.isnan(std) and std > 2 * PAPER_TABLE_II["time_s"]["std"]:
@@ -389,7 +393,7 @@ def render_markdown(
     lines.append("")
     if timings:
         lines.append(
-            "Wall time: "
+            "Wall time of the run that wrote this report: "
             + ", ".join(
                 f"{name} {value:.1f} s" for name, value in timings.items() if value is not None
             )
