@@ -1,0 +1,85 @@
+"""``RLAgent``: a policy trained by ``dpf-gym train`` (stable-baselines3 PPO or SAC).
+
+``make_agent("rl", observation_space, action_space, env_id=ID)`` loads the policy shipped
+for ``ID`` in ``dpf_gym/policies/``; ``model_path=PATH`` loads another (a model zip written
+by ``dpf-gym train``, with its ``config.json`` beside it). The agent encodes each raw Dict
+observation with the encoder saved in that configuration (see :mod:`dpf_gym.rl.wrappers`),
+so it needs nothing but the observation. Predictions are deterministic (the policy mean)
+unless ``deterministic=False`` is given here or to :meth:`predict`.
+
+stable-baselines3 and torch are imported only when an agent is built, so importing this
+module never fails without the ``rl`` extra; building one then raises an ImportError that
+says ``pip install dpf_gym[rl]``.
+
+Errors: a missing model file, or an env id with no shipped policy, raises
+:class:`~dpf_gym.rl.policy.PolicyNotFoundError` (a FileNotFoundError and a ValueError); a
+corrupt zip, an unreadable configuration or a model trained on other observation shapes
+raises :class:`~dpf_gym.rl.policy.PolicyFileError` (a ValueError), naming the file and
+the mismatch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from dpf_gym.agents.base import Agent, AgentParams
+
+__all__ = ["RLAgent", "RLParams"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RLParams(AgentParams):
+    """Parameters of :class:`RLAgent`.
+
+    Attributes:
+        env_id: env id whose shipped policy to load (used when ``model_path`` is None).
+        model_path: a model zip written by ``dpf-gym train`` (overrides ``env_id``).
+        deterministic: act with the policy mean; False samples from the policy.
+        device: torch device for inference.
+    """
+
+    env_id: str | None = None
+    model_path: str | None = None
+    deterministic: bool = True
+    device: str = "cpu"
+
+
+class RLAgent(Agent):
+    """Acts with a trained SB3 policy from the observation alone; plans nothing."""
+
+    name = "rl"
+    Params = RLParams
+
+    def __init__(
+        self, observation_space: spaces.Space, action_space: spaces.Space, **params: Any
+    ) -> None:
+        super().__init__(observation_space, action_space, **params)
+        from dpf_gym.rl.policy import load_policy, shipped_policy_path
+
+        if self.params.model_path is not None:
+            model_path = self.params.model_path
+        elif self.params.env_id is not None:
+            model_path = shipped_policy_path(self.params.env_id)
+        else:
+            raise ValueError(
+                "the rl agent needs env_id (to load the policy shipped for that env) or "
+                "model_path (a model zip written by `dpf-gym train`)"
+            )
+        self.policy = load_policy(model_path, observation_space, device=self.params.device)
+
+    @property
+    def model_path(self) -> str:
+        """The model file this agent acts with."""
+        return str(self.policy.model_path)
+
+    def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        """Nothing to plan: the policy is reactive and uses no map prior."""
+
+    def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
+        return self.policy.act(
+            observation, deterministic=deterministic and self.params.deterministic
+        )

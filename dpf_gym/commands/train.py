@@ -1,0 +1,100 @@
+"""``dpf-gym train --env ID --algo ppo|sac``: train an RL baseline (see :mod:`dpf_gym.rl.training`).
+
+Writes into ``--out DIR``: ``model.zip`` (the model selected on the evaluation seeds),
+``config.json`` (exact configuration and results), ``vecnormalize.pkl`` (reward statistics),
+``learning_curve.json``, ``final_model.zip``, ``checkpoints/`` and, when tensorboard is
+installed, ``tensorboard/``. Prints the success rate on the held-out report seeds.
+Exit status: 0 done, 2 bad input (reported before any training starts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+HELP = "train a PPO or SAC baseline on a dpf_gym env (SB3; needs `pip install dpf_gym[rl]`)"
+
+
+def _json_object(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(
+            f"expected a JSON object like '{{\"key\": 1}}', got {text!r}"
+        )
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--env", required=True, help="env id, e.g. dpf_gym/Static300x150-v0")
+    parser.add_argument("--algo", default="ppo", help="ppo (default) or sac")
+    parser.add_argument("--timesteps", type=int, default=200_000, help="training env steps")
+    parser.add_argument("--n-envs", type=int, default=2, help="parallel training envs")
+    parser.add_argument("--seed", type=int, default=0, help="base seed (training range)")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (default runs/<env>-<algo>-s<seed>)"
+    )
+    parser.add_argument(
+        "--vec-env",
+        default="auto",
+        choices=("auto", "dummy", "subproc"),
+        help="auto: SubprocVecEnv when --n-envs > 1, else DummyVecEnv",
+    )
+    parser.add_argument(
+        "--env-kwargs",
+        type=_json_object,
+        default={},
+        help="gym.make overrides as JSON, e.g. '{\"progress_per_cm\": 0.2}'",
+    )
+    parser.add_argument(
+        "--algo-kwargs",
+        type=_json_object,
+        default={},
+        help="hyperparameter overrides as JSON, e.g. '{\"n_steps\": 512}'",
+    )
+    parser.add_argument(
+        "--no-normalize-reward", action="store_true", help="do not wrap in VecNormalize"
+    )
+    parser.add_argument("--eval-freq", type=int, default=None, help="timesteps between evals")
+    parser.add_argument("--eval-episodes", type=int, default=20, help="episodes per eval")
+    parser.add_argument(
+        "--final-eval-episodes", type=int, default=100, help="episodes of the reported eval"
+    )
+    parser.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps")
+    parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
+    parser.add_argument("--quiet", action="store_true", help="no per-evaluation lines")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dpf_gym.rl.training import TrainConfig, TrainConfigError, train, validate_config
+
+    config = TrainConfig(
+        env_id=args.env,
+        algo=args.algo,
+        total_timesteps=args.timesteps,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        vec_env=args.vec_env,
+        env_kwargs=args.env_kwargs,
+        algo_kwargs=args.algo_kwargs,
+        normalize_reward=not args.no_normalize_reward,
+        eval_freq=args.eval_freq,
+        eval_episodes=args.eval_episodes,
+        final_eval_episodes=args.final_eval_episodes,
+        checkpoint_freq=args.checkpoint_freq,
+    )
+    out = args.out
+    if out is None:
+        slug = args.env.split("/")[-1].lower()
+        out = Path("runs") / f"{slug}-{args.algo}-s{args.seed}"
+    try:
+        validate_config(config)
+    except (TrainConfigError, ImportError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    train(config, out, progress_bar=not args.no_progress_bar, verbose=0 if args.quiet else 1)
+    return 0

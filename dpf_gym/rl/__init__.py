@@ -1,0 +1,37 @@
+"""Reinforcement-learning baselines: observation encoding, training, policy loading.
+
+* :mod:`dpf_gym.rl.wrappers`: the observation encoder (Dict -> flat unit-scaled vector), the
+  training-seed wrapper and the picklable env factory; plain numpy and gymnasium.
+* :mod:`dpf_gym.rl.policy`: load a trained model with its configuration and act from raw
+  observations; the shipped policies in ``dpf_gym/policies/``.
+* :mod:`dpf_gym.rl.evaluation`: seeded evaluation on the raw env.
+* :mod:`dpf_gym.rl.training`: :func:`~dpf_gym.rl.training.train` (``dpf-gym train``).
+* :mod:`dpf_gym.rl.callbacks`: the evaluation callback (imports stable-baselines3).
+
+Importing this package does not import stable-baselines3 or torch; training and loading a
+model do, and raise an ImportError pointing at ``pip install dpf_gym[rl]`` without them.
+"""
+
+from __future__ import annotations
+
+from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, shipped_policies
+from dpf_gym.rl.wrappers import (
+    EVAL_SEED_START,
+    REPORT_SEED_START,
+    TRAIN_SEED_END,
+    EncoderConfig,
+    FlatObservation,
+    ObservationEncoder,
+)
+
+__all__ = [
+    "EVAL_SEED_START",
+    "REPORT_SEED_START",
+    "TRAIN_SEED_END",
+    "EncoderConfig",
+    "FlatObservation",
+    "ObservationEncoder",
+    "PolicyFileError",
+    "PolicyNotFoundError",
+    "shipped_policies",
+]

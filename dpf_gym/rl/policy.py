@@ -1,0 +1,255 @@
+"""Load a trained policy (model zip + its configuration JSON) and act from raw observations.
+
+File layout. ``dpf-gym train --out DIR`` writes ``DIR/model.zip``, ``DIR/config.json``,
+``DIR/vecnormalize.pkl`` (reward-normalisation statistics, used only to resume training)
+and ``DIR/learning_curve.json``. A shipped policy in ``dpf_gym/policies/`` is the same set
+flattened under one stem: ``STEM.zip``, ``STEM.config.json``, ``STEM.vecnormalize.pkl``,
+``STEM.learning_curve.json``. The configuration beside a model is found as
+``STEM.config.json`` first, then ``config.json`` in the model's folder.
+
+stable-baselines3 and torch are imported only inside :func:`load_policy`, so this module
+(and :mod:`dpf_gym.agents.rl_agent`) imports without the ``rl`` extra.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from dpf_gym.rl.wrappers import EncoderConfig, ObservationEncoder, observation_signature
+
+__all__ = [
+    "ALGORITHMS",
+    "POLICY_DIR",
+    "LoadedPolicy",
+    "PolicyFileError",
+    "PolicyNotFoundError",
+    "companion_path",
+    "load_policy",
+    "require_sb3",
+    "shipped_policies",
+    "shipped_policy_path",
+]
+
+#: algorithm name (``--algo``) -> stable-baselines3 class name
+ALGORITHMS: dict[str, str] = {"ppo": "PPO", "sac": "SAC"}
+
+#: where the shipped policies live (package data)
+POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
+
+_COMPANIONS = {
+    "config": ("config.json", "config.json"),
+    "vecnormalize": ("vecnormalize.pkl", "vecnormalize.pkl"),
+    "learning_curve": ("learning_curve.json", "learning_curve.json"),
+}
+
+
+class PolicyFileError(ValueError):
+    """A model file (or its configuration) is corrupt, incomplete or does not fit the env."""
+
+
+class PolicyNotFoundError(PolicyFileError, FileNotFoundError):
+    """A model file does not exist, or no policy is shipped for an env id."""
+
+
+def require_sb3() -> Any:
+    """Import and return :mod:`stable_baselines3`, or raise an ImportError saying what to do."""
+    try:
+        import stable_baselines3
+    except ImportError as error:
+        raise ImportError(
+            "the RL agent and `dpf-gym train` need stable-baselines3 and torch, which are not "
+            "installed; install them with `pip install dpf_gym[rl]`"
+        ) from error
+    return stable_baselines3
+
+
+def algorithm_class(algo: str) -> type:
+    """The stable-baselines3 class for ``algo`` (``"ppo"`` or ``"sac"``)."""
+    if algo not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algo!r}; valid algorithms: {sorted(ALGORITHMS)}")
+    sb3 = require_sb3()
+    return getattr(sb3, ALGORITHMS[algo])
+
+
+def companion_path(model_path: str | Path, kind: str) -> Path:
+    """Where the ``kind`` file (config, vecnormalize, learning_curve) of a model is.
+
+    ``STEM.zip`` -> ``STEM.<kind file>`` if it exists, else ``<folder>/<kind file>``.
+    Returns the first candidate when neither exists.
+    """
+    model_path = Path(model_path)
+    flat_suffix, run_name = _COMPANIONS[kind]
+    stem = model_path.name[: -len(".zip")] if model_path.name.endswith(".zip") else model_path.name
+    flat = model_path.with_name(f"{stem}.{flat_suffix}")
+    in_folder = model_path.with_name(run_name)
+    if flat.exists() or not in_folder.exists():
+        return flat
+    return in_folder
+
+
+def _read_config(model_path: Path) -> tuple[dict[str, Any], Path]:
+    config_path = companion_path(model_path, "config")
+    if not config_path.exists():
+        raise PolicyFileError(
+            f"model {model_path} has no configuration JSON beside it (looked for "
+            f"{config_path} and {model_path.with_name('config.json')}); a model trained by "
+            "`dpf-gym train` has one, and the agent needs it to encode observations as in training"
+        )
+    try:
+        config = json.loads(config_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise PolicyFileError(
+            f"configuration {config_path} of model {model_path} is not readable JSON: {error}"
+        ) from error
+    for key in ("algo", "env_id", "encoder", "observation_signature"):
+        if not isinstance(config, dict) or key not in config:
+            raise PolicyFileError(
+                f"configuration {config_path} of model {model_path} lacks the field {key!r}; "
+                "it was not written by `dpf-gym train`"
+            )
+    return config, config_path
+
+
+def shipped_policies(policy_dir: str | Path | None = None) -> dict[str, Path]:
+    """Env id -> model zip of every policy shipped in ``policy_dir`` (default: the package's)."""
+    policy_dir = Path(policy_dir) if policy_dir is not None else POLICY_DIR
+    found: dict[str, Path] = {}
+    for config_path in sorted(policy_dir.glob("*.config.json")):
+        model_path = config_path.with_name(config_path.name[: -len(".config.json")] + ".zip")
+        try:
+            env_id = json.loads(config_path.read_text())["env_id"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue  # not a policy configuration
+        if model_path.exists():
+            found[env_id] = model_path
+    return found
+
+
+def shipped_policy_path(env_id: str, policy_dir: str | Path | None = None) -> Path:
+    """The shipped model for ``env_id``; raises :class:`PolicyNotFoundError` naming the ids
+    that have one."""
+    available = shipped_policies(policy_dir)
+    if env_id not in available:
+        raise PolicyNotFoundError(
+            f"no RL policy is shipped for env id {env_id!r}; shipped policies exist for "
+            f"{sorted(available)}. Train one with `dpf-gym train --env {env_id} --algo ppo "
+            "--out DIR` and pass model_path='DIR/model.zip'"
+        )
+    return available[env_id]
+
+
+class LoadedPolicy:
+    """A trained SB3 model with the observation encoder it was trained with."""
+
+    def __init__(
+        self,
+        model: Any,
+        encoder: ObservationEncoder,
+        config: Mapping[str, Any],
+        model_path: Path,
+    ) -> None:
+        self.model = model
+        self.encoder = encoder
+        self.config = dict(config)
+        self.model_path = model_path
+
+    def act(self, observation: Mapping[str, np.ndarray], deterministic: bool = True) -> np.ndarray:
+        """The normalised velocity command for one raw (Dict) observation."""
+        action, _ = self.model.predict(
+            self.encoder.encode(observation), deterministic=deterministic
+        )
+        return np.asarray(action, dtype=np.float32).reshape(2)
+
+
+def _check_signature(
+    model_path: Path, trained: Mapping[str, Any], observation_space: spaces.Space
+) -> None:
+    here = observation_signature(observation_space)
+    wrong = [
+        f"{key}: trained on shape {tuple(trained.get(key, ()))}, this env gives {tuple(shape)}"
+        for key, shape in here.items()
+        if list(trained.get(key, [])) != list(shape)
+    ]
+    if wrong:
+        raise PolicyFileError(
+            f"model {model_path} does not fit this observation space ("
+            + "; ".join(wrong)
+            + "). It was trained with different sensor settings (e.g. another n_beams or "
+            "max_tracked override); use a model trained on this env configuration"
+        )
+
+
+def load_policy(
+    model_path: str | Path,
+    observation_space: spaces.Space | None = None,
+    device: str = "cpu",
+) -> LoadedPolicy:
+    """Load a model trained by ``dpf-gym train`` and check it fits ``observation_space``.
+
+    Args:
+        model_path: the model zip (or a run folder holding ``model.zip``).
+        observation_space: the env's Dict observation space; when given, its shapes must
+            match the ones the model was trained on.
+        device: torch device for inference.
+
+    Raises:
+        PolicyNotFoundError: the file does not exist.
+        PolicyFileError: the zip or its configuration is corrupt, or the model does not fit
+            ``observation_space``.
+        ImportError: stable-baselines3 is not installed.
+    """
+    model_path = Path(model_path)
+    if model_path.is_dir():
+        model_path = model_path / "model.zip"
+    if not model_path.is_file():
+        raise PolicyNotFoundError(f"model file {model_path} does not exist")
+    config, config_path = _read_config(model_path)
+    try:
+        encoder = ObservationEncoder(EncoderConfig.from_dict(config["encoder"]))
+    except (TypeError, ValueError) as error:
+        raise PolicyFileError(
+            f"configuration {config_path} of model {model_path} has an invalid encoder: {error}"
+        ) from error
+    if observation_space is not None:
+        _check_signature(model_path, config["observation_signature"], observation_space)
+    if not zipfile.is_zipfile(model_path):
+        raise PolicyFileError(
+            f"model file {model_path} is not a zip archive (corrupt or truncated); "
+            "retrain it or restore it from the package"
+        )
+    algo = config["algo"]
+    if algo not in ALGORITHMS:
+        raise PolicyFileError(
+            f"configuration {config_path} names algorithm {algo!r}; valid: {sorted(ALGORITHMS)}"
+        )
+    cls = algorithm_class(algo)
+    # Schedules are pickled closures; inference needs none of them, and replacing them
+    # avoids unpickling code across Python versions.
+    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": 0.2}
+    try:
+        model = cls.load(model_path, device=device, custom_objects=custom_objects)
+    except Exception as error:  # SB3 raises many types for a bad archive
+        raise PolicyFileError(
+            f"model file {model_path} is not a readable stable-baselines3 {ALGORITHMS[algo]} "
+            f"model: {type(error).__name__}: {error}"
+        ) from error
+    model_shape = tuple(getattr(model.observation_space, "shape", ()) or ())
+    if model_shape != encoder.observation_space.shape:
+        raise PolicyFileError(
+            f"model {model_path} expects observations of shape {model_shape}, but its "
+            f"configuration {config_path} encodes shape {encoder.observation_space.shape}; "
+            "the zip and the configuration do not belong together"
+        )
+    action_shape = tuple(getattr(model.action_space, "shape", ()) or ())
+    if action_shape != (2,):
+        raise PolicyFileError(
+            f"model {model_path} outputs actions of shape {action_shape}; dpf_gym needs (2,)"
+        )
+    return LoadedPolicy(model, encoder, config, model_path)

@@ -1,0 +1,501 @@
+"""Train PPO or SAC baselines on a dpf_gym env (``dpf-gym train``).
+
+:func:`train` validates a :class:`TrainConfig` before any work starts, then:
+
+1. builds ``n_envs`` training envs, each made by id inside its own worker
+   (:class:`~dpf_gym.rl.wrappers.EnvFactory`: ``SubprocVecEnv``, or ``DummyVecEnv`` when
+   ``n_envs == 1`` or ``vec_env="dummy"``), wrapped in :class:`~dpf_gym.rl.wrappers.TrainingSeeds`
+   (training seeds below ``TRAIN_SEED_END``) and the flat observation encoder;
+2. optionally normalises rewards with ``VecNormalize`` (observations are scaled by the encoder's
+   fixed constants instead of running statistics, so inference needs no statistics file);
+3. learns with a progress bar, a seeded evaluation every ``eval_freq`` timesteps on the
+   selection seeds (``EVAL_SEED_START + i``) that keeps the best model, checkpoints every
+   ``checkpoint_freq`` timesteps, and TensorBoard logs when ``tensorboard`` is installed;
+4. writes ``DIR/model.zip`` (the selected model: best selection evaluation),
+   ``DIR/final_model.zip``, ``DIR/vecnormalize.pkl`` (if rewards were normalised),
+   ``DIR/learning_curve.json`` and ``DIR/config.json`` (the exact configuration, the resolved
+   hyperparameters, library versions, wall time and results);
+5. reloads ``DIR/model.zip`` the way the RL agent does and reports its success rate on
+   ``final_eval_episodes`` report seeds (``REPORT_SEED_START + i``), disjoint from the
+   training and selection seeds.
+
+Reward settings are env overrides (``env_kwargs``, e.g. ``{"progress_per_cm": 0.2}``), saved
+in the configuration; the evaluation plays the env with the same overrides.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import platform
+import shlex
+import shutil
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from dpf_gym.rl.evaluation import EvalResult, evaluate_on_seeds
+from dpf_gym.rl.policy import ALGORITHMS, algorithm_class, load_policy, require_sb3
+from dpf_gym.rl.wrappers import (
+    EVAL_SEED_START,
+    REPORT_SEED_START,
+    TRAIN_SEED_END,
+    EncoderConfig,
+    EnvFactory,
+    ObservationEncoder,
+    observation_signature,
+)
+
+__all__ = [
+    "DEFAULT_HYPERPARAMETERS",
+    "TrainConfig",
+    "TrainConfigError",
+    "TrainResult",
+    "export_policy",
+    "resolve_hyperparameters",
+    "train",
+    "validate_config",
+]
+
+#: per algorithm, the hyperparameters used unless ``algo_kwargs`` overrides them. Chosen for
+#: long horizons (400-1500 steps per episode) on 2 CPU cores: small MLPs, gamma 0.995.
+DEFAULT_HYPERPARAMETERS: dict[str, dict[str, Any]] = {
+    "ppo": {
+        "learning_rate": 3e-4,
+        "n_steps": 1024,
+        "batch_size": 256,
+        "n_epochs": 10,
+        "gamma": 0.995,
+        "gae_lambda": 0.95,
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "vf_coef": 0.5,
+        "max_grad_norm": 0.5,
+        "policy_kwargs": {"net_arch": [128, 128], "activation_fn": "tanh", "log_std_init": -0.5},
+    },
+    "sac": {
+        "learning_rate": 3e-4,
+        "buffer_size": 300_000,
+        "batch_size": 256,
+        "learning_starts": 5_000,
+        "gamma": 0.995,
+        "tau": 0.005,
+        "train_freq": 1,
+        "gradient_steps": 1,
+        "policy_kwargs": {"net_arch": [256, 256], "activation_fn": "relu"},
+    },
+}
+
+_ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+_VEC_ENVS = ("auto", "dummy", "subproc")
+
+
+class TrainConfigError(ValueError):
+    """A training configuration is invalid (raised before any work starts)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on (saved as ``config.json``).
+
+    Attributes:
+        env_id: registered env id, e.g. ``"dpf_gym/Static300x150-v0"``.
+        algo: ``"ppo"`` or ``"sac"``.
+        total_timesteps: env steps to train, over all workers.
+        n_envs: parallel training envs.
+        seed: base seed: SB3/torch seed and first training episode seed.
+        vec_env: ``"auto"`` (subprocess workers when ``n_envs > 1``), ``"dummy"``, ``"subproc"``.
+        env_kwargs: ``gym.make`` overrides for training and evaluation (reward settings too).
+        algo_kwargs: hyperparameter overrides over :data:`DEFAULT_HYPERPARAMETERS`.
+        normalize_reward: wrap the training envs in ``VecNormalize(norm_obs=False)``.
+        velocity_scale_cm_s: encoder velocity scale; None: the robot's maximum speed.
+        eval_freq: timesteps between selection evaluations; None: ``total_timesteps // 20``.
+        eval_episodes: episodes per selection evaluation.
+        final_eval_episodes: episodes of the reported evaluation.
+        checkpoint_freq: timesteps between checkpoints; None: ``total_timesteps // 5``.
+        torch_threads: torch intra-op threads (1 is fastest for small MLPs on shared cores).
+        device: torch device.
+    """
+
+    env_id: str
+    algo: str = "ppo"
+    total_timesteps: int = 200_000
+    n_envs: int = 2
+    seed: int = 0
+    vec_env: str = "auto"
+    env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    algo_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    normalize_reward: bool = True
+    velocity_scale_cm_s: float | None = None
+    eval_freq: int | None = None
+    eval_episodes: int = 20
+    final_eval_episodes: int = 100
+    checkpoint_freq: int | None = None
+    torch_threads: int = 1
+    device: str = "cpu"
+
+    @property
+    def resolved_eval_freq(self) -> int:
+        return int(self.eval_freq or max(self.total_timesteps // 20, 1))
+
+    @property
+    def resolved_checkpoint_freq(self) -> int:
+        return int(self.checkpoint_freq or max(self.total_timesteps // 5, 1))
+
+    @property
+    def resolved_vec_env(self) -> str:
+        if self.vec_env == "auto":
+            return "subproc" if self.n_envs > 1 else "dummy"
+        return self.vec_env
+
+    def command_line(self) -> str:
+        """An equivalent ``dpf-gym train`` command (for the record)."""
+        parts = [
+            "dpf-gym",
+            "train",
+            "--env",
+            self.env_id,
+            "--algo",
+            self.algo,
+            "--timesteps",
+            str(self.total_timesteps),
+            "--n-envs",
+            str(self.n_envs),
+            "--seed",
+            str(self.seed),
+        ]
+        if self.vec_env != "auto":
+            parts += ["--vec-env", self.vec_env]
+        if self.env_kwargs:
+            parts += ["--env-kwargs", json.dumps(dict(self.env_kwargs), sort_keys=True)]
+        if self.algo_kwargs:
+            parts += ["--algo-kwargs", json.dumps(dict(self.algo_kwargs), sort_keys=True)]
+        if not self.normalize_reward:
+            parts.append("--no-normalize-reward")
+        if self.eval_freq is not None:
+            parts += ["--eval-freq", str(self.eval_freq)]
+        if self.eval_episodes != 20:
+            parts += ["--eval-episodes", str(self.eval_episodes)]
+        if self.final_eval_episodes != 100:
+            parts += ["--final-eval-episodes", str(self.final_eval_episodes)]
+        if self.checkpoint_freq is not None:
+            parts += ["--checkpoint-freq", str(self.checkpoint_freq)]
+        return shlex.join(parts)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainResult:
+    """What :func:`train` produced."""
+
+    out_dir: Path
+    model_path: Path
+    config_path: Path
+    final_eval: EvalResult
+    training_wall_time_s: float
+    selected_timesteps: int
+
+
+def _positive_int(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
+
+
+def resolve_hyperparameters(algo: str, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Defaults of ``algo`` updated by ``overrides`` (``policy_kwargs`` merged key by key)."""
+    resolved = json.loads(json.dumps(DEFAULT_HYPERPARAMETERS[algo]))  # deep copy
+    for key, value in overrides.items():
+        if key == "policy_kwargs" and isinstance(value, Mapping):
+            resolved["policy_kwargs"].update(value)
+        else:
+            resolved[key] = value
+    return resolved
+
+
+def validate_config(config: TrainConfig) -> tuple[Any, dict[str, Any]]:
+    """Check a configuration before training; returns (observation space, hyperparameters).
+
+    Raises:
+        TrainConfigError: naming the bad field and what is allowed.
+        ImportError: stable-baselines3 is missing.
+    """
+    import gymnasium as gym
+    from gymnasium.envs.registration import registry
+
+    import dpf_gym
+
+    if config.algo not in ALGORITHMS:
+        raise TrainConfigError(
+            f"unknown algorithm {config.algo!r}; valid algorithms: {sorted(ALGORITHMS)}"
+        )
+    if config.env_id not in registry:
+        raise TrainConfigError(
+            f"unknown env id {config.env_id!r}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+        )
+    _positive_int("total_timesteps (--timesteps)", config.total_timesteps)
+    _positive_int("n_envs (--n-envs)", config.n_envs)
+    _positive_int("eval_episodes (--eval-episodes)", config.eval_episodes)
+    _positive_int("final_eval_episodes (--final-eval-episodes)", config.final_eval_episodes)
+    _positive_int("torch_threads", config.torch_threads)
+    for name in ("eval_freq", "checkpoint_freq"):
+        if getattr(config, name) is not None:
+            _positive_int(name, getattr(config, name))
+    if isinstance(config.seed, bool) or not isinstance(config.seed, int):
+        raise TrainConfigError(f"seed must be an integer, got {config.seed!r}")
+    if not 0 <= config.seed < TRAIN_SEED_END:
+        raise TrainConfigError(
+            f"seed {config.seed} is outside the training seed range [0, {TRAIN_SEED_END}); "
+            f"seeds from {EVAL_SEED_START} on are reserved for evaluation"
+        )
+    if config.vec_env not in _VEC_ENVS:
+        raise TrainConfigError(f"vec_env={config.vec_env!r}; valid: {list(_VEC_ENVS)}")
+    hyper = resolve_hyperparameters(config.algo, config.algo_kwargs)
+    activation = hyper.get("policy_kwargs", {}).get("activation_fn")
+    if activation is not None and activation not in _ACTIVATIONS:
+        raise TrainConfigError(
+            f"policy_kwargs.activation_fn={activation!r}; valid: {list(_ACTIVATIONS)}"
+        )
+    require_sb3()
+    cls = algorithm_class(config.algo)
+    import inspect
+
+    valid = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}
+    unknown = sorted(set(hyper) - valid)
+    if unknown:
+        raise TrainConfigError(
+            f"unknown {config.algo} hyperparameter(s) {unknown} in algo_kwargs; valid: "
+            f"{sorted(valid)}"
+        )
+    try:
+        probe = gym.make(config.env_id, **dict(config.env_kwargs))
+    except (TypeError, ValueError) as error:
+        raise TrainConfigError(f"env_kwargs {dict(config.env_kwargs)} rejected: {error}") from error
+    try:
+        observation_space = probe.observation_space
+        max_speed = float(probe.unwrapped.config.robot.max_speed_cm_s)
+    finally:
+        probe.close()
+    return (observation_space, max_speed), hyper
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import numpy
+    import stable_baselines3
+    import torch
+
+    import dpf_gym
+
+    return {
+        "python": platform.python_version(),
+        "dpf_gym": dpf_gym.__version__,
+        "gymnasium": gymnasium.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+    }
+
+
+def _sb3_kwargs(hyper: Mapping[str, Any]) -> dict[str, Any]:
+    """JSON hyperparameters -> SB3 constructor arguments (activation name -> class)."""
+    import torch
+
+    kwargs = dict(hyper)
+    policy_kwargs = dict(kwargs.pop("policy_kwargs", {}))
+    activation = policy_kwargs.pop("activation_fn", None)
+    if activation is not None:
+        policy_kwargs["activation_fn"] = {
+            "tanh": torch.nn.Tanh,
+            "relu": torch.nn.ReLU,
+            "elu": torch.nn.ELU,
+            "leaky_relu": torch.nn.LeakyReLU,
+        }[activation]
+    kwargs["policy_kwargs"] = policy_kwargs
+    return kwargs
+
+
+def train(
+    config: TrainConfig,
+    out_dir: str | Path,
+    progress_bar: bool = True,
+    verbose: int = 1,
+) -> TrainResult:
+    """Train, select, save and evaluate one policy (see the module docstring).
+
+    Raises:
+        TrainConfigError: invalid configuration (before any work starts).
+        ImportError: stable-baselines3 is not installed.
+    """
+    (observation_space, max_speed), hyper = validate_config(config)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    from dpf_gym.rl.callbacks import SeededEvalCallback
+
+    encoder_config = EncoderConfig.from_space(
+        observation_space, velocity_scale_cm_s=config.velocity_scale_cm_s or max_speed
+    )
+    encoder = ObservationEncoder(encoder_config)
+    selection_seeds = [EVAL_SEED_START + i for i in range(config.eval_episodes)]
+    report_seeds = [REPORT_SEED_START + i for i in range(config.final_eval_episodes)]
+    tensorboard = importlib.util.find_spec("tensorboard") is not None
+    record: dict[str, Any] = {
+        "format": 1,
+        **{k: v for k, v in dataclasses.asdict(config).items()},
+        "env_kwargs": dict(config.env_kwargs),
+        "algo_kwargs": dict(config.algo_kwargs),
+        "command": config.command_line(),
+        "resolved": {
+            "vec_env": config.resolved_vec_env,
+            "eval_freq": config.resolved_eval_freq,
+            "checkpoint_freq": config.resolved_checkpoint_freq,
+            "hyperparameters": hyper,
+            "tensorboard": tensorboard,
+        },
+        "encoder": encoder_config.to_dict(),
+        "observation_signature": observation_signature(observation_space),
+        "seeds": {
+            "training": (
+                f"episode k of worker r resets with (seed + r + k * n_envs) mod {TRAIN_SEED_END}"
+            ),
+            "selection": {"first": EVAL_SEED_START, "episodes": config.eval_episodes},
+            "report": {"first": REPORT_SEED_START, "episodes": config.final_eval_episodes},
+        },
+        "versions": _versions(),
+        "machine": {"platform": platform.platform(), "cpu_count": _cpu_count()},
+        "status": "training",
+    }
+    config_path = out_dir / "config.json"
+    config_path.write_text(json.dumps(record, indent=2) + "\n")
+
+    torch.set_num_threads(config.torch_threads)
+    set_random_seed(config.seed)
+    factories = [
+        EnvFactory(
+            env_id=config.env_id,
+            env_kwargs=dict(config.env_kwargs),
+            encoder=encoder_config,
+            base_seed=config.seed,
+            rank=rank,
+            n_envs=config.n_envs,
+        )
+        for rank in range(config.n_envs)
+    ]
+    if config.resolved_vec_env == "subproc":
+        vec_env = SubprocVecEnv(factories)
+    else:
+        vec_env = DummyVecEnv(factories)
+    if config.normalize_reward:
+        vec_env = VecNormalize(
+            vec_env, norm_obs=False, norm_reward=True, gamma=float(hyper["gamma"])
+        )
+    cls = algorithm_class(config.algo)
+    model = cls(
+        "MlpPolicy",
+        vec_env,
+        seed=config.seed,
+        device=config.device,
+        verbose=0,
+        tensorboard_log=str(out_dir / "tensorboard") if tensorboard else None,
+        **_sb3_kwargs(hyper),
+    )
+    best_path = out_dir / "best_model.zip"
+    curve_path = out_dir / "learning_curve.json"
+    eval_callback = SeededEvalCallback(
+        config.env_id,
+        config.env_kwargs,
+        encoder,
+        selection_seeds,
+        config.resolved_eval_freq,
+        best_path,
+        curve_path,
+        verbose=verbose,
+    )
+    checkpoints = CheckpointCallback(
+        save_freq=max(config.resolved_checkpoint_freq // config.n_envs, 1),
+        save_path=str(out_dir / "checkpoints"),
+        name_prefix=config.algo,
+        save_vecnormalize=config.normalize_reward,
+    )
+    started = time.perf_counter()
+    try:
+        model.learn(
+            total_timesteps=config.total_timesteps,
+            callback=CallbackList([eval_callback, checkpoints]),
+            progress_bar=progress_bar,
+            tb_log_name=config.algo,
+        )
+    finally:
+        vec_env.close()
+    wall_time = time.perf_counter() - started
+    model.save(out_dir / "final_model.zip")
+    if config.normalize_reward:
+        vec_env.save(str(out_dir / "vecnormalize.pkl"))
+    shutil.copyfile(best_path, out_dir / "model.zip")
+    best = eval_callback.best or {}
+
+    policy = load_policy(out_dir / "model.zip", observation_space, device=config.device)
+    final = evaluate_on_seeds(policy.act, config.env_id, report_seeds, env_kwargs=config.env_kwargs)
+    record["status"] = "done"
+    record["results"] = {
+        "training_wall_time_s": round(wall_time, 1),
+        "timesteps_trained": int(model.num_timesteps),
+        "selected_model": "best selection evaluation",
+        "selected_timesteps": int(best.get("timesteps", model.num_timesteps)),
+        "selection_eval": best,
+        "final_eval": final.summary(),
+    }
+    config_path.write_text(json.dumps(record, indent=2) + "\n")
+    if verbose:
+        print(
+            f"final evaluation on {len(report_seeds)} held-out seeds "
+            f"({REPORT_SEED_START}..{report_seeds[-1]}): success rate {final.success_rate:.1%} "
+            f"{final.outcomes}; model {out_dir / 'model.zip'} (from t={best.get('timesteps')}), "
+            f"training {wall_time:.0f} s",
+            flush=True,
+        )
+    return TrainResult(
+        out_dir=out_dir,
+        model_path=out_dir / "model.zip",
+        config_path=config_path,
+        final_eval=final,
+        training_wall_time_s=wall_time,
+        selected_timesteps=int(best.get("timesteps", model.num_timesteps)),
+    )
+
+
+def _cpu_count() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def export_policy(run_dir: str | Path, policy_dir: str | Path, stem: str) -> list[Path]:
+    """Copy a training run's files into ``policy_dir`` under ``stem`` (the shipped layout).
+
+    ``model.zip`` -> ``STEM.zip``, ``config.json`` -> ``STEM.config.json``,
+    ``vecnormalize.pkl`` -> ``STEM.vecnormalize.pkl``, ``learning_curve.json`` ->
+    ``STEM.learning_curve.json``. Returns the written paths.
+    """
+    run_dir, policy_dir = Path(run_dir), Path(policy_dir)
+    policy_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for source, suffix in (
+        ("model.zip", "zip"),
+        ("config.json", "config.json"),
+        ("vecnormalize.pkl", "vecnormalize.pkl"),
+        ("learning_curve.json", "learning_curve.json"),
+    ):
+        if (run_dir / source).exists():
+            target = policy_dir / f"{stem}.{suffix}"
+            shutil.copyfile(run_dir / source, target)
+            written.append(target)
+    if not (policy_dir / f"{stem}.zip").exists():
+        raise FileNotFoundError(f"{run_dir} holds no model.zip; is it a `dpf-gym train` run?")
+    return written
