@@ -154,10 +154,8 @@ def resolve_env_id(name: str) -> str:
 
 def registered_agents() -> list[str]:
     """The agent names of :data:`dpf_gym.agents.AGENTS`, in :data:`AGENT_ORDER`."""
-    try:
-        from dpf_gym.agents import AGENTS
-    except ImportError:  # the agents package is not built yet
-        return []
+    from dpf_gym.agents import AGENTS
+
     known = [name for name in AGENT_ORDER if name in AGENTS]
     return known + [name for name in AGENTS if name not in known]
 
@@ -197,10 +195,6 @@ def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
     elif agent == "rl":
         return {"env_id": env_id}
     return {}
-
-
-def _needs_env_id(agent: str, env_id: str) -> bool:
-    return "env_id" in agent_params_for(agent, env_id)
 
 
 def make_plan(
