@@ -293,6 +293,28 @@ def _cannot_run(agent: str, env_id: str) -> str | None:
 # -- running ---------------------------------------------------------------------------------
 # per process: env id -> env, made once and reset with each episode's seed
 _ENVS: dict[str, Any] = {}
+# per process: (env id, agent) pairs whose code paths have run once (see _warm_up)
+_WARM: set[tuple[str, str]] = set()
+
+
+def _warm_up(env: Any, env_id: str, agent: str) -> None:
+    """One untimed reset and step of a fresh agent, the first time a process runs it.
+
+    The first call of a numba kernel in a process loads (or compiles) its machine code;
+    without this the first episode of each worker would carry that time in plan_time_s.
+    The env is reset again with the episode's seed afterwards, so records do not change.
+    """
+    from dpf_gym.agents import make_agent
+
+    if (env_id, agent) in _WARM:
+        return
+    _WARM.add((env_id, agent))
+    instance = make_agent(
+        agent, env.observation_space, env.action_space, **agent_params_for(agent, env_id)
+    )
+    observation, info = env.reset(seed=0)
+    instance.reset(observation, info)
+    instance.predict(observation, deterministic=True)
 
 
 def run_job(job: Job) -> EpisodeRecord:
@@ -303,6 +325,7 @@ def run_job(job: Job) -> EpisodeRecord:
     if env is None:
         env = _ENVS[job.env_id] = gym.make(job.env_id)
     try:
+        _warm_up(env, job.env_id, job.agent)
         return run_episode(
             job.env_id,
             job.agent,
