@@ -118,7 +118,7 @@ def _dpf_field_params() -> dict[str, float]:
         params = AGENTS["dpf"].Params()
     except Exception:  # noqa: BLE001 - no D-PF agent (yet): the figure's defaults are used
         return {}
-    names = ("k_rep_cm2", "d0_cm", "rho_min_cm")
+    names = ("k_rep_cm2", "d0_cm", "static_d0_cm", "rho_min_cm")
     return {name: float(getattr(params, name)) for name in names if hasattr(params, name)}
 
 
@@ -126,7 +126,7 @@ def potential_field(
     map_prior: Mapping[str, Any],
     goal_cm: Sequence[float],
     obstacles: tuple[np.ndarray, np.ndarray] | None = None,
-    attraction_per_cm: float = 0.01,
+    attraction_per_cm: float = 0.003,
 ) -> tuple[np.ndarray, str]:
     """The potential shown in the figures and where it comes from: ``(field, source)``.
 
@@ -144,6 +144,8 @@ def potential_field(
     params = {"k_rep_cm2": 400.0, "d0_cm": 30.0, "rho_min_cm": 0.5}
     agent_params = _dpf_field_params()
     params.update(agent_params)
+    # static blocks may have their own influence distance (D-PF's static_d0_cm)
+    static_d0 = params.get("static_d0_cm", params["d0_cm"])
     robot_radius = float(map_prior.get("robot_radius_cm", 0.0))
     layer = static_field(
         np.asarray(map_prior["occupancy"], dtype=bool),
@@ -153,7 +155,7 @@ def potential_field(
     field = repulsive_potential(
         layer.clearance_cm - robot_radius,
         params["k_rep_cm2"],
-        params["d0_cm"],
+        static_d0,
         params["rho_min_cm"],
     )
     xs, ys = _grid_centres_cm(map_prior)
@@ -167,9 +169,9 @@ def potential_field(
     goal = np.asarray(goal_cm, dtype=float)
     field = field + attraction_per_cm * np.hypot(xs - goal[0], ys - goal[1])
     origin = "D-PF parameters" if agent_params else "default parameters"
-    return (
-        field,
-        f"dpf_gym.planning.fields, {origin}: k_rep={params['k_rep_cm2']:g} cm², d0={params['d0_cm']:g} cm",
+    return field, (
+        f"dpf_gym.planning.fields, {origin}: k_rep={params['k_rep_cm2']:g} cm², "
+        f"d0={static_d0:g} cm (static), {params['d0_cm']:g} cm (moving)"
     )
 
 
@@ -355,7 +357,8 @@ def plot_potential_surface(
     ax3d.set_ylabel("y (cm)")
     ax3d.set_title("(c) 3-D field")
     ax3d.view_init(elev=45, azim=-120)
-    figure.suptitle(f"Potential field of the static map\n{source}", fontsize=10)
+    figure.suptitle("Potential field of the static map", fontsize=11)
+    figure.text(0.5, 0.01, source, ha="center", fontsize=8)
     return _save(figure, path)
 
 
