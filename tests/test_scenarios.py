@@ -153,3 +153,23 @@ def test_movingai_map_as_static_layer() -> None:
     assert prior["occupancy"][world_cells[:, 0], world_cells[:, 1]].all()
     assert np.isfinite(_shortest_cm(info))
     assert env.observation_space.contains(obs)
+
+
+def test_dynamic_600x600_north_west_route_is_the_unique_shortest() -> None:
+    """Planners agree on one corridor, the one the first crossing body sweeps."""
+    env = gym.make("dpf_gym/Dynamic600x600-v0")
+    _, info = env.reset(seed=0)
+    prior = info["map_prior"]
+    free = ~prior["inflated"]
+    start = tuple(cm_to_cell(info["start_cm"], prior))
+    goal = tuple(cm_to_cell(info["goal_cm"], prior))
+    field = distance_field(free, goal)
+    path = path_from_field(field, free, start)
+    # the route passes west of the centre block (x < 240) at the crossing body's height
+    at_crossing = path[np.abs(path[:, 0] - 320) < 2]
+    assert len(at_crossing) and np.all(at_crossing[:, 1] < 240)
+    # closing the north-west corridor costs more than 1% of length: not a tie
+    closed = free.copy()
+    closed[250:300, 140:240] = False
+    detour = distance_field(closed, goal)[start]
+    assert detour > 1.01 * field[start]

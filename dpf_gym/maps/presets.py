@@ -7,9 +7,12 @@ shortest collision-free path (over the cup) is about 8% longer than the straight
 
 ``dynamic_600x600`` is the paper's experiment 2 (Table II): 600 x 600 cm, start and goal near
 opposite corners, a central block with flanking blocks that leave two short corridors
-(north-west and south-east of the centre, mirror images of each other) and two longer
-outer ones, and seven moving bodies of all four motion models, two of them ``crossing``.
-The shortest path on the 1 cm inflated grid is about 826 cm (the paper: 800-840 cm).
+(north-west and south-east of the centre) and two longer outer ones, and seven moving
+bodies of all four motion models, two of them ``crossing``. The central block is cut back on
+its north-west side so that the north-west route is the unique shortest (about 814 cm on the
+1 cm inflated grid; the paper reports 800-840 cm) and the south-east one an alternative 1.4%
+longer: every optimal planner takes the north-west corridor, where the first crossing body
+sweeps.
 """
 
 from __future__ import annotations
@@ -86,7 +89,7 @@ _DYNAMIC_600x600 = WorldConfig(
     width_cm=600.0,
     height_cm=600.0,
     blocks=(
-        StaticBlock(rects_cm=((230.0, 230.0, 370.0, 370.0),), name="centre"),
+        StaticBlock(rects_cm=((240.0, 230.0, 370.0, 360.0),), name="centre"),
         StaticBlock(rects_cm=((60.0, 280.0, 140.0, 440.0),), name="west"),
         StaticBlock(rects_cm=((280.0, 60.0, 440.0, 140.0),), name="south"),
         StaticBlock(rects_cm=((450.0, 310.0, 530.0, 420.0),), name="east"),
@@ -100,7 +103,7 @@ _DYNAMIC_600x600 = WorldConfig(
         MovingBodyConfig(
             motion="crossing",
             radius_cm=12.0,
-            waypoints_cm=((153.0, 320.0), (217.0, 320.0)),
+            waypoints_cm=((153.0, 320.0), (227.0, 320.0)),
             speed_cm_s_range=(6.0, 9.0),
         ),
         # Sweeps the final approach that every route shares.
