@@ -415,3 +415,49 @@ def test_actions_are_clipped_to_max_speed() -> None:
     assert np.hypot(*obs["velocity"]) == pytest.approx(8.0, rel=1e-4)
     obs, *_ = env.step(np.array([5.0, 0.0], dtype=np.float32))
     assert np.hypot(*obs["velocity"]) == pytest.approx(8.0, rel=1e-4)
+
+
+_ROLLOUT_DIGEST = """
+import hashlib, sys
+import gymnasium as gym
+import numpy as np
+import dpf_gym  # noqa: F401
+
+
+def rollout_digest(env_id, seed):
+    env = gym.make(env_id, on_collision="continue")
+    env.reset(seed=seed)
+    actions = np.random.default_rng(0).uniform(-1, 1, (150, 2)).astype(np.float32)
+    digest = hashlib.sha256()
+    for action in actions:
+        obs, reward, *_ = env.step(action)
+        for key in sorted(obs):
+            digest.update(obs[key].tobytes())
+        digest.update(np.float64(reward).tobytes())
+    return digest.hexdigest()
+
+
+if __name__ == "__main__":
+    print(rollout_digest(sys.argv[1], int(sys.argv[2])))
+"""
+
+
+@pytest.mark.parametrize("env_id", ["dpf_gym/Dynamic600x600-v0", "dpf_gym/Random-v0"])
+def test_same_seed_same_episode_in_other_processes(env_id: str) -> None:
+    import os
+    import subprocess
+    import sys
+
+    def in_subprocess(hash_seed: str) -> str:
+        env = dict(os.environ, PYTHONHASHSEED=hash_seed)
+        command = [sys.executable, "-c", _ROLLOUT_DIGEST, env_id, "4"]
+        return subprocess.run(
+            command, capture_output=True, text=True, check=True, env=env
+        ).stdout.strip()
+
+    namespace: dict = {"__name__": "rollout"}
+    exec(_ROLLOUT_DIGEST, namespace)
+    here = namespace["rollout_digest"](env_id, 4)
+    assert in_subprocess("1") == here
+    assert in_subprocess("2") == here
+    assert namespace["rollout_digest"](env_id, 5) != here
