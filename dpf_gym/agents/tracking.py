@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from dpf_gym.planning.fields import StaticField, static_field
+from dpf_gym.planning.fields import StaticField, repulsive_potential, static_field
 from dpf_gym.planning.obstacles import carve_disc
 from dpf_gym.planning.smoothing import _segment_free_cells
 
@@ -65,6 +65,7 @@ class StaticMap:
     """
 
     _cache: dict[tuple, tuple[StaticField, np.ndarray, np.ndarray]] = {}
+    _potentials: dict[tuple, np.ndarray] = {}
     _CACHE_SIZE = 4
 
     def __init__(self, map_prior: Mapping[str, Any], margin_cm: float) -> None:
@@ -82,6 +83,7 @@ class StaticMap:
             self.robot_radius_cm,
             self.margin_cm,
         )
+        self._key = key
         cached = StaticMap._cache.get(key)
         if cached is None:
             field = static_field(occupancy, self.resolution_cm, self.origin_cm)
@@ -98,10 +100,25 @@ class StaticMap:
         self.field, self.plan_free, self.safe_free = cached
         self.prior_free = ~np.asarray(map_prior["inflated"], dtype=bool)
 
+    def static_potential(self, k_rep_cm2: float, d0_cm: float, rho_min_cm: float) -> np.ndarray:
+        """Khatib's ``U_rep`` of the static blocks per cell (robot surface clearance),
+        computed once per map and parameter set (:func:`~dpf_gym.planning.fields.repulsive_potential`)."""
+        key = (self._key, float(k_rep_cm2), float(d0_cm), float(rho_min_cm))
+        grid = StaticMap._potentials.get(key)
+        if grid is None:
+            grid = repulsive_potential(
+                self.field.clearance_cm - self.robot_radius_cm, k_rep_cm2, d0_cm, rho_min_cm
+            )
+            if len(StaticMap._potentials) >= 2 * StaticMap._CACHE_SIZE:
+                StaticMap._potentials.pop(next(iter(StaticMap._potentials)))
+            StaticMap._potentials[key] = grid
+        return grid
+
     @classmethod
     def clear_cache(cls) -> None:
         """Forget the cached maps (benchmarks time a cold start with it)."""
         cls._cache.clear()
+        cls._potentials.clear()
 
     def cell(self, xy_cm: np.ndarray) -> tuple[int, int]:
         """``(row, col)`` of the cell containing a point (clipped into the grid)."""
@@ -109,6 +126,14 @@ class StaticMap:
         col = int(math.floor((float(xy_cm[0]) - self.origin_cm[0]) / self.resolution_cm))
         row = int(math.floor((float(xy_cm[1]) - self.origin_cm[1]) / self.resolution_cm))
         return min(max(row, 0), n_rows - 1), min(max(col, 0), n_cols - 1)
+
+    def cells(self, points_cm: np.ndarray) -> np.ndarray:
+        """``(N, 2)`` cells ``(row, col)`` of points ``(N, 2)`` (clipped into the grid)."""
+        n_rows, n_cols = self.plan_free.shape
+        xy = (np.asarray(points_cm, dtype=np.float64) - self.origin_cm) / self.resolution_cm
+        col = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, n_cols - 1)
+        row = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, n_rows - 1)
+        return np.stack([row, col], axis=1)
 
     def endpoint_grid(self, free: np.ndarray, *points_cm: np.ndarray) -> np.ndarray:
         """``free`` with each point's surroundings carved back to the env's inflated grid

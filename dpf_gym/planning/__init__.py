@@ -8,6 +8,13 @@ candidate paths with the path-net (:mod:`~dpf_gym.planning.alternatives`).
 
 from __future__ import annotations
 
+from dpf_gym.planning.alternatives import (
+    CandidateSet,
+    PathNet,
+    build_path_net,
+    candidate_paths,
+    path_overlap,
+)
 from dpf_gym.planning.fields import StaticField, repulsive_potential, static_field
 from dpf_gym.planning.obstacles import carve_disc, first_conflict, stamp_discs
 from dpf_gym.planning.search import (
@@ -43,6 +50,12 @@ __all__ = [
     "first_conflict",
     "stamp_discs",
     "carve_disc",
+    # alternatives and the path-net
+    "CandidateSet",
+    "PathNet",
+    "candidate_paths",
+    "build_path_net",
+    "path_overlap",
     # smoothing
     "shortcut_path",
     "segment_is_free",

@@ -11,8 +11,9 @@ prior's ``resolution_cm`` and ``origin_cm``.
   even at a corner. On a grid inflated by the robot radius plus a margin, a free segment
   means the robot's disc can drive it with at least that margin.
 * :func:`shortcut_path` is greedy line-of-sight shortcutting (post-smoothing as in Theta*'s
-  comparison, Daniel et al. 2010): from the current anchor, keep the farthest later path
-  point that the anchor sees, make it the next anchor. The result is a polyline through a
+  comparison, Daniel et al. 2010): from the current anchor, find the farthest later path
+  point that the anchor sees (galloping search, bisection, then a few points beyond),
+  make it the next anchor. The result is a polyline through a
   subset of the input points, every segment free on the grid, never longer than the input.
   It removes the zig-zag of 8-connected grid paths, so the length a robot travels on it is
   realistic (within a few percent of the true Euclidean shortest path on open ground) rather
@@ -118,9 +119,12 @@ def _segments_free_kernel(free: np.ndarray, starts: np.ndarray, ends: np.ndarray
 def _shortcut_kernel(free: np.ndarray, points: np.ndarray, patience: int) -> np.ndarray:
     """Indices of the points kept by greedy line-of-sight shortcutting.
 
-    From each anchor, later points are tested in order; the farthest visible one wins. The
-    scan stops ``patience`` points after the last visible one (visibility along a path is
-    almost monotone; the patience skips over single points hidden by rasterisation).
+    From each anchor, the farthest visible later point is searched by galloping (offsets
+    1, 2, 4, ... until a hidden point) and bisection between the last visible and the first
+    hidden offset, then ``patience`` further points are tried one by one (visibility along
+    a path is almost, not exactly, monotone). Every kept segment has been tested free, so
+    the result is valid whatever the search misses; the gallop keeps the cost at
+    O(log N) segment tests per anchor on open ground.
     """
     n = points.shape[0]
     keep = np.empty(n, np.int64)
@@ -128,14 +132,38 @@ def _shortcut_kernel(free: np.ndarray, points: np.ndarray, patience: int) -> np.
     count = 1
     anchor = 0
     while anchor < n - 1:
+        ax = points[anchor, 0]
+        ay = points[anchor, 1]
         best = anchor + 1
-        j = anchor + 2
-        while j < n and j - best <= patience:
-            if _segment_free_cells(
-                free, points[anchor, 0], points[anchor, 1], points[j, 0], points[j, 1]
-            ):
+        step = 2
+        hidden = -1
+        while True:
+            j = anchor + step
+            if j >= n - 1:
+                j = n - 1
+            if _segment_free_cells(free, ax, ay, points[j, 0], points[j, 1]):
                 best = j
-            j += 1
+                if j == n - 1:
+                    break
+                step *= 2
+            else:
+                hidden = j
+                break
+        if hidden > 0:
+            lo = best
+            hi = hidden
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if _segment_free_cells(free, ax, ay, points[mid, 0], points[mid, 1]):
+                    lo = mid
+                else:
+                    hi = mid
+            best = lo
+            j = hidden + 1
+            while j < n and j <= hidden + patience:
+                if _segment_free_cells(free, ax, ay, points[j, 0], points[j, 1]):
+                    best = j
+                j += 1
         keep[count] = best
         count += 1
         anchor = best
@@ -170,7 +198,7 @@ def shortcut_path(
     path_cm: np.ndarray,
     free: np.ndarray,
     map_prior: Mapping[str, Any],
-    patience: int = 32,
+    patience: int = 8,
 ) -> np.ndarray:
     """Greedy line-of-sight shortcutting of a polyline on the grid ``free``.
 
@@ -179,7 +207,7 @@ def shortcut_path(
             the cell centres of a grid path from :func:`dpf_gym.planning.shortest_path`).
         free: bool grid (True = passable) on which every output segment is free.
         map_prior: gives ``resolution_cm`` and ``origin_cm``.
-        patience: how many points past the last visible one the scan keeps testing.
+        patience: how many points past the first hidden one are still tried.
 
     Returns:
         ``(M, 2)`` float64 points, a subset of the input in order, first and last kept.

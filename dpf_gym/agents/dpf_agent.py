@@ -1,0 +1,769 @@
+"""Dynamic D-PF (Dynamic Dijkstra-Potential Field), the paper's method, as this project implements it.
+
+**1. Path generation** (reset). On the static map re-inflated by the robot radius plus
+``margin_cm``, two Dijkstra fields (from the start and from the goal) give the shortest path
+and up to ``n_alternatives`` diverse alternatives by the via-node method
+(:func:`dpf_gym.planning.alternatives.candidate_paths`: stretch <= ``max_stretch``, overlap
+<= ``max_overlap``, local optimality), all smoothed by line-of-sight shortcutting. The
+*path-net* adds straight, collision-free connection links between nearby points of
+different candidates (:func:`dpf_gym.planning.alternatives.build_path_net`).
+
+**2. Path selection** (paper eq. 6). Each candidate costs ``cost(p) = l(p) + f_obs(p)``
+where ``f_obs(p) = integral U_rep ds`` is Khatib's repulsive potential summed along the path:
+from the static blocks (a potential grid precomputed from the distance transform,
+``k_rep_cm2``, ``static_d0_cm``) and from the perceived moving bodies (current position and
+velocity, placed where constant velocity takes them by the time the robot gets there, the
+prediction capped at ``predict_s``; ``k_rep_cm2``, ``d0_cm``). The potential is floored at
+``rho_min_cm`` (static) and ``moving_rho_min_cm`` (moving) of clearance, which keeps it
+finite; a body that blocks a stretch of path costs that stretch about 100 cm per cm, so
+any unblocked alternative within the stretch bound is cheaper. The minimum-cost candidate
+is selected.
+
+**3. Execution.** The selected path is followed by a potential-field local controller: the
+shared tracker's look-ahead point on the path attracts (``k_attr_per_cm``), nearby blocks
+(inside ``local_static_d0_cm``) and perceived bodies (inside ``d0_cm``, at their predicted
+closest approach) repel, and the robot moves along the normalised total force. Because the
+attraction point slides along a global path, the local field cannot settle in a local
+minimum (the plain potential field's failure). A velocity safety filter then checks the
+command against the perceived bodies under constant velocity for ``safety_horizon_s``
+and against the static blocks; when it would lead to contact it picks the closest safe
+direction and speed from a fixed fan (or the one that postpones contact longest).
+
+**Switching.** Every step the path ahead (``block_horizon_cm``) is checked against the
+perceived bodies in space and time (:func:`dpf_gym.planning.obstacles.first_conflict`).
+When one blocks it, the costs are re-evaluated (remaining length plus ``f_obs`` for the
+current route and for every other candidate, each joined over the nearest connection: a
+path-net link ahead on the current candidate, or a direct collision-free segment from the
+robot), and if an unblocked alternative is cheaper by ``switch_hysteresis_cm`` the robot
+switches to it: one switch, its point recorded. If no alternative is better the robot
+stays, slowing or waiting under the safety filter; if its path is still blocked after
+``replan_after_s`` it replans with the perceived bodies stamped into the grid as temporary
+obstacles (A* from where it stands): one replan.
+
+``nodes_expanded`` counts the cells closed by the two Dijkstra fields and by the replans.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numba import njit
+
+from dpf_gym.agents.astar_agent import _check_non_negative, _check_positive, plan_on_grid
+from dpf_gym.agents.base import Agent, AgentParams
+from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
+from dpf_gym.planning.alternatives import (
+    CandidateSet,
+    PathNet,
+    build_path_net,
+    candidate_paths,
+)
+from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
+from dpf_gym.planning.obstacles import first_conflict, stamp_discs
+from dpf_gym.planning.smoothing import _segment_free_cells, segments_free
+
+__all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]
+
+_SAMPLE_SPACING_CM = 4.0
+
+
+@dataclass(frozen=True)
+class DPFParams(AgentParams):
+    """Parameters of Dynamic D-PF (defaults tuned on the presets; units in the names).
+
+    Attributes:
+        margin_cm: extra inflation of the static map beyond the robot radius.
+        n_alternatives: alternatives generated besides the shortest path (K).
+        max_stretch: bound on an alternative's length over the shortest's.
+        max_overlap: bound on the overlap of any two candidates (fraction of length).
+        tube_cm: distance within which two paths count as overlapping.
+        via_spacing_cm: spacing of the via-node lattice.
+        link_spacing_cm: spacing of path-net link start points along each path.
+        max_link_cm: longest path-net link (and longest direct join when switching).
+        k_rep_cm2: repulsion gain (cm^2) of the potential in eq. 6 and of the local field.
+        d0_cm: influence distance of moving bodies (surface clearance).
+        static_d0_cm: influence distance of static blocks in eq. 6's ``f_obs``.
+        rho_min_cm: clearance floor of the static potential.
+        moving_rho_min_cm: clearance floor of the moving bodies' potential (caps the cost
+            of a stretch a body blocks).
+        k_attr_per_cm: attraction gain toward the look-ahead point (1/cm).
+        local_static_d0_cm: influence distance of static blocks in the local controller.
+        lookahead_cm: tracker look-ahead along the path.
+        slowdown_radius_cm: arc length before the goal over which the speed ramps down.
+        speed_fraction: cruising speed as a fraction of the env's maximum speed.
+        block_horizon_cm: path length ahead checked for blocking bodies.
+        block_margin_cm: clearance to a body's predicted disc that still counts as blocking.
+        predict_s: cap of the constant-velocity prediction of perceived bodies (s).
+        switch_hysteresis_cm: how much cheaper an alternative must be to switch.
+        reevaluate_s: least time between two cost re-evaluations while blocked (s).
+        replan_after_s: blocked this long without a better alternative: replan (s).
+        safety_horizon_s: look-ahead of the velocity safety filter (s).
+        safety_margin_cm: clearance the safety filter keeps from predicted bodies.
+        max_speed_cm_s: the env's maximum speed (for the space-time checks).
+        control_dt_s: the env's control period (s).
+    """
+
+    margin_cm: float = 2.0
+    n_alternatives: int = 5
+    max_stretch: float = 1.3
+    max_overlap: float = 0.5
+    tube_cm: float = 10.0
+    via_spacing_cm: float = 15.0
+    link_spacing_cm: float = 20.0
+    max_link_cm: float = 60.0
+    k_rep_cm2: float = 50.0
+    d0_cm: float = 30.0
+    static_d0_cm: float = 10.0
+    rho_min_cm: float = 3.0
+    moving_rho_min_cm: float = 0.5
+    k_attr_per_cm: float = 0.1
+    local_static_d0_cm: float = 4.0
+    lookahead_cm: float = 12.0
+    slowdown_radius_cm: float = 15.0
+    speed_fraction: float = 1.0
+    block_horizon_cm: float = 120.0
+    block_margin_cm: float = 4.0
+    predict_s: float = 2.0
+    switch_hysteresis_cm: float = 20.0
+    reevaluate_s: float = 0.5
+    replan_after_s: float = 4.0
+    safety_horizon_s: float = 2.5
+    safety_margin_cm: float = 3.0
+    max_speed_cm_s: float = 8.0
+    control_dt_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        if not isinstance(self.n_alternatives, int) or self.n_alternatives < 0:
+            raise ValueError(f"{owner}.n_alternatives={self.n_alternatives!r} must be an int >= 0")
+        if not (isinstance(self.max_stretch, (int, float)) and self.max_stretch >= 1.0):
+            raise ValueError(f"{owner}.max_stretch={self.max_stretch!r} must be >= 1")
+        if not (isinstance(self.max_overlap, (int, float)) and 0.0 <= self.max_overlap <= 1.0):
+            raise ValueError(f"{owner}.max_overlap={self.max_overlap!r} must be in [0, 1]")
+        if not 0 < self.speed_fraction <= 1:
+            raise ValueError(f"{owner}.speed_fraction={self.speed_fraction!r} must be in (0, 1]")
+        _check_positive(
+            owner,
+            tube_cm=self.tube_cm,
+            via_spacing_cm=self.via_spacing_cm,
+            link_spacing_cm=self.link_spacing_cm,
+            max_link_cm=self.max_link_cm,
+            d0_cm=self.d0_cm,
+            static_d0_cm=self.static_d0_cm,
+            rho_min_cm=self.rho_min_cm,
+            moving_rho_min_cm=self.moving_rho_min_cm,
+            k_attr_per_cm=self.k_attr_per_cm,
+            local_static_d0_cm=self.local_static_d0_cm,
+            lookahead_cm=self.lookahead_cm,
+            block_horizon_cm=self.block_horizon_cm,
+            safety_horizon_s=self.safety_horizon_s,
+            max_speed_cm_s=self.max_speed_cm_s,
+            control_dt_s=self.control_dt_s,
+        )
+        _check_non_negative(
+            owner,
+            margin_cm=self.margin_cm,
+            k_rep_cm2=self.k_rep_cm2,
+            slowdown_radius_cm=self.slowdown_radius_cm,
+            block_margin_cm=self.block_margin_cm,
+            predict_s=self.predict_s,
+            switch_hysteresis_cm=self.switch_hysteresis_cm,
+            reevaluate_s=self.reevaluate_s,
+            replan_after_s=self.replan_after_s,
+            safety_margin_cm=self.safety_margin_cm,
+        )
+
+
+# --------------------------------------------------------------------------- local control
+
+
+@njit(cache=True, nogil=True)
+def _time_to_contact(
+    dx: float, dy: float, rvx: float, rvy: float, limit: float, horizon: float
+) -> float:
+    """First ``t`` in ``[0, horizon]`` with ``|d + rv t| < limit``; ``inf`` if none.
+
+    ``d`` is the body's position relative to the robot, ``rv`` the body's velocity relative
+    to the robot's candidate velocity. Already inside: inf if separating, else minus the
+    closing speed (cm/s) / 1000, so that among candidates that all close in the slowest
+    closing one ranks latest.
+    """
+    c = dx * dx + dy * dy - limit * limit
+    b = dx * rvx + dy * rvy
+    if c <= 0.0:
+        if b >= 0.0:
+            return math.inf
+        return 1e-3 * b / max(math.sqrt(dx * dx + dy * dy), 1e-9)
+    a = rvx * rvx + rvy * rvy
+    if a <= 1e-12 or b >= 0.0:
+        return math.inf
+    disc = b * b - a * c
+    if disc <= 0.0:
+        return math.inf
+    t = (-b - math.sqrt(disc)) / a
+    return t if t <= horizon else math.inf
+
+
+@njit(cache=True, nogil=True)
+def safe_velocity(
+    px: float,
+    py: float,
+    want_x: float,
+    want_y: float,
+    rel_pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
+    mask: np.ndarray,
+    robot_radius: float,
+    margin: float,
+    horizon: float,
+    free: np.ndarray,
+    origin_x: float,
+    origin_y: float,
+    res: float,
+    static_s: float,
+):
+    """The velocity (cm/s) nearest the wanted one that no perceived body meets within
+    ``horizon`` seconds (constant velocities) and that keeps ``static_s`` seconds of travel
+    on free cells of ``free``.
+
+    Candidates: the wanted velocity turned by 0, +-15, +-30, +-45, +-60, +-90, +-120, +-150
+    and 180 degrees at full and half its speed, and standing still. Among the safe ones the
+    most aligned with the wanted velocity wins; if none is safe, the one whose first contact
+    comes latest. Returns ``(vx, vy, n_unsafe_wanted)`` where the last is 1 when the wanted
+    velocity itself was unsafe.
+    """
+    speed = math.hypot(want_x, want_y)
+    angles = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0, 90.0, -90.0)
+    angles2 = (120.0, -120.0, 150.0, -150.0, 180.0)
+    best_score = -math.inf
+    best_vx = 0.0
+    best_vy = 0.0
+    fallback_ttc = -math.inf
+    fallback_vx = 0.0
+    fallback_vy = 0.0
+    wanted_unsafe = 0
+    x0 = (px - origin_x) / res
+    y0 = (py - origin_y) / res
+    n_angles = len(angles) + len(angles2)
+    for a_index in range(n_angles + 1):
+        for s_index in range(2):
+            if a_index == n_angles:
+                if s_index == 1:
+                    continue
+                vx = 0.0
+                vy = 0.0
+            else:
+                if a_index < len(angles):
+                    angle = math.radians(angles[a_index])
+                else:
+                    angle = math.radians(angles2[a_index - len(angles)])
+                scale = 1.0 if s_index == 0 else 0.5
+                ca = math.cos(angle)
+                sa = math.sin(angle)
+                vx = scale * (ca * want_x - sa * want_y)
+                vy = scale * (sa * want_x + ca * want_y)
+            ttc = math.inf
+            for k in range(mask.shape[0]):
+                if mask[k] < 0.5:
+                    continue
+                t = _time_to_contact(
+                    rel_pos[k, 0],
+                    rel_pos[k, 1],
+                    vel[k, 0] - vx,
+                    vel[k, 1] - vy,
+                    radius[k] + robot_radius + margin,
+                    horizon,
+                )
+                if t < ttc:
+                    ttc = t
+            static_ok = True
+            if vx != 0.0 or vy != 0.0:
+                static_ok = _segment_free_cells(
+                    free, x0, y0, x0 + vx * static_s / res, y0 + vy * static_s / res
+                )
+            if a_index == 0 and s_index == 0 and (ttc < math.inf or not static_ok):
+                wanted_unsafe = 1
+            if not static_ok:
+                continue
+            alignment = 0.0
+            if speed > 0.0:
+                alignment = (vx * want_x + vy * want_y) / (speed * speed)
+            if ttc == math.inf:
+                if alignment > best_score:
+                    best_score = alignment
+                    best_vx = vx
+                    best_vy = vy
+            elif ttc > fallback_ttc:
+                fallback_ttc = ttc
+                fallback_vx = vx
+                fallback_vy = vy
+    if best_score > -math.inf:
+        return best_vx, best_vy, wanted_unsafe
+    return fallback_vx, fallback_vy, wanted_unsafe
+
+
+@njit(cache=True, nogil=True)
+def _local_force(
+    px: float,
+    py: float,
+    carrot_x: float,
+    carrot_y: float,
+    k_attr: float,
+    clearance: np.ndarray,
+    away: np.ndarray,
+    origin_x: float,
+    origin_y: float,
+    res: float,
+    robot_radius: float,
+    k_rep: float,
+    static_d0: float,
+    moving_d0: float,
+    rho_min: float,
+    rel_pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
+    mask: np.ndarray,
+    predict_s: float,
+    robot_vx: float,
+    robot_vy: float,
+):
+    """Attraction to the look-ahead point plus Khatib repulsion (static and moving)."""
+    fx = k_attr * (carrot_x - px)
+    fy = k_attr * (carrot_y - py)
+    sx, sy = static_repulsion(
+        px, py, clearance, away, origin_x, origin_y, res, robot_radius, k_rep, static_d0, 0.5
+    )
+    mx, my = moving_repulsion(
+        px,
+        py,
+        rel_pos,
+        vel,
+        radius,
+        mask,
+        robot_radius,
+        k_rep,
+        moving_d0,
+        rho_min,
+        predict_s,
+        robot_vx,
+        robot_vy,
+    )
+    return fx + sx + mx, fy + sy + my
+
+
+# --------------------------------------------------------------------------- routes
+
+
+class _Route:
+    """A polyline being followed, with samples and the static ``f_obs`` per sample.
+
+    ``base`` is the candidate the route ends on (-1 after a replan) and ``base_shift`` maps
+    an arc on the route to an arc on that candidate (``arc + base_shift``), valid past
+    ``join_arc``.
+    """
+
+    def __init__(
+        self,
+        path_cm: np.ndarray,
+        static_potential: np.ndarray,
+        static_map: StaticMap,
+        base: int,
+        base_shift: float = 0.0,
+        join_arc: float = 0.0,
+    ) -> None:
+        self.path_cm = np.ascontiguousarray(path_cm, dtype=np.float64)
+        self.samples = RouteSamples(self.path_cm, _SAMPLE_SPACING_CM)
+        cells = static_map.cells(self.samples.samples_cm)
+        u = static_potential[cells[:, 0], cells[:, 1]] * self.samples.spacing_cm
+        # static f_obs still ahead of each sample: reverse cumulative sum
+        self.static_ahead = np.concatenate([np.cumsum(u[::-1])[::-1][1:], [0.0]])
+        self.base = base
+        self.base_shift = base_shift
+        self.join_arc = join_arc
+
+    @property
+    def length_cm(self) -> float:
+        return self.samples.length_cm
+
+    def static_cost_from(self, arc_cm: float) -> float:
+        index = min(int(arc_cm / max(self.samples.spacing_cm, 1e-9)), len(self.static_ahead) - 1)
+        return float(self.static_ahead[max(index, 0)])
+
+
+def _slice_polyline(path: np.ndarray, arc_from: float, arc_to: float = math.inf) -> np.ndarray:
+    """The part of a polyline between two arc lengths, as a polyline."""
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    arc_to = min(arc_to, float(cum[-1]))
+    arc_from = min(max(arc_from, 0.0), arc_to)
+    inner = path[(cum > arc_from) & (cum < arc_to)]
+    first = np.array([np.interp(arc_from, cum, path[:, 0]), np.interp(arc_from, cum, path[:, 1])])
+    last = np.array([np.interp(arc_to, cum, path[:, 0]), np.interp(arc_to, cum, path[:, 1])])
+    return np.vstack([first, inner, last])
+
+
+# --------------------------------------------------------------------------- the agent
+
+
+class DynamicDPFAgent(Agent):
+    """Dynamic D-PF: candidate paths, path-net, eq. 6 selection, switching; see the module."""
+
+    name: ClassVar[str] = "dpf"
+    Params: ClassVar[type[AgentParams]] = DPFParams
+
+    # -- reset: path generation, path-net, selection ---------------------------------------
+    def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        params: DPFParams = self.params  # type: ignore[assignment]
+        self._map = static_map = StaticMap(info["map_prior"], params.margin_cm)
+        self._goal = np.asarray(observation["goal"], dtype=np.float64)
+        start = np.asarray(observation["position"], dtype=np.float64)
+        self._tracker = PathTracker(
+            lookahead_cm=params.lookahead_cm,
+            slowdown_radius_cm=params.slowdown_radius_cm,
+            speed_fraction=params.speed_fraction,
+        )
+        self._tracker.set_safety_grid(static_map.safe_free, static_map.prior)
+        self._potential = static_map.static_potential(
+            params.k_rep_cm2, params.static_d0_cm, params.rho_min_cm
+        )
+        self._speed_cm_s = params.max_speed_cm_s * params.speed_fraction
+        self._step = 0
+        self._blocked_steps = 0
+        self._last_eval_step = -(10**9)
+        self._switch_points: list[np.ndarray] = []
+        self._stats["switch_points_cm"] = np.zeros((0, 2))
+
+        self._plan_free = static_map.plan_free
+        candidates = None
+        for free in (static_map.plan_free, static_map.prior_free):
+            grid = static_map.endpoint_grid(free, start, self._goal)
+            s_cell, g_cell = static_map.cell(start), static_map.cell(self._goal)
+            if not (grid[s_cell] and grid[g_cell]):
+                continue
+            try:
+                candidates = candidate_paths(
+                    grid,
+                    s_cell,
+                    g_cell,
+                    static_map.prior,
+                    n_alternatives=params.n_alternatives,
+                    max_stretch=params.max_stretch,
+                    max_overlap=params.max_overlap,
+                    tube_cm=params.tube_cm,
+                    via_spacing_cm=params.via_spacing_cm,
+                    start_cm=start,
+                    goal_cm=self._goal,
+                )
+            except ValueError:
+                continue  # unreachable on this grid: try the env's own inflation
+            self._plan_free = grid
+            break
+        if candidates is None:
+            self._stats["stuck"] = True
+            self._candidates: list[np.ndarray] = []
+            self._net = build_path_net([], self._plan_free, static_map.prior)
+            self._set_route(_Route(start[None, :], self._potential, static_map, -1))
+            self._publish_plan()
+            return
+        self._candidate_set: CandidateSet = candidates
+        self._stats["nodes_expanded"] += candidates.nodes_expanded
+        self._candidates = list(candidates.paths_cm)
+        self._net: PathNet = build_path_net(
+            self._candidates,
+            self._plan_free,
+            static_map.prior,
+            link_spacing_cm=params.link_spacing_cm,
+            max_link_cm=params.max_link_cm,
+            min_link_cm=params.tube_cm / 2.0,
+        )
+        self._routes = [
+            _Route(path, self._potential, static_map, index)
+            for index, path in enumerate(self._candidates)
+        ]
+        # eq. 6 over the candidates, with the bodies perceived now
+        costs = [self._route_cost(route, 0.0, observation) for route in self._routes]
+        self._stats["candidate_costs_cm"] = np.array(costs)
+        self._set_route(self._routes[int(np.argmin(costs))])
+        self._publish_plan()
+
+    def _publish_plan(self) -> None:
+        self._stats["candidate_paths_cm"] = [p.copy() for p in self._candidates]
+        self._stats["path_net_cm"] = self._net.polylines()
+
+    def _set_route(self, route: _Route, progress_cm: float = 0.0) -> None:
+        self._route = route
+        self._tracker.set_path(route.path_cm, progress_cm)
+        self._stats["planned_path_cm"] = route.path_cm.copy()
+        self._stats["selected_path"] = route.base
+
+    # -- costs ---------------------------------------------------------------------------
+    def _moving_cost(
+        self, samples: np.ndarray, arcs: np.ndarray, observation: dict[str, np.ndarray]
+    ) -> float:
+        params: DPFParams = self.params  # type: ignore[assignment]
+        if len(samples) == 0 or not observation["obstacles_mask"].any():
+            return 0.0
+        position = observation["position"]
+        out = np.empty(len(samples))
+        return float(
+            moving_path_potential(
+                samples,
+                arcs,
+                float(position[0]),
+                float(position[1]),
+                observation["obstacles_rel_pos"],
+                observation["obstacles_vel"],
+                observation["obstacles_radius"],
+                observation["obstacles_mask"],
+                self._map.robot_radius_cm,
+                params.k_rep_cm2,
+                params.d0_cm,
+                params.moving_rho_min_cm,
+                self._speed_cm_s,
+                params.predict_s,
+                _SAMPLE_SPACING_CM,
+                out,
+            )
+        )
+
+    def _route_cost(
+        self, route: _Route, progress_cm: float, observation: dict[str, np.ndarray]
+    ) -> float:
+        """Eq. 6 on the rest of a route: length + static f_obs + moving f_obs (the moving
+        part over ``block_horizon_cm`` ahead, where the constant-velocity prediction holds)."""
+        params: DPFParams = self.params  # type: ignore[assignment]
+        samples, arcs = route.samples.ahead(progress_cm, params.block_horizon_cm)
+        moving = self._moving_cost(samples, arcs, observation)
+        return (route.length_cm - progress_cm) + route.static_cost_from(progress_cm) + moving
+
+    # -- per step ------------------------------------------------------------------------
+    def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
+        params: DPFParams = self.params  # type: ignore[assignment]
+        self._step += 1
+        position = observation["position"]
+        px, py = float(position[0]), float(position[1])
+        tracker = self._tracker
+        tracker.update(position)
+        mask = observation["obstacles_mask"]
+        if mask.any() and self._candidates:
+            if self._blocked(observation, self._route, tracker.progress_cm):
+                self._blocked_steps += 1
+                self._on_block(observation)
+            else:
+                self._blocked_steps = 0
+        cx, cy = tracker.carrot_cm
+        field = self._map.field
+        velocity = observation["velocity"]
+        fx, fy = _local_force(
+            px,
+            py,
+            cx,
+            cy,
+            params.k_attr_per_cm,
+            field.clearance_cm,
+            field.away,
+            field.origin_cm[0],
+            field.origin_cm[1],
+            field.resolution_cm,
+            self._map.robot_radius_cm,
+            params.k_rep_cm2,
+            params.local_static_d0_cm,
+            params.d0_cm,
+            params.moving_rho_min_cm,
+            observation["obstacles_rel_pos"],
+            observation["obstacles_vel"],
+            observation["obstacles_radius"],
+            mask,
+            params.predict_s,
+            float(velocity[0]),
+            float(velocity[1]),
+        )
+        norm = math.hypot(fx, fy)
+        if norm < 1e-12:
+            return np.zeros(2, dtype=np.float32)
+        speed = tracker.speed() * params.max_speed_cm_s
+        want_x, want_y = fx / norm * speed, fy / norm * speed
+        if mask.any():
+            want_x, want_y, _unsafe = safe_velocity(
+                px,
+                py,
+                want_x,
+                want_y,
+                observation["obstacles_rel_pos"],
+                observation["obstacles_vel"],
+                observation["obstacles_radius"],
+                mask,
+                self._map.robot_radius_cm,
+                params.safety_margin_cm,
+                params.safety_horizon_s,
+                self._map.safe_free,
+                field.origin_cm[0],
+                field.origin_cm[1],
+                field.resolution_cm,
+                1.0,
+            )
+        scale = 1.0 / params.max_speed_cm_s
+        return np.array([want_x * scale, want_y * scale], dtype=np.float32)
+
+    def _blocked(
+        self, observation: dict[str, np.ndarray], route: _Route, progress_cm: float
+    ) -> bool:
+        params: DPFParams = self.params  # type: ignore[assignment]
+        samples, arcs = route.samples.ahead(progress_cm, params.block_horizon_cm)
+        if len(samples) == 0:
+            return False
+        position = observation["position"]
+        index, _ = first_conflict(
+            samples,
+            arcs,
+            float(position[0]),
+            float(position[1]),
+            observation["obstacles_rel_pos"],
+            observation["obstacles_vel"],
+            observation["obstacles_radius"],
+            observation["obstacles_mask"],
+            self._map.robot_radius_cm,
+            params.block_margin_cm,
+            self._speed_cm_s,
+            params.predict_s,
+        )
+        return index >= 0
+
+    # -- switching -----------------------------------------------------------------------
+    def _on_block(self, observation: dict[str, np.ndarray]) -> None:
+        params: DPFParams = self.params  # type: ignore[assignment]
+        interval = params.reevaluate_s / params.control_dt_s
+        if self._step - self._last_eval_step < interval:
+            return
+        self._last_eval_step = self._step
+        progress = self._tracker.progress_cm
+        stay = self._route_cost(self._route, progress, observation)
+        best_cost, best_route, best_point = math.inf, None, None
+        for option, point in self._switch_options(observation):
+            if self._blocked(observation, option, 0.0):
+                continue
+            cost = self._route_cost(option, 0.0, observation)
+            if cost < best_cost:
+                best_cost, best_route, best_point = cost, option, point
+        if best_route is not None and best_cost < stay - params.switch_hysteresis_cm:
+            self._set_route(best_route)
+            self._stats["switches"] += 1
+            self._switch_points.append(np.asarray(best_point, dtype=np.float64))
+            self._stats["switch_points_cm"] = np.array(self._switch_points)
+            self._blocked_steps = 0
+            return
+        if self._blocked_steps * params.control_dt_s >= params.replan_after_s:
+            self._replan(observation)
+
+    def _switch_options(self, observation: dict[str, np.ndarray]):
+        """Routes onto every other candidate over its nearest connection.
+
+        Yields ``(route, switch_point)``; each route starts at the robot. For each candidate ``j`` the connection
+        is the cheapest (in length plus static ``f_obs``) of: the path-net links from the
+        current candidate that start ahead of the robot (driving on to the link, then
+        along it), and direct free segments from the robot to points of ``j``.
+        """
+        params: DPFParams = self.params  # type: ignore[assignment]
+        position = np.asarray(observation["position"], dtype=np.float64)
+        route = self._route
+        progress = self._tracker.progress_cm
+        base = route.base
+        base_arc = progress + route.base_shift if progress >= route.join_arc else None
+        for j, target in enumerate(self._routes):
+            if j == base:
+                continue
+            best = (math.inf, None, None)
+            # path-net links ahead on the current candidate
+            if base >= 0 and base_arc is not None and self._net.count:
+                net = self._net
+                ahead = net.from_arc_cm - base_arc
+                pick = np.flatnonzero(
+                    (net.from_path == base)
+                    & (net.to_path == j)
+                    & (ahead >= 0.0)
+                    & (ahead <= params.block_horizon_cm)
+                )
+                for k in pick.tolist():
+                    lead = float(ahead[k] + net.length_cm[k])
+                    cost = (
+                        lead
+                        + (target.length_cm - net.to_arc_cm[k])
+                        + target.static_cost_from(float(net.to_arc_cm[k]))
+                    )
+                    if cost < best[0]:
+                        best = (cost, ("link", k), net.from_cm[k])
+            # direct joins from where the robot stands
+            samples = target.samples.samples_cm
+            arcs = target.samples.arc_cm
+            distance = np.hypot(samples[:, 0] - position[0], samples[:, 1] - position[1])
+            near = np.flatnonzero(distance <= params.max_link_cm)
+            if len(near):
+                free_mask = segments_free(
+                    self._map.safe_free,
+                    np.repeat(position[None, :], len(near), axis=0),
+                    samples[near],
+                    self._map.prior,
+                )
+                for k in near[free_mask].tolist():
+                    cost = (
+                        float(distance[k])
+                        + (target.length_cm - arcs[k])
+                        + target.static_cost_from(float(arcs[k]))
+                    )
+                    if cost < best[0]:
+                        best = (cost, ("direct", k), position)
+            if best[1] is None:
+                continue
+            kind, k = best[1]
+            if kind == "link":
+                net = self._net
+                head = _slice_polyline(self._candidates[base], base_arc, float(net.from_arc_cm[k]))
+                head = np.vstack([position, head[1:], net.to_cm[k]])
+                join_arc_j = float(net.to_arc_cm[k])
+            else:
+                head = np.vstack([position, target.samples.samples_cm[k]])
+                join_arc_j = float(target.samples.arc_cm[k])
+            tail = _slice_polyline(self._candidates[j], join_arc_j)
+            path = np.vstack([head, tail[1:]])
+            head_length = float(np.sum(np.hypot(*np.diff(head, axis=0).T)))
+            option = _Route(
+                path,
+                self._potential,
+                self._map,
+                j,
+                base_shift=join_arc_j - head_length,
+                join_arc=head_length,
+            )
+            yield option, best[2]
+
+    def _replan(self, observation: dict[str, np.ndarray]) -> None:
+        """Every alternative blocked too long: search around the perceived bodies."""
+        params: DPFParams = self.params  # type: ignore[assignment]
+        position = np.asarray(observation["position"], dtype=np.float64)
+        valid = observation["obstacles_mask"] > 0.5
+        centres = position + observation["obstacles_rel_pos"][valid]
+        radii = (
+            observation["obstacles_radius"][valid]
+            + self._map.robot_radius_cm
+            + params.margin_cm
+            + params.block_margin_cm
+        )
+        free = stamp_discs(
+            self._plan_free,
+            centres,
+            radii,
+            self._map.origin_cm,
+            self._map.resolution_cm,
+            observation["obstacles_vel"][valid],
+            1.0,
+        )
+        path, _cost, expanded = plan_on_grid(self._map, free, position, self._goal, "astar")
+        self._stats["nodes_expanded"] += expanded
+        self._stats["replans"] += 1
+        self._blocked_steps = 0
+        if path is not None:
+            self._set_route(_Route(path, self._potential, self._map, -1))
