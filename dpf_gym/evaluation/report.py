@@ -7,8 +7,9 @@ differ and why.
 
 The paper's "Time" is the duration of a run in its ROS/Rviz simulation, so it is set beside
 our simulated travel time (``travel_time_s``); our planning wall time (``plan_time_s``) is a
-column of its own. Paper-comparable columns are means over the *successful* episodes (a
-collided run stops short, which would shorten the mean path); rates count every episode.
+column of its own. Driving metrics (travel time, length, smoothness) are taken over the
+*successful* episodes (a collided run stops short, which would shorten the mean path);
+planning effort (plan time, nodes) over all episodes, and so are the rates.
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ class Table:
 
     def to_markdown(self) -> str:
         lines = [f"### {self.title}", ""]
-        lines.append("| " + " | ".join(self.columns) + " |")
+        lines.append("| " + " | ".join(c.replace("\n", " ") for c in self.columns) + " |")
         lines.append(
             "|" + "|".join("---" if i == 0 else "---:" for i in range(len(self.columns))) + "|"
         )
@@ -121,6 +122,16 @@ def _ordered(agents: Sequence[str]) -> list[str]:
     return known + [a for a in agents if a not in known]
 
 
+#: which episodes each paper-comparable metric is taken over: driving metrics over the
+#: successful episodes (a collided run stops short), planning effort over all of them
+_SUBSET = {
+    "travel_time_s": "success",
+    "path_length_cm": "success",
+    "plan_time_s": "all",
+    "nodes_expanded": "all",
+}
+
+
 def _paper_rows_order(by_agent: Mapping[str, Any]) -> list[str]:
     agents = _ordered(list(by_agent))
     return [a for a in PAPER_TABLE_I if a in by_agent] + [
@@ -143,8 +154,9 @@ def table_i(summary: Mapping[str, Any], env_id: str = STATIC_ENV) -> Table | Non
         title=f"Table I: static map {env_id.split('/')[-1]}, paper vs ours",
         columns=["", *headers],
         caption=(
-            "Ours: means over the successful episodes. Paper Time = duration of a ROS/Rviz "
-            "run; ours: simulated travel time, and planning wall time apart."
+            "Ours: means; travel and length over the successful episodes, plan time and "
+            "nodes over all. Paper Time = duration of a ROS/Rviz run; ours: simulated travel "
+            "time, and planning wall time apart."
         ),
     )
 
@@ -152,18 +164,18 @@ def table_i(summary: Mapping[str, Any], env_id: str = STATIC_ENV) -> Table | Non
         return [fmt(PAPER_TABLE_I[a][key], digits) if a in PAPER_TABLE_I else _DASH for a in agents]
 
     def ours(name: str, digits: int) -> list[str]:
-        return [fmt(_metric(by_agent[a], name).get("mean"), digits) for a in agents]
+        return [fmt(_metric(by_agent[a], name, _SUBSET[name]).get("mean"), digits) for a in agents]
 
     table.rows = [
-        ["success (ours)"]
+        ["success"]
         + [f"{by_agent[a]['counts']['success']}/{by_agent[a]['episodes']}" for a in agents],
-        ["Time (s), paper", *paper("time_s", 2)],
-        ["travel time (s), ours", *ours("travel_time_s", 2)],
-        ["plan time (s), ours", *ours("plan_time_s", 3)],
-        ["Cost (node), paper", *paper("nodes", 0)],
-        ["nodes expanded, ours", *ours("nodes_expanded", 0)],
-        ["Length (cm), paper", *paper("length_cm", 0)],
-        ["length (cm), ours", *ours("path_length_cm", 1)],
+        ["Time (s) paper", *paper("time_s", 2)],
+        ["travel (s) ours", *ours("travel_time_s", 2)],
+        ["plan (s) ours", *ours("plan_time_s", 3)],
+        ["Cost (node) paper", *paper("nodes", 0)],
+        ["nodes ours", *ours("nodes_expanded", 0)],
+        ["Length (cm) paper", *paper("length_cm", 0)],
+        ["length (cm) ours", *ours("path_length_cm", 1)],
     ]
     return table
 
@@ -181,8 +193,9 @@ def table_ii(
         title=f"Table II: Dynamic D-PF ({agent}) on {env_id.split('/')[-1]}, paper vs ours",
         columns=["", *(label for label, _ in statistics)],
         caption=(
-            f"Ours: the {n_ok} successful of {entry['episodes']} episodes "
-            f"(success rate {fmt_rate(entry['rates']['success'])}); std with ddof=1."
+            f"Ours: travel and length over the {n_ok} successful of {entry['episodes']} "
+            f"episodes (success rate {fmt_rate(entry['rates']['success'])}), plan time and "
+            "nodes over all; std with ddof=1."
         ),
     )
 
@@ -190,17 +203,17 @@ def table_ii(
         return [fmt(PAPER_TABLE_II[key][s], digits) for _, s in statistics]
 
     def ours(name: str, digits: int) -> list[str]:
-        stats = _metric(entry, name)
+        stats = _metric(entry, name, _SUBSET[name])
         return [fmt(stats.get(s), digits) for _, s in statistics]
 
     table.rows = [
-        ["Time (s), paper", *paper("time_s", 1)],
-        ["travel time (s), ours", *ours("travel_time_s", 1)],
-        ["plan time (s), ours", *ours("plan_time_s", 3)],
-        ["Cost (node), paper", *paper("nodes", 1)],
-        ["nodes expanded, ours", *ours("nodes_expanded", 1)],
-        ["Length (cm), paper", *paper("length_cm", 1)],
-        ["length (cm), ours", *ours("path_length_cm", 1)],
+        ["Time (s) paper", *paper("time_s", 1)],
+        ["travel (s) ours", *ours("travel_time_s", 1)],
+        ["plan (s) ours", *ours("plan_time_s", 3)],
+        ["Cost (node) paper", *paper("nodes", 1)],
+        ["nodes ours", *ours("nodes_expanded", 1)],
+        ["Length (cm) paper", *paper("length_cm", 1)],
+        ["length (cm) ours", *ours("path_length_cm", 1)],
     ]
     return table
 
