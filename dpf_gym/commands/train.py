@@ -59,6 +59,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-normalize-reward", action="store_true", help="do not wrap in VecNormalize"
     )
+    parser.add_argument(
+        "--clearance-penalty",
+        type=float,
+        default=0.0,
+        help="training-only reward: penalty per step when touching an obstacle (0: off)",
+    )
+    parser.add_argument(
+        "--clearance-margin-cm", type=float, default=5.0, help="gap where the penalty starts"
+    )
     parser.add_argument("--eval-freq", type=int, default=None, help="timesteps between evals")
     parser.add_argument("--eval-episodes", type=int, default=20, help="episodes per eval")
     parser.add_argument(
@@ -82,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
         env_kwargs=args.env_kwargs,
         algo_kwargs=args.algo_kwargs,
         normalize_reward=not args.no_normalize_reward,
+        clearance_penalty=args.clearance_penalty,
+        clearance_margin_cm=args.clearance_margin_cm,
         eval_freq=args.eval_freq,
         eval_episodes=args.eval_episodes,
         final_eval_episodes=args.final_eval_episodes,

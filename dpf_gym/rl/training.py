@@ -13,8 +13,8 @@
    ``checkpoint_freq`` timesteps, and TensorBoard logs when ``tensorboard`` is installed;
 4. writes ``DIR/model.zip`` (the selected model: best selection evaluation),
    ``DIR/final_model.zip``, ``DIR/vecnormalize.pkl`` (if rewards were normalised),
-   ``DIR/learning_curve.json`` and ``DIR/config.json`` (the exact configuration, the resolved
-   hyperparameters, library versions, wall time and results);
+   ``DIR/learning_curve.json`` (+ ``.png``) and ``DIR/config.json`` (the exact configuration,
+   the resolved hyperparameters, library versions, wall time and results);
 5. reloads ``DIR/model.zip`` the way the RL agent does and reports its success rate on
    ``final_eval_episodes`` report seeds (``REPORT_SEED_START + i``), disjoint from the
    training and selection seeds.
@@ -110,6 +110,9 @@ class TrainConfig:
         env_kwargs: ``gym.make`` overrides for training and evaluation (reward settings too).
         algo_kwargs: hyperparameter overrides over :data:`DEFAULT_HYPERPARAMETERS`.
         normalize_reward: wrap the training envs in ``VecNormalize(norm_obs=False)``.
+        clearance_penalty: training-only shaping (:class:`~dpf_gym.rl.wrappers.ClearanceShaping`):
+            penalty per step at contact distance; 0 disables it.
+        clearance_margin_cm: gap below which the clearance penalty starts.
         velocity_scale_cm_s: encoder velocity scale; None: the robot's maximum speed.
         eval_freq: timesteps between selection evaluations; None: ``total_timesteps // 20``.
         eval_episodes: episodes per selection evaluation.
@@ -128,6 +131,8 @@ class TrainConfig:
     env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     algo_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     normalize_reward: bool = True
+    clearance_penalty: float = 0.0
+    clearance_margin_cm: float = 5.0
     velocity_scale_cm_s: float | None = None
     eval_freq: int | None = None
     eval_episodes: int = 20
@@ -174,6 +179,9 @@ class TrainConfig:
             parts += ["--algo-kwargs", json.dumps(dict(self.algo_kwargs), sort_keys=True)]
         if not self.normalize_reward:
             parts.append("--no-normalize-reward")
+        if self.clearance_penalty:
+            parts += ["--clearance-penalty", repr(self.clearance_penalty)]
+            parts += ["--clearance-margin-cm", repr(self.clearance_margin_cm)]
         if self.eval_freq is not None:
             parts += ["--eval-freq", str(self.eval_freq)]
         if self.eval_episodes != 20:
@@ -247,6 +255,14 @@ def validate_config(config: TrainConfig) -> tuple[Any, dict[str, Any]]:
         raise TrainConfigError(
             f"seed {config.seed} is outside the training seed range [0, {TRAIN_SEED_END}); "
             f"seeds from {EVAL_SEED_START} on are reserved for evaluation"
+        )
+    for name in ("clearance_penalty", "clearance_margin_cm"):
+        value = getattr(config, name)
+        if not isinstance(value, (int, float)) or not value >= 0:
+            raise TrainConfigError(f"{name} must be a number >= 0, got {value!r}")
+    if config.clearance_margin_cm <= 0:
+        raise TrainConfigError(
+            f"clearance_margin_cm must be > 0, got {config.clearance_margin_cm!r}"
         )
     if config.vec_env not in _VEC_ENVS:
         raise TrainConfigError(f"vec_env={config.vec_env!r}; valid: {list(_VEC_ENVS)}")
@@ -384,6 +400,8 @@ def train(
             base_seed=config.seed,
             rank=rank,
             n_envs=config.n_envs,
+            clearance_penalty=float(config.clearance_penalty),
+            clearance_margin_cm=float(config.clearance_margin_cm),
         )
         for rank in range(config.n_envs)
     ]
@@ -452,6 +470,9 @@ def train(
         "final_eval": final.summary(),
     }
     config_path.write_text(json.dumps(record, indent=2) + "\n")
+    from dpf_gym.rl.plots import plot_learning_curve
+
+    plot_learning_curve(curve_path, out_dir / "learning_curve.png", config_path)
     if verbose:
         print(
             f"final evaluation on {len(report_seeds)} held-out seeds "
@@ -476,12 +497,18 @@ def _cpu_count() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
-def export_policy(run_dir: str | Path, policy_dir: str | Path, stem: str) -> list[Path]:
+def export_policy(
+    run_dir: str | Path,
+    policy_dir: str | Path,
+    stem: str,
+    figure_dir: str | Path | None = None,
+) -> list[Path]:
     """Copy a training run's files into ``policy_dir`` under ``stem`` (the shipped layout).
 
     ``model.zip`` -> ``STEM.zip``, ``config.json`` -> ``STEM.config.json``,
     ``vecnormalize.pkl`` -> ``STEM.vecnormalize.pkl``, ``learning_curve.json`` ->
-    ``STEM.learning_curve.json``. Returns the written paths.
+    ``STEM.learning_curve.json``; with ``figure_dir``, ``learning_curve.png`` ->
+    ``figure_dir/learning_curve_STEM.png``. Returns the written paths.
     """
     run_dir, policy_dir = Path(run_dir), Path(policy_dir)
     policy_dir.mkdir(parents=True, exist_ok=True)
@@ -496,6 +523,11 @@ def export_policy(run_dir: str | Path, policy_dir: str | Path, stem: str) -> lis
             target = policy_dir / f"{stem}.{suffix}"
             shutil.copyfile(run_dir / source, target)
             written.append(target)
+    if figure_dir is not None and (run_dir / "learning_curve.png").exists():
+        figure = Path(figure_dir) / f"learning_curve_{stem}.png"
+        figure.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(run_dir / "learning_curve.png", figure)
+        written.append(figure)
     if not (policy_dir / f"{stem}.zip").exists():
         raise FileNotFoundError(f"{run_dir} holds no model.zip; is it a `dpf-gym train` run?")
     return written

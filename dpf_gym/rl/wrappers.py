@@ -52,6 +52,7 @@ from gymnasium import spaces
 __all__ = [
     "EVAL_SEED_START",
     "FEATURE_BOUND",
+    "ClearanceShaping",
     "REPORT_SEED_START",
     "TRAIN_SEED_END",
     "EncoderConfig",
@@ -282,6 +283,41 @@ class TrainingSeeds(gym.Wrapper):
         return observation, reward, terminated, truncated, info
 
 
+class ClearanceShaping(gym.Wrapper):
+    """Training-only reward term: a penalty for passing close to any obstacle.
+
+    Per step, ``-penalty * clip((margin_cm - gap_cm) / margin_cm, 0, 1)`` where ``gap_cm`` is
+    the shortest lidar range minus the robot radius (lidar sees static blocks, walls and
+    moving bodies). It is added to the env reward and reported as
+    ``info["reward_terms"]["clearance"]``. Inference never sees rewards, so the RL agent needs
+    nothing of it; it only teaches the policy to keep a margin instead of cutting corners.
+    """
+
+    def __init__(self, env: gym.Env, penalty: float, margin_cm: float) -> None:
+        super().__init__(env)
+        if penalty < 0 or margin_cm <= 0:
+            raise ValueError(
+                f"clearance shaping needs penalty >= 0 and margin_cm > 0, got {penalty}, "
+                f"{margin_cm}"
+            )
+        self.penalty = float(penalty)
+        self.margin_cm = float(margin_cm)
+        self._radius_cm = 0.0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        observation, info = self.env.reset(seed=seed, options=options)
+        self._radius_cm = float(info["map_prior"]["robot_radius_cm"])
+        return observation, info
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        gap_cm = float(np.min(observation["lidar"])) - self._radius_cm
+        term = -self.penalty * min(max((self.margin_cm - gap_cm) / self.margin_cm, 0.0), 1.0)
+        info = dict(info)
+        info["reward_terms"] = {**info.get("reward_terms", {}), "clearance": term}
+        return observation, reward + term, terminated, truncated, info
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class EnvFactory:
     """Picklable env constructor for a vec env worker.
@@ -297,12 +333,16 @@ class EnvFactory:
     base_seed: int = 0
     rank: int = 0
     n_envs: int = 1
+    clearance_penalty: float = 0.0
+    clearance_margin_cm: float = 5.0
     monitor: bool = True
 
     def __call__(self) -> gym.Env:
         import dpf_gym  # noqa: F401  (registers the env ids in this process)
 
         env = gym.make(self.env_id, **dict(self.env_kwargs))
+        if self.clearance_penalty > 0:
+            env = ClearanceShaping(env, self.clearance_penalty, self.clearance_margin_cm)
         env = TrainingSeeds(env, self.base_seed, self.rank, self.n_envs)
         env = FlatObservation(env, ObservationEncoder(self.encoder))
         if self.monitor:

@@ -1,0 +1,63 @@
+"""Learning-curve figure of a training run (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+__all__ = ["plot_learning_curve"]
+
+
+def plot_learning_curve(
+    curve_path: str | Path, out_path: str | Path, config_path: str | Path | None = None
+) -> Path:
+    """Plot evaluation success rate and mean return against timesteps.
+
+    Args:
+        curve_path: a ``learning_curve.json`` written by ``dpf-gym train``.
+        out_path: the PNG to write.
+        config_path: the run's ``config.json``; when given, the title names the env and
+            algorithm, the selected model is marked and the held-out result is printed.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    evaluations = json.loads(Path(curve_path).read_text())["evaluations"]
+    steps = [point["timesteps"] for point in evaluations]
+    success = [100.0 * point["success_rate"] for point in evaluations]
+    returns = [point["mean_return"] for point in evaluations]
+    config = json.loads(Path(config_path).read_text()) if config_path else {}
+
+    figure, left = plt.subplots(figsize=(7.0, 3.6), dpi=120)
+    right = left.twinx()
+    left.plot(steps, success, "o-", color="tab:green", label="success rate (selection seeds)")
+    right.plot(steps, returns, "s--", color="tab:blue", alpha=0.6, label="mean return")
+    left.set_xlabel("training timesteps")
+    left.set_ylabel("success rate (%)")
+    right.set_ylabel("mean episode return")
+    left.set_ylim(-3, 103)
+    left.grid(alpha=0.3)
+    results = config.get("results", {})
+    title = "learning curve"
+    if config:
+        title = f"{config['env_id']}  {config['algo'].upper()}"
+    if results:
+        selected = results["selected_timesteps"]
+        left.axvline(selected, color="grey", linestyle=":", label=f"selected model (t={selected})")
+        final = results["final_eval"]
+        title += (
+            f"  |  held-out: {100 * final['success_rate']:.0f}% success "
+            f"over {final['episodes']} seeds"
+        )
+    left.set_title(title, fontsize=9)
+    handles = left.get_legend_handles_labels()[0] + right.get_legend_handles_labels()[0]
+    labels = left.get_legend_handles_labels()[1] + right.get_legend_handles_labels()[1]
+    left.legend(handles, labels, loc="lower right", fontsize=7)
+    figure.tight_layout()
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(out_path)
+    plt.close(figure)
+    return out_path

@@ -1,0 +1,320 @@
+"""RL baselines: the training CLI end to end, the RL agent, shipped policies, clear errors."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dpf_gym  # noqa: F401  (registers the ids)
+from dpf_gym.cli import main
+from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, shipped_policies
+from dpf_gym.rl.wrappers import (
+    EVAL_SEED_START,
+    REPORT_SEED_START,
+    TRAIN_SEED_END,
+    ClearanceShaping,
+    EncoderConfig,
+    FlatObservation,
+    ObservationEncoder,
+    TrainingSeeds,
+)
+
+STATIC = "dpf_gym/Static300x150-v0"
+DYNAMIC = "dpf_gym/Dynamic600x600-v0"
+SHIPPED_IDS = (STATIC, DYNAMIC)
+#: gym.make argument: short episodes keep the tiny runs' evaluations fast
+SHORT_EPISODES = {"max_episode_steps": 200}
+#: a few hundred steps of PPO: enough to exercise every stage, not to learn
+TINY = [
+    "--algo-kwargs",
+    json.dumps({"n_steps": 128, "batch_size": 64, "n_epochs": 1}),
+    "--timesteps",
+    "256",
+    "--eval-episodes",
+    "1",
+    "--final-eval-episodes",
+    "1",
+    "--no-progress-bar",
+    "--quiet",
+]
+
+
+def make_rl_agent(env: gym.Env, **params):
+    """The RL agent through the registry when it exists (another engineer's module)."""
+    try:
+        from dpf_gym.agents import make_agent
+    except ImportError:
+        from dpf_gym.agents.rl_agent import RLAgent
+
+        return RLAgent(env.observation_space, env.action_space, **params)
+    return make_agent("rl", env.observation_space, env.action_space, **params)
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory) -> Path:
+    """A tiny training run through the CLI (single DummyVecEnv worker)."""
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path_factory.mktemp("run") / "static"
+    argv = ["train", "--env", STATIC, "--n-envs", "1", "--out", str(out)]
+    argv += ["--env-kwargs", json.dumps(SHORT_EPISODES), *TINY]
+    assert main(argv) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def sixteen_beam_run(tmp_path_factory) -> Path:
+    """A tiny run on n_beams=16 through two SubprocVecEnv workers (ids made in subprocesses)."""
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path_factory.mktemp("run") / "beams16"
+    argv = ["train", "--env", STATIC, "--n-envs", "2", "--vec-env", "subproc", "--out", str(out)]
+    argv += ["--env-kwargs", json.dumps({"n_beams": 16, **SHORT_EPISODES}), *TINY]
+    assert main(argv) == 0
+    return out
+
+
+# -- training through the CLI --------------------------------------------------------------
+def test_cli_training_writes_model_config_statistics_and_curve(trained_run: Path) -> None:
+    for name in ("model.zip", "config.json", "vecnormalize.pkl", "learning_curve.json"):
+        assert (trained_run / name).is_file(), name
+    config = json.loads((trained_run / "config.json").read_text())
+    assert config["env_id"] == STATIC and config["algo"] == "ppo"
+    assert config["status"] == "done"
+    assert config["resolved"]["hyperparameters"]["n_steps"] == 128
+    final = config["results"]["final_eval"]
+    assert final["episodes"] == 1 and final["first_seed"] == REPORT_SEED_START
+    curve = json.loads((trained_run / "learning_curve.json").read_text())["evaluations"]
+    assert curve[0]["timesteps"] == 0 and curve[-1]["timesteps"] >= 256
+    assert all(0.0 <= point["success_rate"] <= 1.0 for point in curve)
+    assert any((trained_run / "checkpoints").glob("*.zip"))
+
+
+def test_cli_trained_model_loads_as_agent_and_acts(trained_run: Path) -> None:
+    env = gym.make(STATIC)
+    agent = make_rl_agent(env, model_path=str(trained_run / "model.zip"))
+    assert agent.name == "rl"
+    observation, info = env.reset(seed=EVAL_SEED_START)
+    agent.reset(observation, info)
+    for _ in range(20):
+        action, _ = agent.predict(observation)
+        assert env.action_space.contains(action)
+        observation, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    stats = agent.stats()
+    assert stats["nodes_expanded"] == 0 and stats["plan_time_s"] > 0.0
+
+
+def test_cli_subprocess_workers_train_with_env_overrides(sixteen_beam_run: Path) -> None:
+    config = json.loads((sixteen_beam_run / "config.json").read_text())
+    assert config["resolved"]["vec_env"] == "subproc"
+    assert config["env_kwargs"] == {"n_beams": 16, **SHORT_EPISODES}
+    assert config["observation_signature"]["lidar"] == [16]
+    env = gym.make(STATIC, n_beams=16)
+    agent = make_rl_agent(env, model_path=str(sixteen_beam_run / "model.zip"))
+    observation, info = env.reset(seed=0)
+    agent.reset(observation, info)
+    assert env.action_space.contains(agent.predict(observation)[0])
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--env", STATIC, "--algo", "dqn"], "unknown algorithm 'dqn'"),
+        (["--env", "dpf_gym/Nowhere-v0"], "unknown env id 'dpf_gym/Nowhere-v0'"),
+        (["--env", STATIC, "--timesteps", "0"], "must be a positive integer"),
+        (["--env", STATIC, "--timesteps", "-5"], "must be a positive integer"),
+        (["--env", STATIC, "--env-kwargs", '{"n_beamz": 3}'], "n_beamz"),
+        (["--env", STATIC, "--seed", str(EVAL_SEED_START)], "reserved for evaluation"),
+    ],
+)
+def test_cli_bad_input_fails_before_work_starts(tmp_path, capsys, argv, message) -> None:
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "never"
+    assert main(["train", *argv, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+# -- shipped policies ----------------------------------------------------------------------
+def test_policies_are_shipped_for_both_paper_maps() -> None:
+    assert set(SHIPPED_IDS) <= set(shipped_policies())
+
+
+@pytest.mark.parametrize("env_id", SHIPPED_IDS)
+def test_shipped_policy_loads_by_env_id_and_acts_deterministically(env_id: str) -> None:
+    pytest.importorskip("stable_baselines3")
+    env = gym.make(env_id)
+    agent = make_rl_agent(env, env_id=env_id)
+    observation, info = env.reset(seed=REPORT_SEED_START)
+    agent.reset(observation, info)
+    for _ in range(30):
+        action, _ = agent.predict(observation)
+        assert env.action_space.contains(action)
+        again, _ = agent.predict(observation)
+        np.testing.assert_array_equal(action, again)
+        observation, _, terminated, truncated, _ = env.step(action)
+        assert not (terminated or truncated)
+
+
+@pytest.mark.parametrize("env_id", SHIPPED_IDS)
+def test_shipped_policy_records_its_held_out_evaluation(env_id: str) -> None:
+    config_path = shipped_policies()[env_id].with_suffix(".config.json")
+    config = json.loads(config_path.read_text())
+    final = config["results"]["final_eval"]
+    assert final["episodes"] == 100 and final["first_seed"] == REPORT_SEED_START
+    curve_path = config_path.with_name(config_path.name.replace(".config.", ".learning_curve."))
+    assert json.loads(curve_path.read_text())["evaluations"]
+
+
+def test_shipped_static_policy_reaches_the_goal() -> None:
+    pytest.importorskip("stable_baselines3")
+    from dpf_gym.rl.evaluation import evaluate_on_seeds
+
+    env = gym.make(STATIC)
+    agent = make_rl_agent(env, env_id=STATIC)
+    seeds = [REPORT_SEED_START + i for i in range(10)]
+    result = evaluate_on_seeds(lambda obs: agent.predict(obs)[0], STATIC, seeds, env=env)
+    assert result.success_rate >= 0.8, result.outcomes
+
+
+def test_unshipped_env_id_names_the_ids_that_have_a_policy() -> None:
+    env = gym.make("dpf_gym/Random-v0")
+    with pytest.raises(PolicyNotFoundError, match="Static300x150-v0") as error:
+        make_rl_agent(env, env_id="dpf_gym/Random-v0")
+    assert "dpf_gym/Random-v0" in str(error.value)
+
+
+def test_agent_without_env_id_or_model_path_says_what_it_needs() -> None:
+    env = gym.make(STATIC)
+    with pytest.raises(ValueError, match="env_id"):
+        make_rl_agent(env)
+
+
+# -- bad model files -----------------------------------------------------------------------
+def test_missing_model_file_is_named(tmp_path) -> None:
+    env = gym.make(STATIC)
+    missing = tmp_path / "nothing.zip"
+    with pytest.raises(FileNotFoundError, match="nothing.zip"):
+        make_rl_agent(env, model_path=str(missing))
+
+
+def test_corrupt_zip_is_named(trained_run: Path, tmp_path) -> None:
+    shutil.copyfile(trained_run / "config.json", tmp_path / "config.json")
+    corrupt = tmp_path / "model.zip"
+    data = (trained_run / "model.zip").read_bytes()
+    corrupt.write_bytes(data[: len(data) // 2])  # truncated download
+    env = gym.make(STATIC)
+    with pytest.raises(PolicyFileError, match="not a zip") as error:
+        make_rl_agent(env, model_path=str(corrupt))
+    assert str(corrupt) in str(error.value)
+
+
+def test_zip_that_is_not_a_model_is_named(trained_run: Path, tmp_path) -> None:
+    shutil.copyfile(trained_run / "config.json", tmp_path / "config.json")
+    bogus = tmp_path / "model.zip"
+    with zipfile.ZipFile(bogus, "w") as archive:
+        archive.writestr("readme.txt", "not a policy")
+    env = gym.make(STATIC)
+    with pytest.raises(PolicyFileError, match="not a readable stable-baselines3 PPO") as error:
+        make_rl_agent(env, model_path=str(bogus))
+    assert str(bogus) in str(error.value)
+
+
+def test_model_without_its_configuration_is_refused(trained_run: Path, tmp_path) -> None:
+    alone = tmp_path / "alone.zip"
+    shutil.copyfile(trained_run / "model.zip", alone)
+    env = gym.make(STATIC)
+    with pytest.raises(PolicyFileError, match="no configuration JSON"):
+        make_rl_agent(env, model_path=str(alone))
+
+
+def test_model_trained_on_other_observations_names_the_mismatch(sixteen_beam_run: Path) -> None:
+    env = gym.make(STATIC)  # 32 beams
+    with pytest.raises(PolicyFileError, match=r"lidar: trained on shape \(16,\)") as error:
+        make_rl_agent(env, model_path=str(sixteen_beam_run / "model.zip"))
+    assert "(32,)" in str(error.value) and "model.zip" in str(error.value)
+
+
+def test_missing_stable_baselines3_says_how_to_install(trained_run: Path, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import now fails
+    env = gym.make(STATIC)
+    with pytest.raises(ImportError, match=r"pip install dpf_gym\[rl\]"):
+        make_rl_agent(env, model_path=str(trained_run / "model.zip"))
+
+
+def test_rl_agent_module_imports_without_sb3_or_torch() -> None:
+    code = (
+        "import sys; sys.modules['stable_baselines3'] = None; sys.modules['torch'] = None\n"
+        "from dpf_gym.agents.rl_agent import RLAgent\n"
+        "assert RLAgent.name == 'rl'\n"
+        "import dpf_gym.rl, dpf_gym.commands.train\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# -- observation encoding and seeds --------------------------------------------------------
+@pytest.mark.parametrize("env_id", SHIPPED_IDS)
+def test_encoder_scales_observations_to_unit_range(env_id: str) -> None:
+    env = gym.make(env_id)
+    encoder = ObservationEncoder(EncoderConfig.from_space(env.observation_space))
+    wrapped = FlatObservation(gym.make(env_id), encoder)
+    observation, _ = env.reset(seed=3)
+    flat, _ = wrapped.reset(seed=3)
+    np.testing.assert_array_equal(flat, encoder.encode(observation))  # agent == training
+    assert wrapped.observation_space.contains(flat)
+    for _ in range(50):
+        flat, *_ = wrapped.step(np.array([0.5, 0.5], np.float32))
+        assert np.all(np.abs(flat) <= 1.5)
+
+
+def test_encoder_refuses_other_sensor_shapes() -> None:
+    encoder = ObservationEncoder(EncoderConfig.from_space(gym.make(STATIC).observation_space))
+    with pytest.raises(ValueError, match=r"lidar \(16,\)"):
+        FlatObservation(gym.make(STATIC, n_beams=16), encoder)
+
+
+class _RecordSeeds(gym.Wrapper):
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.seeds: list[int | None] = []
+
+    def reset(self, *, seed=None, options=None):
+        self.seeds.append(seed)
+        return self.env.reset(seed=seed, options=options)
+
+
+def test_training_seeds_are_explicit_and_stay_below_the_evaluation_range() -> None:
+    recorder = _RecordSeeds(gym.make(STATIC))
+    env = TrainingSeeds(recorder, base_seed=TRAIN_SEED_END - 3, rank=1, n_envs=2)
+    for _ in range(4):
+        env.reset()
+    # worker 1 of 2: base + 1, then every second seed, wrapping inside the training range
+    assert recorder.seeds == [TRAIN_SEED_END - 2, 0, 2, 4]
+    env.reset(seed=10)  # SB3 seeds each worker once
+    env.reset()
+    assert recorder.seeds[-2:] == [10, 12]
+    with pytest.raises(ValueError, match="outside the training range"):
+        env.reset(seed=EVAL_SEED_START)
+
+
+def test_clearance_shaping_penalises_only_near_obstacles() -> None:
+    env = ClearanceShaping(gym.make(STATIC), penalty=1.0, margin_cm=5.0)
+    env.reset(seed=0)  # start near (20, 20): 10 cm from the walls
+    terms = []
+    for _ in range(30):
+        _, reward, terminated, _, info = env.step(np.array([-1.0, 0.0], np.float32))
+        terms.append(info["reward_terms"]["clearance"])
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+        if terminated:
+            break
+    assert terms[0] == 0.0  # ~9 cm from the wall: outside the margin
+    assert min(terms) < -0.5  # driving into the wall costs up to the full penalty
+    assert all(-1.0 <= term <= 0.0 for term in terms)
