@@ -341,6 +341,10 @@ def run_job(job: Job) -> EpisodeRecord:
 
 
 def _worker_init() -> None:
+    # one math-library thread per worker process: N workers on N cores, not N x threads
+    # (set before any agent imports torch or a BLAS; a user's own setting wins)
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
     import dpf_gym  # noqa: F401 - registers the env ids in a spawned process
 
 
@@ -371,6 +375,9 @@ def sweep(
     Finished episodes already in the file are kept and not rerun (resume), a torn last
     line is dropped first. At the end the file is rewritten in job order, so its content
     does not depend on ``workers``. Returns the records in job order.
+
+    With ``workers > 1`` the episodes run in spawned processes, so a script that calls
+    this must guard its entry point with ``if __name__ == "__main__":``.
 
     Args:
         jobs: the episodes, e.g. :meth:`ComparePlan.jobs`.
