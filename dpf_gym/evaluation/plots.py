@@ -386,7 +386,7 @@ def plot_snapshots(trace: EpisodeTrace, path: Path, count: int = 4) -> Path:
     columns = 2
     rows = (len(snapshots) + 1) // 2
     height_px, width_px = snapshots[0].image.shape[:2]
-    figure = _figure(10.0, rows * 5.0 * height_px / width_px + 0.6)
+    figure = _figure(12.0, rows * 6.0 * height_px / width_px + 0.6)
     axes = figure.subplots(rows, columns, squeeze=False).ravel()
     for ax, frame in zip(axes, snapshots, strict=False):
         ax.imshow(frame.image)
