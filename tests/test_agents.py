@@ -294,6 +294,16 @@ def test_blind_dijkstra_fails_on_the_blocked_route(blocked_records):
         assert record.outcome != "success" or record.collisions > 0, record
 
 
+def test_astar_replan_on_block_goes_around_the_body():
+    records = _episodes(
+        STATIC, "astar", SEEDS[:3], {"moving_bodies": (BLOCKER,)}, {"replan": "on_block"}
+    )
+    for record in records:
+        assert record.outcome == "success", record
+        assert record.replans >= 1
+        assert record.switches == 0
+
+
 def test_switch_point_recorded_and_route_changes():
     env = gym.make(STATIC, moving_bodies=(BLOCKER,))
     agent = make_agent("dpf", env.observation_space, env.action_space)

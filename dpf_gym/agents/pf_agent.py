@@ -33,6 +33,7 @@ a minimum and oscillating around it.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -148,7 +149,8 @@ class PotentialFieldAgent(Agent):
         self._map = StaticMap(info["map_prior"], 0.0)
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         self._window = max(int(round(params.stuck_window_s / params.control_dt_s)), 1)
-        self._best_history: list[float] = []
+        # best distance to the goal at each of the last window + 1 steps
+        self._best_history: deque[float] = deque(maxlen=self._window + 1)
         self._best = math.inf
         position = np.asarray(observation["position"], dtype=np.float64)
         self._stats["planned_path_cm"] = np.stack([position, self._goal])
@@ -195,7 +197,5 @@ class PotentialFieldAgent(Agent):
         self._best = min(self._best, distance)
         history = self._best_history
         history.append(self._best)
-        if len(history) > self._window:
-            if history[-self._window - 1] - self._best < params.min_progress_cm:
-                self._stats["stuck"] = True
-            del history[0]
+        if len(history) == history.maxlen and history[0] - self._best < params.min_progress_cm:
+            self._stats["stuck"] = True

@@ -116,7 +116,7 @@ class PathNet:
 
     def polylines(self) -> list[np.ndarray]:
         """Each link as a ``(2, 2)`` polyline (for a renderer)."""
-        return [np.stack([a, b]) for a, b in zip(self.from_cm, self.to_cm)]
+        return list(np.stack([self.from_cm, self.to_cm], axis=1))
 
     def connected(self, n_paths: int) -> bool:
         """Whether the graph with the paths as nodes and the links as edges is connected."""

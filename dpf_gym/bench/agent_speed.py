@@ -1,0 +1,185 @@
+"""Agent speed: D-PF's initial plan against one distance field, and per-step decision times.
+
+Two measurements, both in this process:
+
+1. **D-PF initial plan** on the ``dpf_gym/Dynamic600x600-v0`` preset (600 x 600 cells): the
+   median time of ``DynamicDPFAgent.reset`` (candidate paths = two Dijkstra fields + via-node
+   selection, path-net, eq. 6 selection), warm (the static map's distance transform cached,
+   as on every episode after the first of a fixed map) and cold (cache cleared, the
+   transform included), against the median time of one full
+   :func:`dpf_gym.planning.distance_field` on the same grid. The goal is a ratio <= 3
+   (two fields are unavoidable for the via-node method, so <= 3 leaves one field's worth
+   for the rest). The components are timed too.
+2. **Per-step decision time** of every planner agent: each ``predict`` call timed with
+   ``perf_counter`` over whole episodes (``--episodes`` seeds per env) on the static
+   300x150 and dynamic 600x600 presets: median, 95th percentile and maximum, plus the reset
+   (planning) time. Goal for D-PF: median <= 1 ms, never more than the 0.1 s control period.
+
+Run with ``dpf-gym bench agents`` or ``python benchmarks/agent_speed.py``; ``--json PATH``
+also writes the figures as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from collections.abc import Sequence
+
+import gymnasium as gym
+import numpy as np
+
+import dpf_gym  # noqa: F401
+from dpf_gym.agents import make_agent
+from dpf_gym.agents.tracking import StaticMap
+from dpf_gym.planning import build_path_net, candidate_paths, distance_field
+
+PLANNERS = ("astar", "dijkstra", "pf", "dpf")
+ENVS = ("dpf_gym/Static300x150-v0", "dpf_gym/Dynamic600x600-v0")
+PLAN_ENV = "dpf_gym/Dynamic600x600-v0"
+
+
+def _median_ms(values: Sequence[float]) -> float:
+    return 1e3 * statistics.median(values)
+
+
+def measure_initial_plan(repeats: int) -> dict[str, float]:
+    """Median times (ms) of D-PF's reset and its parts vs one distance field, 600x600."""
+    env = gym.make(PLAN_ENV)
+    agent = make_agent("dpf", env.observation_space, env.action_space)
+    params = agent.params
+    observation, info = env.reset(seed=0)
+    agent.reset(observation, info)  # compile / load the kernels
+    field_t, cands_t, net_t, warm_t, cold_t = [], [], [], [], []
+    for seed in range(repeats):
+        observation, info = env.reset(seed=seed)
+        static_map = StaticMap(info["map_prior"], params.margin_cm)
+        free = static_map.plan_free
+        start = static_map.cell(observation["position"])
+        goal = static_map.cell(observation["goal"])
+        started = time.perf_counter()
+        distance_field(free, goal)
+        field_t.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        candidates = candidate_paths(
+            free,
+            start,
+            goal,
+            static_map.prior,
+            n_alternatives=params.n_alternatives,
+            max_stretch=params.max_stretch,
+            max_overlap=params.max_overlap,
+            tube_cm=params.tube_cm,
+            via_spacing_cm=params.via_spacing_cm,
+            start_cm=observation["position"],
+            goal_cm=observation["goal"],
+        )
+        cands_t.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        build_path_net(
+            candidates.paths_cm,
+            free,
+            static_map.prior,
+            link_spacing_cm=params.link_spacing_cm,
+            max_link_cm=params.max_link_cm,
+            min_link_cm=params.tube_cm / 2,
+        )
+        net_t.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        agent.reset(observation, info)
+        warm_t.append(time.perf_counter() - started)
+        StaticMap.clear_cache()
+        started = time.perf_counter()
+        agent.reset(observation, info)
+        cold_t.append(time.perf_counter() - started)
+    env.close()
+    field = _median_ms(field_t)
+    return {
+        "distance_field_ms": field,
+        "candidates_ms": _median_ms(cands_t),
+        "path_net_ms": _median_ms(net_t),
+        "reset_warm_ms": _median_ms(warm_t),
+        "reset_cold_ms": _median_ms(cold_t),
+        "ratio_warm": _median_ms(warm_t) / field,
+        "ratio_cold": _median_ms(cold_t) / field,
+        "n_candidates": len(candidates.paths_cm),
+    }
+
+
+def measure_steps(env_id: str, name: str, episodes: int) -> dict[str, float]:
+    """Per-step decision times (ms) of one agent over whole episodes."""
+    env = gym.make(env_id)
+    agent = make_agent(name, env.observation_space, env.action_space)
+    observation, info = env.reset(seed=10_000)  # warm-up episode start (compilation)
+    agent.reset(observation, info)
+    agent.predict(observation)
+    steps: list[float] = []
+    resets: list[float] = []
+    for seed in range(episodes):
+        observation, info = env.reset(seed=seed)
+        started = time.perf_counter()
+        agent.reset(observation, info)
+        resets.append(time.perf_counter() - started)
+        while True:
+            started = time.perf_counter()
+            action, _ = agent.predict(observation)
+            steps.append(time.perf_counter() - started)
+            observation, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated or agent.stats()["stuck"]:
+                break
+    env.close()
+    values = np.array(steps) * 1e3
+    return {
+        "steps": int(len(values)),
+        "median_ms": float(np.median(values)),
+        "p95_ms": float(np.percentile(values, 95)),
+        "max_ms": float(values.max()),
+        "reset_median_ms": _median_ms(resets),
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="dpf-gym bench agents", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("--repeats", type=int, default=5, help="D-PF resets timed (seeds)")
+    parser.add_argument("--episodes", type=int, default=3, help="episodes per agent and env")
+    parser.add_argument("--agents", nargs="+", default=list(PLANNERS), choices=PLANNERS)
+    parser.add_argument("--json", default=None, help="also write the figures to this file")
+    args = parser.parse_args(list(argv) if argv is not None else None)
+
+    plan = measure_initial_plan(args.repeats)
+    print(f"D-PF initial plan on {PLAN_ENV} (median of {args.repeats} seeds)")
+    print(f"  one distance_field        {plan['distance_field_ms']:8.1f} ms")
+    print(
+        f"  candidate paths           {plan['candidates_ms']:8.1f} ms  (2 fields + via selection)"
+    )
+    print(f"  path-net                  {plan['path_net_ms']:8.1f} ms")
+    print(
+        f"  reset, map cached         {plan['reset_warm_ms']:8.1f} ms  "
+        f"ratio {plan['ratio_warm']:.2f} x field (goal <= 3)"
+    )
+    print(
+        f"  reset, cold (with EDT)    {plan['reset_cold_ms']:8.1f} ms  "
+        f"ratio {plan['ratio_cold']:.2f} x field"
+    )
+    print(f"  candidates                {plan['n_candidates']:8d}")
+
+    steps: dict[str, dict[str, dict[str, float]]] = {}
+    print(f"\nPer-step decision time ({args.episodes} episodes per agent and env)")
+    header = f"  {'env':28s} {'agent':9s} {'steps':>6s} {'median':>9s} {'p95':>9s} {'max':>9s} {'reset':>9s}"
+    print(header)
+    for env_id in ENVS:
+        for name in args.agents:
+            figures = measure_steps(env_id, name, args.episodes)
+            steps.setdefault(env_id, {})[name] = figures
+            print(
+                f"  {env_id:28s} {name:9s} {figures['steps']:6d} "
+                f"{figures['median_ms']:7.3f}ms {figures['p95_ms']:7.3f}ms "
+                f"{figures['max_ms']:7.2f}ms {figures['reset_median_ms']:7.1f}ms"
+            )
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as handle:
+            json.dump({"initial_plan": plan, "steps": steps}, handle, indent=2)
+    return 0
