@@ -298,7 +298,7 @@ def difference_notes(
             "Time: the paper's 3.40-7.88 s cannot be driving time (335-365 cm at "
             f"{speed:g} cm/s takes {335 / speed:.0f}-{365 / speed:.0f} s), so it is likely "
             "their planning/visualisation wall time; our travel time is simulated driving "
-            "time, our plan time is wall-clock time inside the agent (numba search, 1 core)."
+            "time, our plan time is wall-clock time inside the agent's reset and predict."
         )
         resolution = facts.get("resolution_cm")
         free = facts.get("free_cells")
@@ -365,10 +365,18 @@ def difference_notes(
             "column instead"
             + (f" (ours: {travel:.1f} s for {length:.0f} cm)." if travel and length else ".")
         )
+        free = facts.get("free_cells")
+        resolution = facts.get("resolution_cm")
+        grid = (
+            f" on a {resolution:g} cm grid with {free} free cells"
+            if free is not None and resolution is not None
+            else ""
+        )
         out.append(
-            "Cost (node): ours counts the cells closed by every search of an episode (the "
-            "alternatives and each re-evaluation after a switch included); the paper does "
-            "not say what it counts."
+            "Cost (node): ours counts the cells closed by every search of an episode"
+            f"{grid} (the candidate paths, the path-net and each replan included), so it is "
+            "orders of magnitude above the paper's ~1040, whose count the paper does not "
+            "define (a coarser graph, or one search only)."
         )
         shortest = facts.get("shortest_cm")
         if shortest is not None and length is not None:
