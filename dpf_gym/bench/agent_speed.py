@@ -107,27 +107,32 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
     }
 
 
+def _run(env: gym.Env, agent, seed: int, steps: list[float], resets: list[float]) -> None:
+    """One episode; appends the reset time and every predict time (s)."""
+    observation, info = env.reset(seed=seed)
+    started = time.perf_counter()
+    agent.reset(observation, info)
+    resets.append(time.perf_counter() - started)
+    while True:
+        started = time.perf_counter()
+        action, _ = agent.predict(observation)
+        steps.append(time.perf_counter() - started)
+        observation, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated or agent.stats()["stuck"]:
+            break
+
+
 def measure_steps(env_id: str, name: str, episodes: int) -> dict[str, float]:
     """Per-step decision times (ms) of one agent over whole episodes."""
     env = gym.make(env_id)
     agent = make_agent(name, env.observation_space, env.action_space)
-    observation, info = env.reset(seed=10_000)  # warm-up episode start (compilation)
-    agent.reset(observation, info)
-    agent.predict(observation)
+    # one untimed warm-up episode, so that every kernel (replanning included) is compiled or
+    # loaded from numba's cache before timing: compilation happens once per installation
+    _run(env, agent, 10_000, [], [])
     steps: list[float] = []
     resets: list[float] = []
     for seed in range(episodes):
-        observation, info = env.reset(seed=seed)
-        started = time.perf_counter()
-        agent.reset(observation, info)
-        resets.append(time.perf_counter() - started)
-        while True:
-            started = time.perf_counter()
-            action, _ = agent.predict(observation)
-            steps.append(time.perf_counter() - started)
-            observation, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated or agent.stats()["stuck"]:
-                break
+        _run(env, agent, seed, steps, resets)
     env.close()
     values = np.array(steps) * 1e3
     return {
