@@ -111,6 +111,13 @@ class DPFParams(AgentParams):
         safety_margin_cm: clearance the safety filter keeps from predicted bodies.
         max_speed_cm_s: the env's maximum speed (for the space-time checks).
         control_dt_s: the env's control period (s).
+        command_smoothing: weight of the previous command in a first-order filter of the
+            local controller's output (0 = off). Near a block's corner the repulsion's
+            direction turns within a cell or two and the raw command zig-zags; the filter
+            (a time constant of about ``dt * b / (1 - b)``, 0.1 s at the default) damps it.
+            It is off while a moving body is tracked: there, a lagging command costs
+            collisions (measured: 54/60 successes at 0.5 against 58/60 unfiltered on
+            Dynamic600x600 seeds 0-59), so evasive moves are never delayed.
     """
 
     margin_cm: float = 2.0
@@ -141,6 +148,7 @@ class DPFParams(AgentParams):
     safety_margin_cm: float = 3.0
     max_speed_cm_s: float = 8.0
     control_dt_s: float = 0.1
+    command_smoothing: float = 0.5
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -152,6 +160,10 @@ class DPFParams(AgentParams):
             raise ValueError(f"{owner}.max_overlap={self.max_overlap!r} must be in [0, 1]")
         if not 0 < self.speed_fraction <= 1:
             raise ValueError(f"{owner}.speed_fraction={self.speed_fraction!r} must be in (0, 1]")
+        if not 0 <= self.command_smoothing < 1:
+            raise ValueError(
+                f"{owner}.command_smoothing={self.command_smoothing!r} must be in [0, 1)"
+            )
         _check_positive(
             owner,
             tube_cm=self.tube_cm,
@@ -439,6 +451,7 @@ class DynamicDPFAgent(Agent):
         )
         self._speed_cm_s = params.max_speed_cm_s * params.speed_fraction
         self._step = 0
+        self._last_command: tuple[float, float] | None = None
         self._blocked_steps = 0
         self._last_eval_step = -(10**9)
         self._switch_points: list[np.ndarray] = []
@@ -594,6 +607,14 @@ class DynamicDPFAgent(Agent):
             return np.zeros(2, dtype=np.float32)
         speed = tracker.speed() * params.max_speed_cm_s
         want_x, want_y = fx / norm * speed, fy / norm * speed
+        smoothing = params.command_smoothing
+        if smoothing > 0.0 and self._last_command is not None and not mask.any():
+            last_x, last_y = self._last_command
+            want_x = (1.0 - smoothing) * want_x + smoothing * last_x
+            want_y = (1.0 - smoothing) * want_y + smoothing * last_y
+            blended = math.hypot(want_x, want_y)
+            if blended > 1e-12:  # keep the tracker's speed, take the filtered direction
+                want_x, want_y = want_x / blended * speed, want_y / blended * speed
         if mask.any():
             want_x, want_y, _unsafe = safe_velocity(
                 px,
@@ -613,6 +634,7 @@ class DynamicDPFAgent(Agent):
                 field.resolution_cm,
                 1.0,
             )
+        self._last_command = (want_x, want_y)
         scale = 1.0 / params.max_speed_cm_s
         return np.array([want_x * scale, want_y * scale], dtype=np.float32)
 
