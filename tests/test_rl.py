@@ -124,6 +124,27 @@ def test_cli_subprocess_workers_train_with_env_overrides(sixteen_beam_run: Path)
     assert env.action_space.contains(agent.predict(observation)[0])
 
 
+def test_cli_continues_a_run_with_init_from(trained_run: Path, tmp_path) -> None:
+    out = tmp_path / "continued"
+    argv = ["train", "--env", STATIC, "--n-envs", "1", "--out", str(out), "--seed", "7"]
+    argv += ["--init-from", str(trained_run), "--env-kwargs", json.dumps(SHORT_EPISODES), *TINY]
+    assert main(argv) == 0
+    config = json.loads((out / "config.json").read_text())
+    before = json.loads((trained_run / "config.json").read_text())["results"]
+    assert config["init_from"]["timesteps"] == before["timesteps_trained"]
+    assert config["results"]["timesteps_trained"] >= before["timesteps_trained"] + 256
+    curve = json.loads((out / "learning_curve.json").read_text())["evaluations"]
+    assert curve[0]["run"] == "init" and curve[0]["timesteps"] == 0  # earlier history first
+    assert curve[-1]["timesteps"] == config["results"]["timesteps_trained"]
+
+
+def test_cli_init_from_refuses_other_env_settings(trained_run: Path, tmp_path, capsys) -> None:
+    pytest.importorskip("stable_baselines3")
+    argv = ["train", "--env", STATIC, "--init-from", str(trained_run), "--out", str(tmp_path)]
+    assert main([*argv, "--env-kwargs", '{"max_episode_steps": 300}']) == 2
+    assert "env_kwargs" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [

@@ -74,6 +74,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--final-eval-episodes", type=int, default=100, help="episodes of the reported eval"
     )
     parser.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps")
+    parser.add_argument(
+        "--init-from",
+        default=None,
+        help="continue training this run's model (folder or zip); --timesteps more steps",
+    )
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
     parser.add_argument("--quiet", action="store_true", help="no per-evaluation lines")
 
@@ -97,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         final_eval_episodes=args.final_eval_episodes,
         checkpoint_freq=args.checkpoint_freq,
+        init_from=args.init_from,
     )
     out = args.out
     if out is None:

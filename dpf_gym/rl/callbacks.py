@@ -38,6 +38,8 @@ class SeededEvalCallback(BaseCallback):
         best_model_path: where the best model is saved.
         curve_path: learning-curve JSON.
         verbose: 1 prints one line per evaluation.
+        previous_curve: evaluations of the run this one continues (``init_from``), kept at
+            the head of the curve (marked ``"run": "init"``); never selected from.
     """
 
     def __init__(
@@ -50,6 +52,7 @@ class SeededEvalCallback(BaseCallback):
         best_model_path: Path,
         curve_path: Path,
         verbose: int = 0,
+        previous_curve: Sequence[Mapping[str, Any]] = (),
     ) -> None:
         super().__init__(verbose)
         self.env_id = env_id
@@ -59,7 +62,10 @@ class SeededEvalCallback(BaseCallback):
         self.eval_freq = int(eval_freq)
         self.best_model_path = Path(best_model_path)
         self.curve_path = Path(curve_path)
-        self.curve: list[dict[str, Any]] = []
+        self.curve: list[dict[str, Any]] = [
+            {**point, "run": point.get("run", "init")} for point in previous_curve
+        ]
+        self._first = len(self.curve)
         self.best: dict[str, Any] | None = None
         self._next_eval = 0
         self._started = 0.0
@@ -118,7 +124,7 @@ class SeededEvalCallback(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
-        if not self.curve or self.curve[-1]["timesteps"] != self.num_timesteps:
+        if len(self.curve) == self._first or self.curve[-1]["timesteps"] != self.num_timesteps:
             self.evaluate_now()
         if self._env is not None:
             self._env.close()

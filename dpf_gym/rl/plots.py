@@ -39,6 +39,11 @@ def plot_learning_curve(
     right.set_ylabel("mean episode return")
     left.set_ylim(-3, 103)
     left.grid(alpha=0.3)
+    resumed = [p["timesteps"] for p in evaluations if p.get("run") != "init"]
+    if resumed and len(resumed) < len(evaluations):
+        left.axvline(
+            resumed[0], color="tab:orange", linestyle="--", label="continued (--init-from)"
+        )
     results = config.get("results", {})
     title = "learning curve"
     if config:

@@ -186,6 +186,35 @@ def _check_signature(
         )
 
 
+#: (path, size, mtime, algo, device) -> loaded SB3 model; inference never mutates a model,
+#: so agents built once per episode (the compare runner) share one load
+_MODEL_CACHE: dict[tuple, Any] = {}
+_MODEL_CACHE_SIZE = 8
+
+
+def _load_model(model_path: Path, algo: str, device: str) -> Any:
+    require_sb3()  # also with a cached model: the agent needs SB3 to act
+    stat = model_path.stat()
+    key = (str(model_path.resolve()), stat.st_size, stat.st_mtime_ns, algo, device)
+    if key in _MODEL_CACHE:
+        return _MODEL_CACHE[key]
+    cls = algorithm_class(algo)
+    # Schedules are pickled closures; inference needs none of them, and replacing them
+    # avoids unpickling code across Python versions.
+    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": 0.2}
+    try:
+        model = cls.load(model_path, device=device, custom_objects=custom_objects)
+    except Exception as error:  # SB3 raises many types for a bad archive
+        raise PolicyFileError(
+            f"model file {model_path} is not a readable stable-baselines3 {ALGORITHMS[algo]} "
+            f"model: {type(error).__name__}: {error}"
+        ) from error
+    if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
+        _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
+    _MODEL_CACHE[key] = model
+    return model
+
+
 def load_policy(
     model_path: str | Path,
     observation_space: spaces.Space | None = None,
@@ -229,17 +258,7 @@ def load_policy(
         raise PolicyFileError(
             f"configuration {config_path} names algorithm {algo!r}; valid: {sorted(ALGORITHMS)}"
         )
-    cls = algorithm_class(algo)
-    # Schedules are pickled closures; inference needs none of them, and replacing them
-    # avoids unpickling code across Python versions.
-    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": 0.2}
-    try:
-        model = cls.load(model_path, device=device, custom_objects=custom_objects)
-    except Exception as error:  # SB3 raises many types for a bad archive
-        raise PolicyFileError(
-            f"model file {model_path} is not a readable stable-baselines3 {ALGORITHMS[algo]} "
-            f"model: {type(error).__name__}: {error}"
-        ) from error
+    model = _load_model(model_path, algo, device)
     model_shape = tuple(getattr(model.observation_space, "shape", ()) or ())
     if model_shape != encoder.observation_space.shape:
         raise PolicyFileError(

@@ -34,10 +34,16 @@ import shutil
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from dpf_gym.rl.evaluation import EvalResult, evaluate_on_seeds
-from dpf_gym.rl.policy import ALGORITHMS, algorithm_class, load_policy, require_sb3
+from dpf_gym.rl.policy import (
+    ALGORITHMS,
+    algorithm_class,
+    companion_path,
+    load_policy,
+    require_sb3,
+)
 from dpf_gym.rl.wrappers import (
     EVAL_SEED_START,
     REPORT_SEED_START,
@@ -120,6 +126,11 @@ class TrainConfig:
         checkpoint_freq: timesteps between checkpoints; None: ``total_timesteps // 5``.
         torch_threads: torch intra-op threads (1 is fastest for small MLPs on shared cores).
         device: torch device.
+        init_from: continue training a model written by ``dpf-gym train`` (its run folder or
+            model zip): weights, optimiser state and reward statistics are loaded, timesteps
+            count on from the model's, ``total_timesteps`` more are trained and the earlier
+            learning curve heads the new one. ``algo``, ``env_id``, ``env_kwargs`` and the
+            encoder must match the earlier run; ``algo_kwargs`` apply on top.
     """
 
     env_id: str
@@ -140,6 +151,7 @@ class TrainConfig:
     checkpoint_freq: int | None = None
     torch_threads: int = 1
     device: str = "cpu"
+    init_from: str | None = None
 
     @property
     def resolved_eval_freq(self) -> int:
@@ -190,6 +202,8 @@ class TrainConfig:
             parts += ["--final-eval-episodes", str(self.final_eval_episodes)]
         if self.checkpoint_freq is not None:
             parts += ["--checkpoint-freq", str(self.checkpoint_freq)]
+        if self.init_from is not None:
+            parts += ["--init-from", str(self.init_from)]
         return shlex.join(parts)
 
 
@@ -221,8 +235,16 @@ def resolve_hyperparameters(algo: str, overrides: Mapping[str, Any]) -> dict[str
     return resolved
 
 
-def validate_config(config: TrainConfig) -> tuple[Any, dict[str, Any]]:
-    """Check a configuration before training; returns (observation space, hyperparameters).
+class ValidatedConfig(NamedTuple):
+    """What :func:`validate_config` learnt from the env and the algorithm."""
+
+    observation_space: Any
+    max_speed_cm_s: float
+    hyperparameters: dict[str, Any]
+
+
+def validate_config(config: TrainConfig) -> ValidatedConfig:
+    """Check a configuration before training (makes the env once, trains nothing).
 
     Raises:
         TrainConfigError: naming the bad field and what is allowed.
@@ -283,6 +305,8 @@ def validate_config(config: TrainConfig) -> tuple[Any, dict[str, Any]]:
             f"unknown {config.algo} hyperparameter(s) {unknown} in algo_kwargs; valid: "
             f"{sorted(valid)}"
         )
+    if config.init_from is not None:
+        _check_init_from(config)
     try:
         probe = gym.make(config.env_id, **dict(config.env_kwargs))
     except (TypeError, ValueError) as error:
@@ -292,7 +316,37 @@ def validate_config(config: TrainConfig) -> tuple[Any, dict[str, Any]]:
         max_speed = float(probe.unwrapped.config.robot.max_speed_cm_s)
     finally:
         probe.close()
-    return (observation_space, max_speed), hyper
+    return ValidatedConfig(observation_space, max_speed, hyper)
+
+
+def _init_model_path(init_from: str | Path) -> Path:
+    path = Path(init_from)
+    return path / "model.zip" if path.is_dir() else path
+
+
+def _check_init_from(config: TrainConfig) -> dict[str, Any]:
+    """The earlier run's configuration, after checking it can be continued by ``config``."""
+    from dpf_gym.rl.policy import _read_config
+
+    model_path = _init_model_path(config.init_from)
+    if not model_path.is_file():
+        raise TrainConfigError(f"init_from: model file {model_path} does not exist")
+    try:
+        previous, _ = _read_config(model_path)
+    except ValueError as error:
+        raise TrainConfigError(f"init_from: {error}") from error
+    for name in ("algo", "env_id"):
+        if previous[name] != getattr(config, name):
+            raise TrainConfigError(
+                f"init_from: {model_path} was trained with {name}={previous[name]!r}, "
+                f"this run has {name}={getattr(config, name)!r}"
+            )
+    if dict(previous.get("env_kwargs", {})) != dict(config.env_kwargs):
+        raise TrainConfigError(
+            f"init_from: {model_path} was trained with env_kwargs {previous.get('env_kwargs')}, "
+            f"this run has {dict(config.env_kwargs)}; pass the same --env-kwargs"
+        )
+    return previous
 
 
 def _versions() -> dict[str, str]:
@@ -343,7 +397,7 @@ def train(
         TrainConfigError: invalid configuration (before any work starts).
         ImportError: stable-baselines3 is not installed.
     """
-    (observation_space, max_speed), hyper = validate_config(config)
+    observation_space, max_speed, hyper = validate_config(config)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -414,15 +468,48 @@ def train(
             vec_env, norm_obs=False, norm_reward=True, gamma=float(hyper["gamma"])
         )
     cls = algorithm_class(config.algo)
-    model = cls(
-        "MlpPolicy",
-        vec_env,
-        seed=config.seed,
-        device=config.device,
-        verbose=0,
-        tensorboard_log=str(out_dir / "tensorboard") if tensorboard else None,
-        **_sb3_kwargs(hyper),
-    )
+    tensorboard_log = str(out_dir / "tensorboard") if tensorboard else None
+    previous_curve: list[dict[str, Any]] = []
+    if config.init_from is None:
+        model = cls(
+            "MlpPolicy",
+            vec_env,
+            seed=config.seed,
+            device=config.device,
+            verbose=0,
+            tensorboard_log=tensorboard_log,
+            **_sb3_kwargs(hyper),
+        )
+    else:
+        previous = _check_init_from(config)
+        if previous["encoder"] != encoder_config.to_dict():
+            raise TrainConfigError(
+                f"init_from: encoder {previous['encoder']} differs from {encoder_config.to_dict()}"
+            )
+        init_path = _init_model_path(config.init_from)
+        statistics = companion_path(init_path, "vecnormalize")
+        if config.normalize_reward and statistics.exists():
+            vec_env = VecNormalize.load(str(statistics), vec_env.venv)
+            vec_env.training = True
+        overrides = {k: v for k, v in _sb3_kwargs(hyper).items() if k != "policy_kwargs"}
+        model = cls.load(
+            init_path,
+            env=vec_env,
+            device=config.device,
+            tensorboard_log=tensorboard_log,
+            custom_objects={"learning_rate": overrides.pop("learning_rate")},
+            **overrides,
+        )
+        model.set_random_seed(config.seed)
+        curve_file = companion_path(init_path, "learning_curve")
+        if curve_file.exists():
+            previous_curve = json.loads(curve_file.read_text())["evaluations"]
+        record["init_from"] = {
+            "model": str(init_path),
+            "command": previous.get("command"),
+            "timesteps": int(model.num_timesteps),
+            "training_wall_time_s": previous.get("results", {}).get("training_wall_time_s"),
+        }
     best_path = out_dir / "best_model.zip"
     curve_path = out_dir / "learning_curve.json"
     eval_callback = SeededEvalCallback(
@@ -434,6 +521,7 @@ def train(
         best_path,
         curve_path,
         verbose=verbose,
+        previous_curve=previous_curve,
     )
     checkpoints = CheckpointCallback(
         save_freq=max(config.resolved_checkpoint_freq // config.n_envs, 1),
@@ -448,6 +536,7 @@ def train(
             callback=CallbackList([eval_callback, checkpoints]),
             progress_bar=progress_bar,
             tb_log_name=config.algo,
+            reset_num_timesteps=config.init_from is None,
         )
     finally:
         vec_env.close()
