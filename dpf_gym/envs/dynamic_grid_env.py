@@ -92,7 +92,7 @@ from dpf_gym.physics import (
 )
 from dpf_gym.planning import distance_field, path_from_field
 from dpf_gym.rendering import OVERLAY_KEYS
-from dpf_gym.sensors import SensorFrame, _sense_kernel, beam_angles
+from dpf_gym.sensors import _sense_kernel, beam_angles
 
 __all__ = ["DynamicGridEnv"]
 
@@ -105,56 +105,32 @@ _N_METRICS = 7
 
 @numba.njit(cache=True)
 def _observe_kernel(
-    x,
-    y,
-    px,
-    py,
-    stepped,
-    state,
-    cost_cm,
-    resolution,
-    robot_radius,
-    angles,
-    lidar_range,
-    blocking_rects,
-    static_rects,
-    body_pos,
-    body_half,
-    body_circle,
-    body_vel,
-    body_radius,
-    tracking_range,
-    lidar_out,
-    rel_out,
-    vel_out,
-    radius_out,
-    mask_out,
-):
-    """Sense, advance the episode metrics and look up the cost-to-go in one compiled call.
+    x, y, px, py, vx, vy, stepped, state, cost_cm, resolution, robot_radius, width, height,
+    velocity_bound, goal, angles, lidar_range, blocking_rects, static_rects, body_pos,
+    body_half, body_circle, body_vel, body_radius, tracking_range, max_tracked,
+):  # fmt: skip
+    """Build the observation, advance the episode metrics and look up the cost-to-go.
 
-    Metrics: path length, summed absolute heading change (of steps longer than 1e-3 cm),
-    minimum and summed clearance (robot surface to nearest obstacle surface).
-    Returns the static cost-to-go (cm) of the robot's cell (inf inside the inflated margin).
+    One compiled call per step. Metrics: path length, summed absolute heading change (of
+    steps longer than 1e-3 cm), minimum and summed clearance (robot surface to nearest
+    obstacle surface). Returns the static cost-to-go (cm) of the robot's cell (inf inside
+    the inflated margin) and the observation arrays, all freshly allocated.
     """
+    lidar = np.empty(angles.shape[0], dtype=np.float32)
+    rel = np.zeros((max_tracked, 2), dtype=np.float32)
+    vel = np.zeros((max_tracked, 2), dtype=np.float32)
+    radius = np.zeros(max_tracked, dtype=np.float32)
+    mask = np.zeros(max_tracked, dtype=np.float32)
     surface = _sense_kernel(
-        x,
-        y,
-        angles,
-        lidar_range,
-        blocking_rects,
-        static_rects,
-        body_pos,
-        body_half,
-        body_circle,
-        body_vel,
-        body_radius,
-        tracking_range,
-        lidar_out,
-        rel_out,
-        vel_out,
-        radius_out,
-        mask_out,
-    )
+        x, y, angles, lidar_range, blocking_rects, static_rects, body_pos, body_half,
+        body_circle, body_vel, body_radius, tracking_range, lidar, rel, vel, radius, mask,
+    )  # fmt: skip
+    position = np.empty(2, dtype=np.float32)
+    position[0] = min(max(x, 0.0), width)
+    position[1] = min(max(y, 0.0), height)
+    velocity = np.empty(2, dtype=np.float32)
+    velocity[0] = min(max(vx, -velocity_bound), velocity_bound)
+    velocity[1] = min(max(vy, -velocity_bound), velocity_bound)
     clearance = surface - robot_radius
     if stepped:
         dx = x - px
@@ -173,7 +149,7 @@ def _observe_kernel(
     n_rows, n_cols = cost_cm.shape
     row = min(max(int(y // resolution), 0), n_rows - 1)
     col = min(max(int(x // resolution), 0), n_cols - 1)
-    return cost_cm[row, col]
+    return cost_cm[row, col], lidar, rel, vel, radius, mask, position, velocity, goal.copy()
 
 
 class DynamicGridEnv(gym.Env):
@@ -585,20 +561,26 @@ class DynamicGridEnv(gym.Env):
         """
         world = self._world
         x, y = world.robot_xy
+        vx, vy = world.robot_velocity_cm_s
         bodies = world.bodies
         sensors = self.config.sensors
-        frame = SensorFrame(sensors.n_beams, sensors.max_tracked)
         px, py = previous_xy if previous_xy is not None else (x, y)
-        cost_to_go = _observe_kernel(
+        cost, lidar, rel, vel, radius, mask, position, velocity, goal = _observe_kernel(
             x,
             y,
             px,
             py,
+            vx,
+            vy,
             previous_xy is not None,
             self._metric_state,
             self._cost_to_go_cm,
             self._resolution,
             self.config.robot.robot_radius_cm,
+            self._width,
+            self._height,
+            _VELOCITY_BOUND_CM_S,
+            self._goal_f32,
             self._beam_angles,
             sensors.lidar_range_cm,
             world.blocking_rects_cm,
@@ -609,29 +591,19 @@ class DynamicGridEnv(gym.Env):
             world.moving_velocities_cm_s,
             self._radii,
             sensors.tracking_range_cm,
-            frame.lidar_cm,
-            frame.relative_position_cm,
-            frame.velocity_cm_s,
-            frame.radius_cm,
-            frame.mask,
+            sensors.max_tracked,
         )
-        vx, vy = world.robot_velocity_cm_s
-        bound = _VELOCITY_BOUND_CM_S
         obs = {
-            "position": np.array(
-                [min(max(x, 0.0), self._width), min(max(y, 0.0), self._height)], dtype=np.float32
-            ),
-            "velocity": np.array(
-                [min(max(vx, -bound), bound), min(max(vy, -bound), bound)], dtype=np.float32
-            ),
-            "goal": self._goal_f32.copy(),
-            "lidar": frame.lidar_cm,
-            "obstacles_rel_pos": frame.relative_position_cm,
-            "obstacles_vel": frame.velocity_cm_s,
-            "obstacles_radius": frame.radius_cm,
-            "obstacles_mask": frame.mask,
+            "position": position,
+            "velocity": velocity,
+            "goal": goal,
+            "lidar": lidar,
+            "obstacles_rel_pos": rel,
+            "obstacles_vel": vel,
+            "obstacles_radius": radius,
+            "obstacles_mask": mask,
         }
-        return obs, cost_to_go
+        return obs, float(cost)
 
     def _metrics(self) -> dict[str, Any]:
         state = self._metric_state
