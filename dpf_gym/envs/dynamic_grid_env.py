@@ -92,7 +92,7 @@ from dpf_gym.physics import (
 )
 from dpf_gym.planning import distance_field, path_from_field
 from dpf_gym.rendering import OVERLAY_KEYS
-from dpf_gym.sensors import _sense_kernel, beam_angles
+from dpf_gym.sensors import beam_angles, sense_kernel
 
 __all__ = ["DynamicGridEnv"]
 
@@ -121,7 +121,7 @@ def _observe_kernel(
     vel = np.zeros((max_tracked, 2), dtype=np.float32)
     radius = np.zeros(max_tracked, dtype=np.float32)
     mask = np.zeros(max_tracked, dtype=np.float32)
-    surface = _sense_kernel(
+    surface = sense_kernel(
         x, y, angles, lidar_range, blocking_rects, static_rects, body_pos, body_half,
         body_circle, body_vel, body_radius, tracking_range, lidar, rel, vel, radius, mask,
     )  # fmt: skip
