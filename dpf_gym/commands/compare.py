@@ -13,6 +13,7 @@ Exit status: 0 done, 1 an episode failed, 2 bad options or a foreign ``--out`` f
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from dpf_gym.evaluation.compare import (
@@ -21,6 +22,9 @@ from dpf_gym.evaluation.compare import (
     make_plan,
     run_compare,
 )
+
+#: parallel episode processes by default: one per core (records do not depend on it)
+_DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
 
 HELP = "compare agents on the paper's experiments (Tables I and II) and write a report"
 
@@ -71,9 +75,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers",
         type=_positive_int,
-        default=1,
+        default=_DEFAULT_WORKERS,
         metavar="N",
-        help="episodes run in parallel processes (default 1); records do not depend on it",
+        help=f"episodes run in parallel processes (default: the CPU count, here "
+        f"{_DEFAULT_WORKERS}, at most 8); records do not depend on it",
     )
     parser.add_argument(
         "--out", default="results", metavar="DIR", help="results folder (default results/)"
