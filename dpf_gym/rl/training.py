@@ -503,7 +503,12 @@ def train(
         model.set_random_seed(config.seed)
         curve_file = companion_path(init_path, "learning_curve")
         if curve_file.exists():
-            previous_curve = json.loads(curve_file.read_text())["evaluations"]
+            # the model's own history: evaluations up to the timestep it was saved at
+            previous_curve = [
+                point
+                for point in json.loads(curve_file.read_text())["evaluations"]
+                if point["timesteps"] < model.num_timesteps
+            ]
         record["init_from"] = {
             "model": str(init_path),
             "command": previous.get("command"),
