@@ -398,7 +398,7 @@ def test_wrong_action_shape_and_render_mode_raise() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="shape"):
         env.unwrapped.step(np.zeros(3, dtype=np.float32))
-    with pytest.raises(ValueError, match="render_mode"):
+    with pytest.raises(ValueError, match="render_mode"), pytest.warns(UserWarning):
         gym.make("dpf_gym/Static300x150-v0", render_mode="ascii")
 
 
