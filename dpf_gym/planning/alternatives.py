@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from dpf_gym.planning.search import distance_field
+from dpf_gym.planning.search import descend_into, distance_field
 from dpf_gym.planning.smoothing import (
     _segment_free_cells,
     _shortcut_kernel,
@@ -136,49 +136,19 @@ class PathNet:
 # --------------------------------------------------------------------------- kernels
 
 
+#: stand-in for "no extra cost" in the shared descent kernel
+_NO_EXTRA = np.zeros((1, 1))
+
+
 @njit(cache=True, nogil=True)
 def _descend(field: np.ndarray, free: np.ndarray, r: int, c: int, out: np.ndarray) -> int:
     """Greedy descent of a cost-to-go field from ``(r, c)`` to its zero; cells into ``out``.
 
-    Returns the number of cells written (0 if the descent fails).
+    Returns the number of cells written (0 if the descent fails). The planning core's
+    kernel, on a buffer reused across the many via-node descents.
     """
-    n_rows, n_cols = free.shape
-    dr_table = (-1, 1, 0, 0, -1, -1, 1, 1)
-    dc_table = (0, 0, -1, 1, -1, 1, -1, 1)
-    count = 0
-    out[count, 0] = r
-    out[count, 1] = c
-    count += 1
-    here = field[r, c]
-    if not here < np.inf:
-        return 0
-    while here > 0.0:
-        best = np.inf
-        best_k = -1
-        for k in range(8):
-            nr = r + dr_table[k]
-            nc = c + dc_table[k]
-            if nr < 0 or nr >= n_rows or nc < 0 or nc >= n_cols or not free[nr, nc]:
-                continue
-            if k >= 4 and (not free[nr, c] or not free[r, nc]):
-                continue
-            total = (1.0 if k < 4 else _SQRT2) + field[nr, nc]
-            if total < best:
-                best = total
-                best_k = k
-        if best_k < 0 or count >= out.shape[0]:
-            return 0
-        nr = r + dr_table[best_k]
-        nc = c + dc_table[best_k]
-        if not field[nr, nc] < here:
-            return 0
-        r = nr
-        c = nc
-        here = field[r, c]
-        out[count, 0] = r
-        out[count, 1] = c
-        count += 1
-    return count
+    count, status = descend_into(field, free, r, c, _NO_EXTRA, False, out)
+    return count if status == 0 else 0
 
 
 @njit(cache=True, nogil=True)

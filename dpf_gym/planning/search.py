@@ -369,33 +369,33 @@ def _shortest_path_kernel(
 
 
 @njit(cache=True, nogil=True)
-def _descend_kernel(
+def descend_into(
     field: np.ndarray,
     free: np.ndarray,
     start_r: int,
     start_c: int,
     extra: np.ndarray,
     has_extra: bool,
+    out: np.ndarray,
 ):
-    """Greedy descent of a cost-to-go field; returns (path, status).
+    """Greedy descent of a cost-to-go field into the ``(capacity, 2)`` buffer ``out``.
 
-    status 0: reached a zero of the field; 1: start unreachable (inf); 2: stuck (the field is
-    not a cost-to-go field of these moves: no legal neighbour strictly lower).
+    Returns ``(count, status)``; the path is ``out[:count]``. Status 0: reached a zero of the
+    field; 1: start unreachable (inf); 2: stuck (the field is not a cost-to-go field of
+    these moves: no legal neighbour strictly lower) or ``out`` is full. Compiled callers
+    (the alternative-path search) reuse one buffer for many descents.
     """
     n_rows, n_cols = free.shape
-    dr_table = np.array([-1, 1, 0, 0, -1, -1, 1, 1], np.int64)
-    dc_table = np.array([0, 0, -1, 1, -1, 1, -1, 1], np.int64)
-    step_len = np.array([1.0, 1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2, _SQRT2], np.float64)
-    max_steps = n_rows * n_cols
-    path = np.empty((max_steps, 2), np.int64)
+    dr_table = (-1, 1, 0, 0, -1, -1, 1, 1)
+    dc_table = (0, 0, -1, 1, -1, 1, -1, 1)
     r = start_r
     c = start_c
-    path[0, 0] = r
-    path[0, 1] = c
+    out[0, 0] = r
+    out[0, 1] = c
     count = 1
     here = field[r, c]
     if not here < np.inf:
-        return path[:0], 1
+        return 0, 1
     while here != 0.0:
         best = np.inf
         best_k = -1
@@ -406,26 +406,42 @@ def _descend_kernel(
                 continue
             if k >= 4 and (not free[nr, c] or not free[r, nc]):
                 continue
-            step = step_len[k]
+            step = 1.0 if k < 4 else _SQRT2
             if has_extra:
                 step = step * (1.0 + extra[nr, nc])
             total = step + field[nr, nc]
             if total < best:
                 best = total
                 best_k = k
-        if best_k < 0 or count >= max_steps:
-            return path[:count], 2
+        if best_k < 0 or count >= out.shape[0]:
+            return count, 2
         nr = r + dr_table[best_k]
         nc = c + dc_table[best_k]
         if not field[nr, nc] < here:
-            return path[:count], 2
+            return count, 2
         r = nr
         c = nc
         here = field[r, c]
-        path[count, 0] = r
-        path[count, 1] = c
+        out[count, 0] = r
+        out[count, 1] = c
         count += 1
-    return path[:count].copy(), 0
+    return count, 0
+
+
+@njit(cache=True, nogil=True)
+def _descend_kernel(
+    field: np.ndarray,
+    free: np.ndarray,
+    start_r: int,
+    start_c: int,
+    extra: np.ndarray,
+    has_extra: bool,
+):
+    """Greedy descent of a cost-to-go field; returns (path, status) (see descend_into)."""
+    # a descent visits each cell at most once: the grid size bounds its length
+    out = np.empty((free.shape[0] * free.shape[1], 2), np.int64)
+    count, status = descend_into(field, free, start_r, start_c, extra, has_extra, out)
+    return out[:count].copy(), status
 
 
 # --------------------------------------------------------------------------- validation
