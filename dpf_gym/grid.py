@@ -25,6 +25,7 @@ from scipy import ndimage
 
 __all__ = [
     "rasterize_rects",
+    "clearance_grid",
     "inflate",
     "make_map_prior",
     "cm_to_cell",
@@ -58,19 +59,26 @@ def rasterize_rects(
     return occupancy
 
 
+def clearance_grid(occupancy: np.ndarray, resolution_cm: float) -> np.ndarray:
+    """Distance (cm) from each free cell's centre to the nearest occupied cell or map edge.
+
+    scipy's exact Euclidean distance transform on a grid padded by one occupied ring (the
+    map edge), so no Python loop runs over cells. The distance between cell centres
+    overestimates the distance to the occupied cell's boundary by half a cell, which is
+    subtracted. Occupied cells get 0.
+    """
+    padded = np.pad(occupancy, 1, mode="constant", constant_values=True)
+    distance_cells = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
+    return np.where(occupancy, 0.0, (distance_cells - 0.5) * resolution_cm)
+
+
 def inflate(occupancy: np.ndarray, radius_cm: float, resolution_cm: float) -> np.ndarray:
     """Inflate an occupancy grid by a disc of ``radius_cm`` (configuration space).
 
     A free cell becomes blocked when its centre lies within ``radius_cm`` of the boundary of
-    an occupied cell or of the map edge. Computed with scipy's exact Euclidean distance
-    transform on a grid padded by one occupied ring (the map edge), so no Python loop runs
-    over cells. The distance between cell centres overestimates the distance to the occupied
-    cell's boundary by half a cell, which is subtracted.
+    an occupied cell or of the map edge (:func:`clearance_grid`).
     """
-    padded = np.pad(occupancy, 1, mode="constant", constant_values=True)
-    distance_cells = ndimage.distance_transform_edt(~padded)[1:-1, 1:-1]
-    clearance_cm = (distance_cells - 0.5) * resolution_cm
-    return occupancy | (clearance_cm < radius_cm)
+    return occupancy | (clearance_grid(occupancy, resolution_cm) < radius_cm)
 
 
 def make_map_prior(

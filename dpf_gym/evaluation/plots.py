@@ -10,7 +10,7 @@ The potential field (:func:`potential_field`) is built with the D-PF agent's fie
 agent's parameters where it defines them), when that module exists; otherwise it is the
 standard Khatib field computed here from the map prior (:func:`khatib_field`): a quadratic
 attraction to the goal plus ``0.5 * k_rep * (1/d - 1/d0)^2`` for ``d < d0`` from every static
-block (distance from :func:`scipy.ndimage.distance_transform_edt`) and every perceived moving
+block (distance from :func:`dpf_gym.grid.clearance_grid`) and every perceived moving
 obstacle. Figures show ``log(1 + U)``, since the repulsion dwarfs the attraction slope.
 """
 
@@ -21,10 +21,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from dpf_gym.evaluation.records import OUTCOMES, EpisodeRecord
 from dpf_gym.evaluation.trace import EpisodeTrace, Frame
+from dpf_gym.grid import clearance_grid
 
 __all__ = [
     "khatib_field",
@@ -98,9 +98,7 @@ def khatib_field(
     xs, ys = _grid_centres_cm(map_prior)
     goal = np.asarray(goal_cm, dtype=float)
     attraction = 0.5 * k_att * ((np.hypot(xs - goal[0], ys - goal[1])) / 100.0) ** 2
-    padded = np.pad(occupancy, 1, constant_values=True)  # the map edge repels too
-    static_cm = (ndimage.distance_transform_edt(~padded)[1:-1, 1:-1] - 0.5) * resolution
-    static_cm = np.where(occupancy, 0.0, static_cm)
+    static_cm = clearance_grid(occupancy, resolution)  # the map edge repels too
     field = attraction + _khatib_repulsion(static_cm / 100.0, influence_cm / 100.0, k_rep)
     if obstacles is not None:
         centres, radii = obstacles
