@@ -23,7 +23,12 @@ _BLUE = "#1f5fbf"
 
 
 class WorldRenderer:
-    """Draws static layer once; moves robot, bodies, trajectory and overlays per frame."""
+    """Draws static layer once; moves robot, bodies, trajectory and overlays per frame.
+
+    Off screen (``rgb_array``) it blits: the static layer (blocks, axes, labels) is rendered
+    once into a cached background, and each frame restores it and draws only the moving
+    artists, several times faster than redrawing the whole figure.
+    """
 
     def __init__(
         self,
@@ -71,6 +76,8 @@ class WorldRenderer:
         self._body_patches: list = []
         self._arrows = None
         self._title = ax.set_title("")
+        self._background = None
+        self._blit = not interactive
 
     def draw(
         self,
@@ -152,10 +159,40 @@ class WorldRenderer:
         height_px = int(round(self.figure.bbox.height))
         return height_px - 1 - int(round(y_px)), int(round(x_px))
 
+    def _moving_artists(self) -> list:
+        """The artists that change between frames (drawn over the cached background)."""
+        artists = [
+            self._net_line,
+            self._candidates_line,
+            self._planned_line,
+            self._trajectory_line,
+            self._markers,
+            self._start,
+            self._goal,
+            self._title,
+        ]
+        if self._robot is not None:
+            artists.append(self._robot)
+        artists.extend(self._body_patches)
+        if self._arrows is not None:
+            artists.append(self._arrows)
+        return artists
+
     def to_rgb_array(self) -> np.ndarray:
         """The current frame as ``uint8 (H, W, 3)``."""
         canvas = self.figure.canvas
-        canvas.draw()
+        if not self._blit:
+            canvas.draw()
+            return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+        moving = sorted(self._moving_artists(), key=lambda a: a.get_zorder())
+        for artist in moving:
+            artist.set_animated(True)  # left out of a full draw: drawn over the background
+        if self._background is None:
+            canvas.draw()  # the static layer only
+            self._background = canvas.copy_from_bbox(self.figure.bbox)
+        canvas.restore_region(self._background)
+        for artist in moving:
+            self.ax.draw_artist(artist)
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
     def show(self, fps: float) -> None:
