@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -339,3 +340,86 @@ def test_clearance_shaping_penalises_only_near_obstacles() -> None:
     assert terms[0] == 0.0  # ~9 cm from the wall: outside the margin
     assert min(terms) < -0.5  # driving into the wall costs up to the full penalty
     assert all(-1.0 <= term <= 0.0 for term in terms)
+
+
+# -- encoder version 2: closest-approach features ------------------------------------------
+def _hand_made_observation() -> dict[str, np.ndarray]:
+    """Robot at (100, 100) driving +x at full speed towards a goal at (400, 100); one body
+    80 cm ahead and 40 cm below, moving +y at 4 cm/s; one padding row."""
+    return {
+        "position": np.array([100.0, 100.0], np.float32),
+        "velocity": np.array([8.0, 0.0], np.float32),
+        "goal": np.array([400.0, 100.0], np.float32),
+        "lidar": np.full(4, 150.0, np.float32),
+        "obstacles_rel_pos": np.array([[80.0, -40.0], [0.0, 0.0]], np.float32),
+        "obstacles_vel": np.array([[0.0, 4.0], [0.0, 0.0]], np.float32),
+        "obstacles_radius": np.array([10.0, 0.0], np.float32),
+        "obstacles_mask": np.array([1.0, 0.0], np.float32),
+    }
+
+
+def test_encoder_v2_closest_approach_features_on_a_hand_made_observation() -> None:
+    base = EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, n_beams=4, max_tracked=2)
+    v2 = dataclasses.replace(base, version=2, cpa_horizon_s=20.0)
+    observation = _hand_made_observation()
+    old, new = (
+        ObservationEncoder(base).encode(observation),
+        ObservationEncoder(v2).encode(observation),
+    )
+    assert new.shape == (old.size + 6 * 2,) == ObservationEncoder(v2).observation_space.shape
+    np.testing.assert_array_equal(new[: old.size], old)  # version 2 only appends
+    features = new[old.size :].reshape(2, 3, 2)  # (body, robot velocity, (tau, gap))
+    # moving on (and towards the goal, the same velocity here): relative velocity (-8, 4),
+    # relative position (80, -40) = -10 x that: centres meet after 10 s -> gap -radius
+    np.testing.assert_allclose(features[0, 0], [10.0 / 20.0, -10.0 / 150.0], atol=1e-6)
+    np.testing.assert_allclose(features[0, 1], [10.0 / 20.0, -10.0 / 150.0], atol=1e-6)
+    # standing still: the body passes (80, 0) after 10 s, 80 cm from the robot's centre
+    np.testing.assert_allclose(features[0, 2], [10.0 / 20.0, 70.0 / 150.0], atol=1e-6)
+    np.testing.assert_array_equal(features[1], np.ones((3, 2)))  # padding: no threat
+    # a receding body: closest approach is now (tau 0), at the current distance
+    receding = {**observation, "obstacles_vel": np.array([[16.0, 0.0], [0.0, 0.0]], np.float32)}
+    features = ObservationEncoder(v2).encode(receding)[old.size :].reshape(2, 3, 2)
+    np.testing.assert_allclose(
+        features[0, 0], [0.0, (np.hypot(80.0, 40.0) - 10.0) / 150.0], atol=1e-6
+    )
+
+
+def test_encoder_without_version_encodes_as_before(trained_run: Path) -> None:
+    # a default (version-1) run records the encoder exactly as runs did before versions
+    config = json.loads((trained_run / "config.json").read_text())
+    assert "encoder_version" not in config and "version" not in config["encoder"]
+    assert "--encoder-version" not in config["command"]
+    for env_id, model_path in shipped_policies().items():
+        stem = model_path.name[: -len(".zip")]
+        recorded = json.loads(model_path.with_name(f"{stem}.config.json").read_text())["encoder"]
+        if "version" in recorded:
+            continue  # a version-2 policy: covered by the hand-made test
+        encoder_config = EncoderConfig.from_dict(recorded)
+        assert encoder_config.version == 1
+        assert encoder_config.to_dict() == recorded  # written back unchanged
+        env = gym.make(env_id)
+        assert encoder_config == EncoderConfig.from_space(env.observation_space)
+        encoder = ObservationEncoder(encoder_config)
+        observation, _ = env.reset(seed=5)
+        assert encoder.size == 9 + encoder_config.n_beams + 6 * encoder_config.max_tracked
+        assert encoder.encode(observation).shape == (encoder.size,)
+    with pytest.raises(ValueError, match="version"):
+        EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, 4, 2, version=3)
+
+
+def test_cli_encoder_version_2_is_recorded_and_loads(tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "v2"
+    argv = ["train", "--env", DYNAMIC, "--n-envs", "1", "--out", str(out), "--encoder-version"]
+    argv += ["2", "--env-kwargs", json.dumps(SHORT_EPISODES), *TINY]
+    assert main(argv) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["encoder"]["version"] == 2 and config["encoder_version"] == 2
+    assert "--encoder-version 2" in config["command"]
+    env = gym.make(DYNAMIC)
+    agent = make_rl_agent(env, model_path=str(out / "model.zip"))
+    assert agent.policy.encoder.size == 9 + 32 + 12 * 8
+    observation, info = env.reset(seed=EVAL_SEED_START)
+    agent.reset(observation, info)
+    action, _ = agent.predict(observation)
+    assert env.action_space.contains(action)

@@ -68,6 +68,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--clearance-margin-cm", type=float, default=5.0, help="gap where the penalty starts"
     )
+    parser.add_argument(
+        "--encoder-version",
+        type=int,
+        default=1,
+        choices=(1, 2),
+        help="observation encoding: 1 (default) or 2 (adds closest-approach features per body)",
+    )
     parser.add_argument("--eval-freq", type=int, default=None, help="timesteps between evals")
     parser.add_argument("--eval-episodes", type=int, default=20, help="episodes per eval")
     parser.add_argument(
@@ -98,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         normalize_reward=not args.no_normalize_reward,
         clearance_penalty=args.clearance_penalty,
         clearance_margin_cm=args.clearance_margin_cm,
+        encoder_version=args.encoder_version,
         eval_freq=args.eval_freq,
         eval_episodes=args.eval_episodes,
         final_eval_episodes=args.final_eval_episodes,

@@ -45,6 +45,7 @@ from dpf_gym.rl.policy import (
     require_sb3,
 )
 from dpf_gym.rl.wrappers import (
+    ENCODER_VERSIONS,
     EVAL_SEED_START,
     REPORT_SEED_START,
     TRAIN_SEED_END,
@@ -120,6 +121,9 @@ class TrainConfig:
             penalty per step at contact distance; 0 disables it.
         clearance_margin_cm: gap below which the clearance penalty starts.
         velocity_scale_cm_s: encoder velocity scale; None: the robot's maximum speed.
+        encoder_version: observation encoding layout
+            (:attr:`~dpf_gym.rl.wrappers.EncoderConfig.version`): 1 (default) or 2 (adds
+            closest-approach features per tracked body).
         eval_freq: timesteps between selection evaluations; None: ``total_timesteps // 20``.
         eval_episodes: episodes per selection evaluation.
         final_eval_episodes: episodes of the reported evaluation.
@@ -145,6 +149,7 @@ class TrainConfig:
     clearance_penalty: float = 0.0
     clearance_margin_cm: float = 5.0
     velocity_scale_cm_s: float | None = None
+    encoder_version: int = 1
     eval_freq: int | None = None
     eval_episodes: int = 20
     final_eval_episodes: int = 100
@@ -194,6 +199,8 @@ class TrainConfig:
         if self.clearance_penalty:
             parts += ["--clearance-penalty", repr(self.clearance_penalty)]
             parts += ["--clearance-margin-cm", repr(self.clearance_margin_cm)]
+        if self.encoder_version != 1:
+            parts += ["--encoder-version", str(self.encoder_version)]
         if self.eval_freq is not None:
             parts += ["--eval-freq", str(self.eval_freq)]
         if self.eval_episodes != 20:
@@ -285,6 +292,10 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
     if config.clearance_margin_cm <= 0:
         raise TrainConfigError(
             f"clearance_margin_cm must be > 0, got {config.clearance_margin_cm!r}"
+        )
+    if config.encoder_version not in ENCODER_VERSIONS:
+        raise TrainConfigError(
+            f"encoder_version={config.encoder_version!r}; valid: {list(ENCODER_VERSIONS)}"
         )
     if config.vec_env not in _VEC_ENVS:
         raise TrainConfigError(f"vec_env={config.vec_env!r}; valid: {list(_VEC_ENVS)}")
@@ -409,7 +420,9 @@ def train(
     from dpf_gym.rl.callbacks import SeededEvalCallback
 
     encoder_config = EncoderConfig.from_space(
-        observation_space, velocity_scale_cm_s=config.velocity_scale_cm_s or max_speed
+        observation_space,
+        velocity_scale_cm_s=config.velocity_scale_cm_s or max_speed,
+        version=config.encoder_version,
     )
     encoder = ObservationEncoder(encoder_config)
     selection_seeds = [EVAL_SEED_START + i for i in range(config.eval_episodes)]
@@ -417,7 +430,12 @@ def train(
     tensorboard = importlib.util.find_spec("tensorboard") is not None
     record: dict[str, Any] = {
         "format": 1,
-        **{k: v for k, v in dataclasses.asdict(config).items()},
+        **{
+            k: v
+            for k, v in dataclasses.asdict(config).items()
+            # a version-1 run records exactly the fields it did before versions existed
+            if not (k == "encoder_version" and v == 1)
+        },
         "env_kwargs": dict(config.env_kwargs),
         "algo_kwargs": dict(config.algo_kwargs),
         "command": config.command_line(),
@@ -482,7 +500,7 @@ def train(
         )
     else:
         previous = _check_init_from(config)
-        if previous["encoder"] != encoder_config.to_dict():
+        if EncoderConfig.from_dict(previous["encoder"]) != encoder_config:
             raise TrainConfigError(
                 f"init_from: encoder {previous['encoder']} differs from {encoder_config.to_dict()}"
             )

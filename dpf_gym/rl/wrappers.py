@@ -23,7 +23,11 @@ run's ``config.json`` (so inference uses the training scales, not the new env's)
 | obstacles, radius | k | ``radius / obstacle_range_cm``, zero in padding rows |
 | obstacles, mask | k | 1 for a tracked body, 0 for padding |
 
-(k = ``max_tracked``.) The vector is clipped to [-:data:`FEATURE_BOUND`, +FEATURE_BOUND].
+| closest approach (version 2 only) | 6 k | per tracked body, for three robot velocities (its current velocity; full speed straight at the goal; standing still): ``tau = clip(t_cpa, 0, H) / H`` and ``gap = clip((d(t) - radius) / obstacle_range_cm, -1, 1)`` at ``t = clip(t_cpa, 0, H)``, where ``t_cpa`` is the time of closest approach of the body moving at constant relative velocity and ``H = cpa_horizon_s``; padding rows read ``tau = 1, gap = 1`` (no threat) |
+
+(k = ``max_tracked``.) ``EncoderConfig.version`` selects the layout: 1 (the default, and what a
+configuration without ``version`` means) is the table without the closest-approach rows; 2
+appends them. The vector is clipped to [-:data:`FEATURE_BOUND`, +FEATURE_BOUND].
 No frame stacking: the observation already carries the robot's and every tracked body's
 velocity, which is what a stack of frames would let the policy infer.
 
@@ -72,6 +76,11 @@ REPORT_SEED_START = 1_500_000
 #: every encoded feature is clipped to [-FEATURE_BOUND, FEATURE_BOUND]
 FEATURE_BOUND = 5.0
 
+#: encoder layouts (:attr:`EncoderConfig.version`)
+ENCODER_VERSIONS = (1, 2)
+#: version 2: default horizon (s) capping the time to closest approach
+DEFAULT_CPA_HORIZON_S = 20.0
+
 #: the keys of the dpf_gym observation Dict, in encoding order
 OBSERVATION_KEYS = (
     "position",
@@ -116,6 +125,9 @@ class EncoderConfig:
         velocity_scale_cm_s: scale of robot and body velocities (the robot's maximum speed).
         n_beams: lidar beams the encoder expects.
         max_tracked: tracked-body rows the encoder expects.
+        version: encoding layout: 1 (default; older configurations have no ``version``
+            field and mean 1) or 2 (adds the closest-approach features per tracked body).
+        cpa_horizon_s: version 2: horizon that caps the time to closest approach.
     """
 
     map_width_cm: float
@@ -125,6 +137,8 @@ class EncoderConfig:
     velocity_scale_cm_s: float
     n_beams: int
     max_tracked: int
+    version: int = 1
+    cpa_horizon_s: float = DEFAULT_CPA_HORIZON_S
 
     def __post_init__(self) -> None:
         for name in (
@@ -141,10 +155,17 @@ class EncoderConfig:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 0):
                 raise ValueError(f"EncoderConfig.{name}={value!r}: must be an integer >= 0")
+        if self.version not in ENCODER_VERSIONS:
+            raise ValueError(
+                f"EncoderConfig.version={self.version!r}: valid versions {list(ENCODER_VERSIONS)}"
+            )
+        value = self.cpa_horizon_s
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"EncoderConfig.cpa_horizon_s={value!r}: must be a finite number > 0")
 
     @classmethod
     def from_space(
-        cls, observation_space: spaces.Dict, velocity_scale_cm_s: float = 8.0
+        cls, observation_space: spaces.Dict, velocity_scale_cm_s: float = 8.0, version: int = 1
     ) -> EncoderConfig:
         """Scales read from an env's observation space (map size, lidar range, sizes)."""
         signature = observation_signature(observation_space)
@@ -158,10 +179,15 @@ class EncoderConfig:
             velocity_scale_cm_s=float(velocity_scale_cm_s),
             n_beams=int(signature["lidar"][0]),
             max_tracked=int(signature["obstacles_mask"][0]),
+            version=int(version),
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The fields as a dict; a version-1 encoder writes exactly the pre-version fields."""
+        data = dataclasses.asdict(self)
+        if self.version == 1:
+            del data["version"], data["cpa_horizon_s"]
+        return data
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> EncoderConfig:
@@ -178,6 +204,8 @@ class ObservationEncoder:
     def __init__(self, config: EncoderConfig) -> None:
         self.config = config
         self.size = 9 + config.n_beams + 6 * config.max_tracked
+        if config.version >= 2:
+            self.size += 6 * config.max_tracked
         self.observation_space = spaces.Box(
             -FEATURE_BOUND, FEATURE_BOUND, (self.size,), dtype=np.float32
         )
@@ -232,8 +260,54 @@ class ObservationEncoder:
             / cfg.obstacle_range_cm,
             mask,
         ]
+        if cfg.version >= 2:
+            parts.append(self.closest_approach(observation, direction))
         vector = np.concatenate([np.ravel(part) for part in parts])
         return np.clip(vector, -FEATURE_BOUND, FEATURE_BOUND).astype(np.float32)
+
+    def closest_approach(
+        self, observation: Mapping[str, np.ndarray], goal_direction: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Version-2 features: ``(max_tracked, 3, 2)`` array of ``(tau, gap)`` per tracked body
+        and robot velocity (current; full speed towards the goal; zero), flattened.
+
+        The body keeps its velocity and the robot the hypothesised one; with ``p`` the relative
+        position and ``w`` the relative velocity (body minus robot), the closest approach is at
+        ``t = clip(-p.w / |w|^2, 0, H)`` (0 when ``|w|`` is ~0) with centre distance ``|p + w t|``.
+        """
+        cfg = self.config
+        horizon = float(cfg.cpa_horizon_s)
+        mask = np.asarray(observation["obstacles_mask"], dtype=np.float64) > 0.5
+        rel = np.asarray(observation["obstacles_rel_pos"], dtype=np.float64)
+        body_vel = np.asarray(observation["obstacles_vel"], dtype=np.float64)
+        radius = np.asarray(observation["obstacles_radius"], dtype=np.float64)
+        if goal_direction is None:
+            to_goal = np.asarray(observation["goal"], np.float64) - np.asarray(
+                observation["position"], np.float64
+            )
+            norm = float(math.hypot(to_goal[0], to_goal[1]))
+            goal_direction = to_goal / norm if norm > 1e-9 else np.zeros(2)
+        robot_velocities = np.stack(
+            [
+                np.asarray(observation["velocity"], dtype=np.float64),
+                np.asarray(goal_direction, dtype=np.float64) * cfg.velocity_scale_cm_s,
+                np.zeros(2),
+            ]
+        )  # (3, 2)
+        w = body_vel[:, None, :] - robot_velocities[None, :, :]  # (k, 3, 2)
+        p = rel[:, None, :]  # (k, 1, 2)
+        ww = np.sum(w * w, axis=-1)
+        pw = np.sum(p * w, axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(ww > 1e-9, -pw / np.where(ww > 1e-9, ww, 1.0), 0.0)
+        t = np.clip(t, 0.0, horizon)
+        closest = p + w * t[..., None]
+        distance = np.sqrt(np.sum(closest * closest, axis=-1))
+        gap = np.clip((distance - radius[:, None]) / cfg.obstacle_range_cm, -1.0, 1.0)
+        tau = t / horizon
+        features = np.stack([tau, gap], axis=-1)  # (k, 3, 2)
+        features[~mask] = 1.0
+        return features.ravel()
 
 
 class FlatObservation(gym.ObservationWrapper):
