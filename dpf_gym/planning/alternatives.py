@@ -136,6 +136,23 @@ class PathNet:
 # --------------------------------------------------------------------------- kernels
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _segment_projection(px: float, py: float, polyline: np.ndarray, j: int):
+    """Squared distance from a point to segment ``j`` of a polyline, and the segment
+    parameter ``t`` in [0, 1] of the nearest point."""
+    ax = polyline[j, 0]
+    ay = polyline[j, 1]
+    dx = polyline[j + 1, 0] - ax
+    dy = polyline[j + 1, 1] - ay
+    seg2 = dx * dx + dy * dy
+    t = 0.0
+    if seg2 > 0.0:
+        t = min(max(((px - ax) * dx + (py - ay) * dy) / seg2, 0.0), 1.0)
+    qx = ax + t * dx - px
+    qy = ay + t * dy - py
+    return qx * qx + qy * qy, t
+
+
 #: stand-in for "no extra cost" in the shared descent kernel
 _NO_EXTRA = np.zeros((1, 1))
 
@@ -243,17 +260,7 @@ def polyline_distances(points: np.ndarray, polyline: np.ndarray):
         best = np.inf
         best_arc = 0.0
         for j in range(m - 1):
-            ax = polyline[j, 0]
-            ay = polyline[j, 1]
-            dx = polyline[j + 1, 0] - ax
-            dy = polyline[j + 1, 1] - ay
-            seg2 = dx * dx + dy * dy
-            t = 0.0
-            if seg2 > 0.0:
-                t = min(max(((px - ax) * dx + (py - ay) * dy) / seg2, 0.0), 1.0)
-            qx = ax + t * dx - px
-            qy = ay + t * dy - py
-            d2 = qx * qx + qy * qy
+            d2, t = _segment_projection(px, py, polyline, j)
             if d2 < best:
                 best = d2
                 best_arc = cum[j] + t * (cum[j + 1] - cum[j])
@@ -429,17 +436,7 @@ def _length(polyline: np.ndarray) -> float:
 def _distance_to_polyline(px: float, py: float, polyline: np.ndarray) -> float:
     best = np.inf
     for j in range(polyline.shape[0] - 1):
-        ax = polyline[j, 0]
-        ay = polyline[j, 1]
-        dx = polyline[j + 1, 0] - ax
-        dy = polyline[j + 1, 1] - ay
-        seg2 = dx * dx + dy * dy
-        t = 0.0
-        if seg2 > 0.0:
-            t = min(max(((px - ax) * dx + (py - ay) * dy) / seg2, 0.0), 1.0)
-        qx = ax + t * dx - px
-        qy = ay + t * dy - py
-        d2 = qx * qx + qy * qy
+        d2, _ = _segment_projection(px, py, polyline, j)
         if d2 < best:
             best = d2
     if polyline.shape[0] == 1:
