@@ -153,6 +153,13 @@ def test_movingai_map_as_static_layer() -> None:
     assert prior["occupancy"][world_cells[:, 0], world_cells[:, 1]].all()
     assert np.isfinite(_shortest_cm(info))
     assert env.observation_space.contains(obs)
+    # later resets reuse the parsed map and its prior: same static layer, no re-read
+    from dpf_gym.maps.random_world import movingai_world_rects
+
+    hits = movingai_world_rects.cache_info().hits
+    _, info_again = env.reset(seed=1)
+    assert movingai_world_rects.cache_info().hits > hits
+    np.testing.assert_array_equal(info_again["map_prior"]["occupancy"], prior["occupancy"])
 
 
 def test_dynamic_600x600_north_west_route_is_the_unique_shortest() -> None:

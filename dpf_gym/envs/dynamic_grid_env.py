@@ -218,9 +218,10 @@ class DynamicGridEnv(gym.Env):
     def _world_size(self) -> tuple[float, float]:
         world = self.config.world
         if world.random is not None and world.random.movingai_map is not None:
-            from dpf_gym.maps.movingai import load_map
+            from dpf_gym.maps.random_world import movingai_world_rects
 
-            rows, cols = load_map(world.random.movingai_map).shape
+            free, _ = movingai_world_rects(world.random.movingai_map, world.random.cell_cm)
+            rows, cols = free.shape
             return cols * world.random.cell_cm, rows * world.random.cell_cm
         return world.width_cm, world.height_cm
 
@@ -238,7 +239,8 @@ class DynamicGridEnv(gym.Env):
             for value in prior.values():
                 if isinstance(value, np.ndarray):
                     value.flags.writeable = False  # the cached copy: nobody may edit it
-            if self.config.world.random is None:
+            random = self.config.world.random
+            if random is None or random.movingai_map is not None:
                 self._prior_cache[key] = prior  # a fixed map: rasterise once
         return prior
 

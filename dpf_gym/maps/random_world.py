@@ -9,6 +9,7 @@ no-corner-cutting move rule), otherwise the generator draws again, up to
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -61,15 +62,18 @@ def grid_to_rects(blocked: np.ndarray, cell_cm: float) -> tuple[Rect, ...]:
     return tuple(sorted(rects))
 
 
+@functools.lru_cache(maxsize=8)
 def movingai_world_rects(path: str, cell_cm: float) -> tuple[np.ndarray, tuple[Rect, ...]]:
     """Read a MovingAI map as a world: ``(free grid with row 0 at the bottom, rectangles)``.
 
     The file's first map line is the top of the world (MovingAI's y grows downwards).
+    Cached: every reset of a MovingAI world reuses one read (the grid is read-only).
     """
     from dpf_gym.maps.movingai import load_map
 
     free_top_first = load_map(path)
     free = np.ascontiguousarray(free_top_first[::-1])
+    free.flags.writeable = False
     return free, grid_to_rects(~free, cell_cm)
 
 
