@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -503,6 +504,32 @@ def test_distance_field_matches_reference_and_descends(case):
         assert_legal_path(free, path, start, goal, field[start], extra)
     else:
         assert path.shape == (0, 2)
+
+
+@settings(max_examples=100, deadline=None)
+@given(case=grids_with_endpoints(False))
+def test_distance_field_two_queue_search_equals_heap_search_bitwise(case):
+    # Without extra cost the field comes from the two-FIFO-queue Dijkstra; an all-zero extra
+    # cost takes the binary-heap search with identical move costs. Same floats, same count.
+    free, _start, goal, _extra = case
+    fast, fast_expanded = distance_field(free, goal, return_expanded=True)
+    heap, heap_expanded = distance_field(
+        free, goal, extra_cost=np.zeros(free.shape), return_expanded=True
+    )
+    np.testing.assert_array_equal(fast, heap)
+    assert fast_expanded == heap_expanded
+
+
+def test_distance_field_two_queue_search_equals_heap_search_on_the_600x600_map():
+    import dpf_gym  # noqa: F401  (registers the ids)
+
+    env = gym.make("dpf_gym/Dynamic600x600-v0")
+    _, info = env.reset(seed=0)
+    free = ~info["map_prior"]["inflated"]
+    goal = tuple(int(v) for v in np.argwhere(free)[-1])
+    np.testing.assert_array_equal(
+        distance_field(free, goal), distance_field(free, goal, extra_cost=np.zeros(free.shape))
+    )
 
 
 # --------------------------------------------------------------------------- benchmark
