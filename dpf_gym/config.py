@@ -309,6 +309,9 @@ class EpisodeConfig:
 
     control_dt_s: float = 0.1
     physics_substeps: int = 2
+    #: skip pymunk in periods where no contact is possible (see :mod:`dpf_gym.physics`);
+    #: False steps the pymunk space every period
+    skip_contact_free_physics: bool = True
     resolution_cm: float = 1.0
     goal_tolerance_cm: float = 5.0
     on_collision: Literal["terminate", "continue"] = "terminate"
@@ -320,6 +323,10 @@ class EpisodeConfig:
             _fail(owner, "control_dt_s", self.control_dt_s, "must be <= 2.0 s")
         if not isinstance(self.physics_substeps, int) or not 1 <= self.physics_substeps <= 100:
             _fail(owner, "physics_substeps", self.physics_substeps, "must be an int in [1, 100]")
+        if not isinstance(self.skip_contact_free_physics, bool):
+            _fail(
+                owner, "skip_contact_free_physics", self.skip_contact_free_physics, "must be a bool"
+            )
         _positive(owner, "resolution_cm", self.resolution_cm)
         if self.resolution_cm > 50:
             _fail(owner, "resolution_cm", self.resolution_cm, "must be <= 50 cm")

@@ -17,6 +17,16 @@ Units are cm and s; origin bottom-left, x right, y up.
   set to the (speed-clipped) command at every physics substep, and contacts push it back.
 * Collisions are pymunk contacts, counted by a ``begin`` collision handler as events on the
   rising edge, per obstacle: touching a block for many steps is one event.
+* Contact-free periods skip pymunk (``skip_contact_free=True``, the default). At the start of
+  each period one compiled kernel moves the bodies and measures the gap between the robot's
+  surface and the nearest obstacle surface. If the gap exceeds the most the robot (its
+  command) and the fastest body can close in the period, plus a 1 cm margin, no shape can
+  touch the robot before the period ends: pymunk would only integrate ``p += v * dt / n`` per
+  substep, and the kernel does exactly that (the same float operations, so the same bits on
+  x86-64). Otherwise the pymunk space, brought up to date first, is stepped as usual. In
+  open space a period then costs one kernel call instead of two ``Space.step`` calls and a
+  velocity update per changed body; contacts, impulses and collision events are pymunk's
+  alone. :attr:`World.space` and :attr:`World.robot` always return the up-to-date space.
 """
 
 from __future__ import annotations
@@ -43,6 +53,9 @@ _ROBOT = 1
 _STATIC = 2
 _MOVING = 3
 _WALL_THICKNESS_CM = 50.0
+#: pymunk spatial hash: cell size and bucket count (timed on the preset maps)
+_HASH_CELL_CM = 100.0
+_HASH_BUCKETS = 32
 
 
 @dataclass
@@ -206,6 +219,56 @@ def _advance_bodies(
     return n_changed
 
 
+#: extra gap (cm) a period must keep to skip pymunk (see the module docstring)
+_FREE_MARGIN_CM = 1.0
+
+
+@numba.njit(cache=True)
+def _period_kernel(
+    pos, half, is_circle, motion, speed, heading, noise, wp, wp_arc, n_wp, arc, rects, dt,
+    out, vel, changed, robot_x, robot_y, robot_radius, cmd_x, cmd_y, substeps, allow_free,
+    shadow, shadow_start,
+):  # fmt: skip
+    """One control period's compiled part: move the bodies (:func:`_advance_bodies`), then
+    decide whether the period is contact-free and, if so, integrate the robot as pymunk would.
+
+    ``shadow`` holds where pymunk has (or, skipped, would have) each kinematic body: pymunk
+    integrates ``p += v * h`` per substep, which drifts from the kernel's positions in the
+    last bits; the pymunk space is synced to the shadow (``shadow_start``, this period's
+    start), so skipping changes no bit of any later contact.
+
+    Returns ``(n_changed, free, x, y)``: bodies whose velocity changed, whether pymunk may be
+    skipped, and the robot's end position when it is (its start position otherwise).
+    """
+    n_changed = _advance_bodies(
+        pos, half, is_circle, motion, speed, heading, noise, wp, wp_arc, n_wp, arc, rects, dt,
+        out, vel, changed,
+    )  # fmt: skip
+    h = dt / substeps
+    for k in range(pos.shape[0]):
+        shadow_start[k, 0] = shadow[k, 0]
+        shadow_start[k, 1] = shadow[k, 1]
+        for _ in range(substeps):
+            shadow[k, 0] = shadow[k, 0] + vel[k, 0] * h
+            shadow[k, 1] = shadow[k, 1] + vel[k, 1] * h
+    if not allow_free:
+        return n_changed, False, robot_x, robot_y
+    body_step = 0.0
+    for k in range(pos.shape[0]):
+        body_step = max(body_step, math.hypot(out[k, 0] - pos[k, 0], out[k, 1] - pos[k, 1]))
+    robot_step = math.hypot(cmd_x, cmd_y) * dt
+    gap = surface_distance(robot_x, robot_y, rects, pos, half, is_circle) - robot_radius
+    if gap - robot_step - body_step <= _FREE_MARGIN_CM:
+        return n_changed, False, robot_x, robot_y
+    # what cpBodyUpdatePosition does per substep with no contact: p = p + v * h
+    x = robot_x
+    y = robot_y
+    for _ in range(substeps):
+        x = x + cmd_x * h
+        y = y + cmd_y * h
+    return n_changed, True, x, y
+
+
 def path_position(waypoints: np.ndarray, arc_cm: float) -> np.ndarray:
     """Point at arc length ``arc_cm`` (folded back and forth) along a polyline."""
     seg = np.diff(waypoints, axis=0)
@@ -223,12 +286,17 @@ def path_position(waypoints: np.ndarray, arc_cm: float) -> np.ndarray:
 class World:
     """One episode's physics: build from a layout, then :meth:`step` with velocity commands."""
 
-    def __init__(self, layout: WorldLayout, rng: np.random.Generator) -> None:
+    def __init__(
+        self, layout: WorldLayout, rng: np.random.Generator, skip_contact_free: bool = True
+    ) -> None:
         self.layout = layout
         self.rng = rng
+        self.skip_contact_free = skip_contact_free
         self.bodies = layout.bodies.copy()
         self.time_s = 0.0
         self.collision_events = 0
+        #: periods in which pymunk was skipped (contact-free); the rest ran ``Space.step``
+        self.skipped_periods = 0
         self._touching: set[int] = set()
         self._restored_touching: set[int] = set()
         self._velocity = (0.0, 0.0)
@@ -248,6 +316,9 @@ class World:
         self._noise = np.zeros((0, self.bodies.count))
         self._noise_index = 0
         self._has_random_walk = bool(np.any(self.bodies.motion == MOTION_CODES["random_walk"]))
+        #: pymunk lags the reference state (skipped periods): sync before using the space
+        self._stale = False
+        self._command = (0.0, 0.0)
 
     # -- construction -----------------------------------------------------------------
     def _build_space(
@@ -260,6 +331,10 @@ class World:
             body_positions = self.bodies.position_cm
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
+        # A spatial hash, not the default BB tree: its broad phase depends only on where the
+        # shapes are now, while the tree's shape depends on its update history, which skipped
+        # periods would change (and with it the solver's contact order, in the last bits).
+        space.use_spatial_hash(_HASH_CELL_CM, _HASH_BUCKETS)
         for key, (xmin, ymin, xmax, ymax) in enumerate(self._blocking_rects):
             shape = pymunk.Poly(
                 space.static_body, [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
@@ -296,8 +371,18 @@ class World:
         space.add(robot, robot_shape)
         for other in (_STATIC, _MOVING):
             space.on_collision(_ROBOT, other, begin=self._on_begin, separate=self._on_separate)
-        self.space = space
-        self.robot = robot
+        self._space = space
+        self._robot = robot
+        self._stale = False
+        self._shadow = np.array(body_positions, dtype=np.float64).reshape(-1, 2)
+        self._shadow_start = self._shadow.copy()
+        # Chipmunk keeps a separated contact cached for `collision_persistence` steps and
+        # warm-starts a renewed contact from it; skipping must wait until it is gone, or the
+        # first impulse after a skip would differ from never skipping.
+        self._period = 0
+        self._separated_period = -(10**9)
+        substeps = self.layout.physics_substeps
+        self._persistence_periods = 1 + -(-space.collision_persistence // substeps)
         #: robot centre after the last step, as a plain tuple (cheap to read)
         self.robot_xy = (float(robot_position[0]), float(robot_position[1]))
 
@@ -316,6 +401,7 @@ class World:
 
     def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self._touching.discard(self._obstacle_key(arbiter))
+        self._separated_period = self._period
 
     # -- stepping ---------------------------------------------------------------------
     def _next_noise(self) -> np.ndarray:
@@ -344,53 +430,101 @@ class World:
             vx, vy = vx * max_speed / speed, vy * max_speed / speed
         dt = layout.control_dt_s
         bodies = self.bodies
-        if self._moving_bodies:
-            noise = self._next_noise() if self._has_random_walk else self._no_noise
-            changed = _advance_bodies(
-                bodies.position_cm,
-                bodies.half_extent_cm,
-                bodies.is_circle,
-                bodies.motion,
-                bodies.speed_cm_s,
-                bodies.heading_rad,
-                noise,
-                bodies.waypoints_cm,
-                bodies.waypoint_arc_cm,
-                bodies.n_waypoints,
-                bodies.arc_cm,
-                self._blocking_rects,
-                dt,
-                self._next_positions,
-                self._body_velocities,
-                self._changed,
-            )
-            if changed:
+        noise = self._next_noise() if self._has_random_walk else self._no_noise
+        start_x, start_y = self.robot_xy
+        allow_free = (
+            self.skip_contact_free
+            and not self._touching
+            and self._period - self._separated_period > self._persistence_periods
+        )
+        n_changed, free, end_x, end_y = _period_kernel(
+            bodies.position_cm,
+            bodies.half_extent_cm,
+            bodies.is_circle,
+            bodies.motion,
+            bodies.speed_cm_s,
+            bodies.heading_rad,
+            noise,
+            bodies.waypoints_cm,
+            bodies.waypoint_arc_cm,
+            bodies.n_waypoints,
+            bodies.arc_cm,
+            self._blocking_rects,
+            dt,
+            self._next_positions,
+            self._body_velocities,
+            self._changed,
+            start_x,
+            start_y,
+            layout.robot_radius_cm,
+            vx,
+            vy,
+            layout.physics_substeps,
+            allow_free,
+            self._shadow,
+            self._shadow_start,
+        )
+        self._period += 1
+        command = (vx, vy)
+        self.skipped_periods += free
+        events_before = self.collision_events
+        if free:
+            self._stale = True
+        else:
+            if self._stale:
+                self._sync_space(self._shadow_start)  # this period's start and velocity
+            elif n_changed:
                 # pymunk's attribute setters are slow: only touch bodies whose velocity changed
                 velocities = self._body_velocities
                 for k in np.flatnonzero(self._changed).tolist():
                     _set_velocity(
                         self._moving_bodies[k], (float(velocities[k, 0]), float(velocities[k, 1]))
                     )
-        events_before = self.collision_events
-        command = (vx, vy)
-        substep = dt / layout.physics_substeps
-        robot = self.robot
-        space = self.space
-        start_x, start_y = self.robot_xy
-        for _ in range(layout.physics_substeps):
-            _set_velocity(robot, command)  # contacts change it: drive it every substep
-            space.step(substep)
-        if self._moving_bodies:
-            # Kinematic bodies integrate the same velocity exactly (up to rounding), so the
-            # arrays stay the reference and pymunk positions are not reset every step.
-            bodies.position_cm, self._next_positions = self._next_positions, bodies.position_cm
-        end = robot.position
-        self.robot_xy = (end.x, end.y)
-        self._velocity = ((end.x - start_x) / dt, (end.y - start_y) / dt)
+            substep = dt / layout.physics_substeps
+            robot = self._robot
+            space = self._space
+            for _ in range(layout.physics_substeps):
+                _set_velocity(robot, command)  # contacts change it: drive it every substep
+                space.step(substep)
+            end = robot.position
+            end_x, end_y = end.x, end.y
+        self._command = command
+        # Kinematic bodies integrate the same velocity exactly (up to rounding), so the arrays
+        # stay the reference and pymunk positions are not reset every step.
+        bodies.position_cm, self._next_positions = self._next_positions, bodies.position_cm
+        self.robot_xy = (end_x, end_y)
+        self._velocity = ((end_x - start_x) / dt, (end_y - start_y) / dt)
         if self._restored_touching:
             self._restored_touching.clear()
         self.time_s += dt
         return self.collision_events - events_before
+
+    def _sync_space(self, positions: np.ndarray | None = None) -> None:
+        """Bring pymunk up to the reference state after skipped periods."""
+        if not self._stale:
+            return
+        if positions is None:
+            positions = self._shadow
+        for k, body in enumerate(self._moving_bodies):
+            body.position = (float(positions[k, 0]), float(positions[k, 1]))
+            _set_velocity(
+                body, (float(self._body_velocities[k, 0]), float(self._body_velocities[k, 1]))
+            )
+        self._robot.position = self.robot_xy
+        _set_velocity(self._robot, self._command)
+        self._stale = False
+
+    @property
+    def space(self) -> pymunk.Space:
+        """The pymunk space, up to date with the reference state."""
+        self._sync_space()
+        return self._space
+
+    @property
+    def robot(self) -> pymunk.Body:
+        """The robot's pymunk body, up to date with the reference state."""
+        self._sync_space()
+        return self._robot
 
     # -- queries ----------------------------------------------------------------------
     @property
@@ -419,24 +553,28 @@ class World:
 
     def clearance_cm(self) -> float:
         """Distance from the robot's surface to the nearest obstacle surface (<= 0 touching)."""
-        p = self.robot.position
+        x, y = self.robot_xy
         b = self.bodies
         surface = surface_distance(
-            p.x, p.y, self._blocking_rects, b.position_cm, b.half_extent_cm, b.is_circle
+            x, y, self._blocking_rects, b.position_cm, b.half_extent_cm, b.is_circle
         )
         return float(surface) - self.layout.robot_radius_cm
 
     # -- pickling ---------------------------------------------------------------------
     def __getstate__(self) -> dict:
+        self._sync_space()
         return {
             "layout": self.layout,
             "rng": self.rng,
             "bodies": self.bodies,
             "time_s": self.time_s,
             "collision_events": self.collision_events,
+            "skipped_periods": self.skipped_periods,
             "touching": set(self._touching),
             "robot_position": self.robot_position_cm,
-            "robot_velocity_raw": np.array(tuple(self.robot.velocity)),
+            "skip_contact_free": self.skip_contact_free,
+            "command": self._command,
+            "robot_velocity_raw": np.array(tuple(self._robot.velocity)),
             "velocity": self._velocity,
             "noise": self._noise.copy(),
             "noise_index": self._noise_index,
@@ -447,9 +585,11 @@ class World:
     def __setstate__(self, state: dict) -> None:
         self.layout = state["layout"]
         self.rng = state["rng"]
+        self.skip_contact_free = state.get("skip_contact_free", True)
         self.bodies = state["bodies"]
         self.time_s = state["time_s"]
         self.collision_events = state["collision_events"]
+        self.skipped_periods = state.get("skipped_periods", 0)
         self._touching = set(state["touching"])
         self._restored_touching = set(state["touching"])
         self._velocity = state["velocity"]
@@ -457,6 +597,7 @@ class World:
         self._body_velocities = state["body_velocities"]
         self._noise = state["noise"]
         self._noise_index = state["noise_index"]
+        self._command = state.get("command", (0.0, 0.0))
         self._build_space(
             state["robot_position"], state["robot_velocity_raw"], state["pymunk_body_positions"]
         )

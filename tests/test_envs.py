@@ -237,6 +237,25 @@ def test_moving_bodies_stay_out_of_blocks_and_inside_the_map(env_id: str) -> Non
     assert np.all(moved > 20.0), moved  # every body really moves
 
 
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_skipping_contact_free_physics_changes_no_observation_reward_or_metric(env_id: str):
+    # Skipping pymunk in contact-free periods is an optimisation only: bit for bit the same
+    # episodes as stepping pymunk every period, contacts included.
+    actions = _actions(500, seed=11)
+    for start in range(0, 500, 100):  # long straight drives: into blocks, walls and bodies
+        actions[start : start + 40] = actions[start] / np.abs(actions[start]).max()
+    envs = [
+        gym.make(env_id, on_collision="continue", skip_contact_free_physics=skip)
+        for skip in (True, False)
+    ]
+    traces = [_rollout(env, 4, actions) for env in envs]
+    _assert_same(*traces)
+    skipping, stepping = (env.unwrapped._world for env in envs)
+    assert stepping.skipped_periods == 0
+    assert 0 < skipping.skipped_periods < len(actions)  # both kinds of period happened
+    assert traces[0][-1][2]["collisions"] > 0
+
+
 def test_lidar_agrees_with_pymunk_segment_queries() -> None:
     import pymunk
 
@@ -344,6 +363,7 @@ def test_progress_reward_is_positive_along_the_shortest_path() -> None:
         ({"n_beams": 0}, ValueError, "n_beams"),
         ({"on_collision": "explode"}, ValueError, "on_collision"),
         ({"control_dt_s": 0.0}, ValueError, "control_dt_s"),
+        ({"skip_contact_free_physics": "yes"}, ValueError, "skip_contact_free_physics"),
         ({"max_speed": 3.0}, TypeError, "unknown env option"),
         ({"static_density": 0.2}, TypeError, "random scenario"),
         ({"start_cm": (-5.0, 20.0)}, ValueError, "outside"),

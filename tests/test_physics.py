@@ -113,3 +113,49 @@ def test_random_walk_is_seeded_and_survives_pickling() -> None:
         clone.step(np.array([1.0, 0.5]))
     np.testing.assert_array_equal(first.bodies.position_cm, clone.bodies.position_cm)
     assert first.robot_xy == clone.robot_xy
+
+
+def _mixed_world(skip: bool) -> World:
+    rows = [
+        {"motion": "linear", "position": (40.0, 80.0), "heading": 0.3, "speed": 12.0},
+        {"motion": "random_walk", "position": (160.0, 70.0), "noise": 0.4, "circle": False},
+        {"motion": "patrol", "position": (60.0, 20.0), "waypoints": [(60.0, 20.0), (90.0, 75.0)]},
+    ]
+    world = _world(_bodies(rows), start=(30.0, 40.0))
+    world.skip_contact_free = skip
+    return world
+
+
+def test_skipping_contact_free_periods_changes_no_bit() -> None:
+    # The skip is an optimisation only: with it on, every position, velocity and collision
+    # event equals stepping pymunk every period, bit for bit, through many contacts.
+    rng = np.random.default_rng(3)
+    commands = rng.uniform(-8.0, 8.0, (3000, 2))
+    commands[::200] = (8.0, 0.0)  # bursts toward the block and the walls
+    for start in range(0, 3000, 200):
+        commands[start : start + 60] = commands[start]
+    skipping, stepping = _mixed_world(True), _mixed_world(False)
+    for command in commands:
+        assert skipping.step(command) == stepping.step(command)
+        assert skipping.robot_xy == stepping.robot_xy
+        assert skipping.robot_velocity_cm_s == stepping.robot_velocity_cm_s
+        np.testing.assert_array_equal(skipping.bodies.position_cm, stepping.bodies.position_cm)
+    assert stepping.skipped_periods == 0
+    assert 0 < skipping.skipped_periods < len(commands)  # both kinds of period happened
+    assert skipping.collision_events == stepping.collision_events > 3
+    # the space handed out is up to date after skipped periods
+    for mine, reference in zip(skipping.space.bodies, stepping.space.bodies, strict=True):
+        assert tuple(mine.position) == pytest.approx(tuple(reference.position), abs=1e-9)
+
+
+def test_skipped_world_pickles_and_continues_identically() -> None:
+    world = _mixed_world(True)
+    for _ in range(50):
+        world.step(np.array([0.5, 0.2]))
+    assert world.skipped_periods > 0 and world._stale
+    clone = pickle.loads(pickle.dumps(world))
+    for _ in range(300):
+        world.step(np.array([6.0, 1.0]))
+        clone.step(np.array([6.0, 1.0]))
+        assert world.robot_xy == clone.robot_xy
+    assert world.collision_events == clone.collision_events > 0

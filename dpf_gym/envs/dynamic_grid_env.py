@@ -360,7 +360,11 @@ class DynamicGridEnv(gym.Env):
             physics_substeps=cfg.episode.physics_substeps,
             bodies=bodies,
         )
-        self._world = World(layout, np.random.default_rng(rng.integers(2**63)))
+        self._world = World(
+            layout,
+            np.random.default_rng(rng.integers(2**63)),
+            skip_contact_free=cfg.episode.skip_contact_free_physics,
+        )
         self._start = start
         self._goal = goal
         self._goal_f32 = goal.astype(np.float32)
