@@ -17,8 +17,10 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 __all__ = [
+    "ray_directions",
     "cast_rays",
     "surface_distance",
     "segment_blocked",
@@ -79,19 +81,65 @@ def _ray_circle(ox, oy, dx, dy, cx, cy, r):
 
 
 @numba.njit(cache=True)
-def cast_rays(origin_x, origin_y, angles, max_range, rects, body_pos, body_half, body_circle, out):
-    """Cast one ray per angle (radians) from the origin; write ranges (<= max_range) to out."""
+def ray_directions(angles):
+    """Unit direction ``(cos, sin)`` of each angle, ``(N, 2)``: computed once per sensor."""
+    out = np.empty((angles.shape[0], 2))
     for i in range(angles.shape[0]):
-        dx = math.cos(angles[i])
-        dy = math.sin(angles[i])
+        out[i, 0] = math.cos(angles[i])
+        out[i, 1] = math.sin(angles[i])
+    return out
+
+
+@numba.njit(cache=True)
+def cast_rays(
+    origin_x, origin_y, directions, max_range, rects, body_pos, body_half, body_circle, out
+):  # fmt: skip
+    """Cast one ray per unit direction from the origin; write ranges (<= max_range) to out.
+
+    An obstacle whose surface is farther than ``max_range`` from the origin cannot be hit
+    closer than that (a hit lies on the surface), so it is culled once for all rays; a small
+    slack keeps every obstacle that rounding could put within range, so the ranges equal
+    testing every obstacle on every ray.
+    """
+    cutoff = max_range * (1.0 + 1e-9) + 1e-9
+    n_rects = rects.shape[0]
+    near_rects = np.empty(n_rects, np.int64)
+    n_near_rects = 0
+    for j in range(n_rects):
+        d = _point_box_distance(
+            origin_x, origin_y, rects[j, 0], rects[j, 1], rects[j, 2], rects[j, 3]
+        )
+        if d <= cutoff:
+            near_rects[n_near_rects] = j
+            n_near_rects += 1
+    n_bodies = body_pos.shape[0]
+    near_bodies = np.empty(n_bodies, np.int64)
+    n_near_bodies = 0
+    for j in range(n_bodies):
+        x = body_pos[j, 0]
+        y = body_pos[j, 1]
+        if body_circle[j]:
+            d = math.hypot(origin_x - x, origin_y - y) - body_half[j, 0]
+        else:
+            hx = body_half[j, 0]
+            hy = body_half[j, 1]
+            d = _point_box_distance(origin_x, origin_y, x - hx, y - hy, x + hx, y + hy)
+        if d <= cutoff:
+            near_bodies[n_near_bodies] = j
+            n_near_bodies += 1
+    for i in range(directions.shape[0]):
+        dx = directions[i, 0]
+        dy = directions[i, 1]
         best = max_range
-        for j in range(rects.shape[0]):
+        for n in range(n_near_rects):
+            j = near_rects[n]
             t = _ray_rect(
                 origin_x, origin_y, dx, dy, rects[j, 0], rects[j, 1], rects[j, 2], rects[j, 3]
             )
             if t < best:
                 best = t
-        for j in range(body_pos.shape[0]):
+        for n in range(n_near_bodies):
+            j = near_bodies[n]
             x = body_pos[j, 0]
             y = body_pos[j, 1]
             hx = body_half[j, 0]

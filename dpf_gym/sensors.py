@@ -21,9 +21,9 @@ import math
 import numba
 import numpy as np
 
-from dpf_gym.geometry import cast_rays, segment_blocked, surface_distance
+from dpf_gym.geometry import cast_rays, ray_directions, segment_blocked, surface_distance
 
-__all__ = ["beam_angles", "sense_kernel"]
+__all__ = ["beam_angles", "beam_directions", "sense_kernel"]
 
 
 def beam_angles(n_beams: int) -> np.ndarray:
@@ -31,11 +31,16 @@ def beam_angles(n_beams: int) -> np.ndarray:
     return np.linspace(0.0, 2.0 * math.pi, int(n_beams), endpoint=False)
 
 
+def beam_directions(n_beams: int) -> np.ndarray:
+    """Unit vectors of :func:`beam_angles`, ``(n_beams, 2)``, as :func:`sense_kernel` takes."""
+    return ray_directions(beam_angles(n_beams))
+
+
 @numba.njit(cache=True)
 def sense_kernel(
     robot_x,
     robot_y,
-    angles,
+    directions,
     lidar_range,
     blocking_rects,
     static_rects,
@@ -60,7 +65,7 @@ def sense_kernel(
     cast_rays(
         robot_x,
         robot_y,
-        angles,
+        directions,
         lidar_range,
         blocking_rects,
         body_pos,

@@ -92,7 +92,7 @@ from dpf_gym.physics import (
 )
 from dpf_gym.planning import distance_field, path_from_field
 from dpf_gym.rendering import OVERLAY_KEYS
-from dpf_gym.sensors import beam_angles, sense_kernel
+from dpf_gym.sensors import beam_angles, beam_directions, sense_kernel
 
 __all__ = ["DynamicGridEnv"]
 
@@ -103,35 +103,40 @@ _PATH_LENGTH, _TURN, _HEADING, _HAS_HEADING, _MIN_CLEARANCE, _CLEARANCE_SUM, _LA
 _N_METRICS = 7
 
 
+# slots of the per-episode parameter array handed to _observe_kernel
+_P_RESOLUTION, _P_RADIUS, _P_WIDTH, _P_HEIGHT, _P_LIDAR_RANGE, _P_TRACKING_RANGE = range(6)
+
+
 @numba.njit(cache=True)
 def _observe_kernel(
-    x, y, px, py, vx, vy, stepped, state, cost_cm, resolution, robot_radius, width, height,
-    velocity_bound, goal, angles, lidar_range, blocking_rects, static_rects, body_pos,
-    body_half, body_circle, body_vel, body_radius, tracking_range, max_tracked,
+    x, y, px, py, vx, vy, stepped, state, cost_cm, params, directions, blocking_rects,
+    static_rects, body_pos, body_half, body_circle, body_vel, body_radius,
+    lidar, rel, vel, radius, mask, position, velocity,
 ):  # fmt: skip
-    """Build the observation, advance the episode metrics and look up the cost-to-go.
+    """Fill the observation arrays, advance the episode metrics, look up the cost-to-go.
 
-    One compiled call per step. Metrics: path length, summed absolute heading change (of
-    steps longer than 1e-3 cm), minimum and summed clearance (robot surface to nearest
-    obstacle surface). Returns the static cost-to-go (cm) of the robot's cell (inf inside
-    the inflated margin) and the observation arrays, all freshly allocated.
+    One compiled call per step, into arrays the caller allocates (a fresh set per step:
+    numba would box arrays it allocated itself at several times the cost). Metrics: path
+    length, summed absolute heading change (of steps longer than 1e-3 cm), minimum and summed
+    clearance (robot surface to nearest obstacle surface).
+
+    Returns the static cost-to-go (cm) of the robot's cell (inf inside the inflated margin)
+    and the metric sums as plain floats: path length, turn, minimum clearance, clearance sum.
     """
-    lidar = np.empty(angles.shape[0], dtype=np.float32)
-    rel = np.zeros((max_tracked, 2), dtype=np.float32)
-    vel = np.zeros((max_tracked, 2), dtype=np.float32)
-    radius = np.zeros(max_tracked, dtype=np.float32)
-    mask = np.zeros(max_tracked, dtype=np.float32)
+    rel[:] = 0.0
+    vel[:] = 0.0
+    radius[:] = 0.0
+    mask[:] = 0.0
     surface = sense_kernel(
-        x, y, angles, lidar_range, blocking_rects, static_rects, body_pos, body_half,
-        body_circle, body_vel, body_radius, tracking_range, lidar, rel, vel, radius, mask,
+        x, y, directions, params[_P_LIDAR_RANGE], blocking_rects, static_rects, body_pos,
+        body_half, body_circle, body_vel, body_radius, params[_P_TRACKING_RANGE], lidar, rel,
+        vel, radius, mask,
     )  # fmt: skip
-    position = np.empty(2, dtype=np.float32)
-    position[0] = min(max(x, 0.0), width)
-    position[1] = min(max(y, 0.0), height)
-    velocity = np.empty(2, dtype=np.float32)
-    velocity[0] = min(max(vx, -velocity_bound), velocity_bound)
-    velocity[1] = min(max(vy, -velocity_bound), velocity_bound)
-    clearance = surface - robot_radius
+    position[0] = min(max(x, 0.0), params[_P_WIDTH])
+    position[1] = min(max(y, 0.0), params[_P_HEIGHT])
+    velocity[0] = min(max(vx, -_VELOCITY_BOUND_CM_S), _VELOCITY_BOUND_CM_S)
+    velocity[1] = min(max(vy, -_VELOCITY_BOUND_CM_S), _VELOCITY_BOUND_CM_S)
+    clearance = surface - params[_P_RADIUS]
     if stepped:
         dx = x - px
         dy = y - py
@@ -147,9 +152,16 @@ def _observe_kernel(
     state[_MIN_CLEARANCE] = min(state[_MIN_CLEARANCE], clearance)
     state[_CLEARANCE_SUM] += clearance
     n_rows, n_cols = cost_cm.shape
+    resolution = params[_P_RESOLUTION]
     row = min(max(int(y // resolution), 0), n_rows - 1)
     col = min(max(int(x // resolution), 0), n_cols - 1)
-    return cost_cm[row, col], lidar, rel, vel, radius, mask, position, velocity, goal.copy()
+    return (
+        cost_cm[row, col],
+        state[_PATH_LENGTH],
+        state[_TURN],
+        state[_MIN_CLEARANCE],
+        state[_CLEARANCE_SUM],
+    )
 
 
 class DynamicGridEnv(gym.Env):
@@ -175,7 +187,15 @@ class DynamicGridEnv(gym.Env):
         self.render_mode = render_mode
         cfg = self.config
         self._max_speed = cfg.robot.max_speed_cm_s
+        self._max_tracked = cfg.sensors.max_tracked
+        self._n_beams = cfg.sensors.n_beams
+        self._control_dt = cfg.episode.control_dt_s
+        self._reward_cfg = cfg.reward
+        self._goal_tolerance = cfg.episode.goal_tolerance_cm
+        self._terminate_on_collision = cfg.episode.on_collision == "terminate"
+        self._time_term = -cfg.reward.time_penalty_per_s * cfg.episode.control_dt_s
         self._beam_angles = beam_angles(cfg.sensors.n_beams)
+        self._beam_directions = beam_directions(cfg.sensors.n_beams)
         self._prior_cache: dict[tuple, dict[str, Any]] = {}
         self._fixed_bodies_checked = False
 
@@ -338,6 +358,13 @@ class DynamicGridEnv(gym.Env):
         self._cost_to_go_cm = field * prior["resolution_cm"]
         self._resolution = prior["resolution_cm"]
         self._width, self._height = float(width), float(height)
+        params = np.zeros(6)
+        params[_P_RESOLUTION] = self._resolution
+        params[_P_RADIUS] = cfg.robot.robot_radius_cm
+        params[_P_WIDTH], params[_P_HEIGHT] = self._width, self._height
+        params[_P_LIDAR_RANGE] = cfg.sensors.lidar_range_cm
+        params[_P_TRACKING_RANGE] = cfg.sensors.tracking_range_cm
+        self._params = params
         shortest_cm = cells_to_cm(path_from_field(field, free, start_cell), prior)
         self._shortest_path_cm = shortest_cm
 
@@ -368,6 +395,7 @@ class DynamicGridEnv(gym.Env):
         self._start = start
         self._goal = goal
         self._goal_f32 = goal.astype(np.float32)
+        self._goal_xy = (float(goal[0]), float(goal[1]))
         self._radii = np.ascontiguousarray(bodies.bounding_radius_cm, dtype=np.float64)
         self._static_rects = static_rects
         self._trajectory = [(float(start[0]), float(start[1]))]
@@ -395,23 +423,24 @@ class DynamicGridEnv(gym.Env):
         return obs, info
 
     def step(self, action):
-        if self._world is None:
+        world = self._world
+        if world is None:
             raise RuntimeError("call reset() before step()")
-        if np.shape(action) != (2,):
+        if type(action) is np.ndarray and action.shape == (2,):
+            ax, ay = action.tolist()  # the common case, without numpy scalars
+        elif np.shape(action) != (2,):
             raise ValueError(
                 f"action must have shape (2,) (a normalised velocity), got shape {np.shape(action)}"
             )
-        ax, ay = float(action[0]), float(action[1])
+        else:
+            ax, ay = float(action[0]), float(action[1])
         if not (math.isfinite(ax) and math.isfinite(ay)):
             raise ValueError(
                 f"action {[ax, ay]} contains NaN or infinity; actions must be finite "
                 "numbers in [-1, 1] (a normalised velocity)"
             )
-        command = (
-            min(max(ax, -1.0), 1.0) * self._max_speed,
-            min(max(ay, -1.0), 1.0) * self._max_speed,
-        )
-        world = self._world
+        max_speed = self._max_speed
+        command = (min(max(ax, -1.0), 1.0) * max_speed, min(max(ay, -1.0), 1.0) * max_speed)
         previous = world.robot_xy
         new_events = world.step(command)
         position = world.robot_xy
@@ -420,28 +449,27 @@ class DynamicGridEnv(gym.Env):
         obs, cost_to_go = self._observe(previous)
         if cost_to_go == math.inf:
             cost_to_go = self._cost_at(position)
-        reward_cfg = self.config.reward
-        progress = (self._metric_state[_LAST_COST] - cost_to_go) * reward_cfg.progress_per_cm
-        self._metric_state[_LAST_COST] = cost_to_go
-        reached = math.hypot(position[0] - self._goal[0], position[1] - self._goal[1]) <= (
-            self.config.episode.goal_tolerance_cm
-        )
-        collided = new_events > 0 and self.config.episode.on_collision == "terminate"
+        reward_cfg = self._reward_cfg
+        state = self._metric_state
+        progress = (state[_LAST_COST] - cost_to_go) * reward_cfg.progress_per_cm
+        state[_LAST_COST] = cost_to_go
+        goal = self._goal_xy
+        reached = math.hypot(position[0] - goal[0], position[1] - goal[1]) <= self._goal_tolerance
+        collided = new_events > 0 and self._terminate_on_collision
         terms = {
             "progress": float(progress),
             "goal": reward_cfg.goal_bonus if reached else 0.0,
             "collision": -reward_cfg.collision_penalty * new_events,
-            "time": -reward_cfg.time_penalty_per_s * self.config.episode.control_dt_s,
+            "time": self._time_term,
         }
         if collided:
             self._outcome = "collision"
         elif reached:
             self._outcome = "success"
-        terminated = reached or collided
         info = {"metrics": self._metrics(), "reward_terms": terms, "collision_events": new_events}
         if self.render_mode == "human":
             self.render()
-        return obs, float(sum(terms.values())), terminated, False, info
+        return obs, float(sum(terms.values())), reached or collided, False, info
 
     # -- internals -------------------------------------------------------------------
     def _jitter(
@@ -563,15 +591,28 @@ class DynamicGridEnv(gym.Env):
         """Observation of the current state, and the static cost-to-go (cm) at the robot.
 
         With ``previous_xy`` (a step was taken), the episode metrics advance too: the one
-        compiled call senses, scores and looks up the cost-to-go.
+        compiled call senses, scores and looks up the cost-to-go. Refreshes
+        ``self._metric_values`` (what :meth:`_metrics` reports).
         """
         world = self._world
         x, y = world.robot_xy
         vx, vy = world.robot_velocity_cm_s
         bodies = world.bodies
-        sensors = self.config.sensors
         px, py = previous_xy if previous_xy is not None else (x, y)
-        cost, lidar, rel, vel, radius, mask, position, velocity, goal = _observe_kernel(
+        empty = np.empty
+        f32 = np.float32
+        k = self._max_tracked
+        obs = {
+            "position": empty(2, f32),
+            "velocity": empty(2, f32),
+            "goal": self._goal_f32.copy(),
+            "lidar": empty(self._n_beams, f32),
+            "obstacles_rel_pos": empty((k, 2), f32),
+            "obstacles_vel": empty((k, 2), f32),
+            "obstacles_radius": empty(k, f32),
+            "obstacles_mask": empty(k, f32),
+        }
+        cost, *self._metric_values = _observe_kernel(
             x,
             y,
             px,
@@ -581,14 +622,8 @@ class DynamicGridEnv(gym.Env):
             previous_xy is not None,
             self._metric_state,
             self._cost_to_go_cm,
-            self._resolution,
-            self.config.robot.robot_radius_cm,
-            self._width,
-            self._height,
-            _VELOCITY_BOUND_CM_S,
-            self._goal_f32,
-            self._beam_angles,
-            sensors.lidar_range_cm,
+            self._params,
+            self._beam_directions,
             world.blocking_rects_cm,
             self._static_rects,
             bodies.position_cm,
@@ -596,33 +631,28 @@ class DynamicGridEnv(gym.Env):
             bodies.is_circle,
             world.moving_velocities_cm_s,
             self._radii,
-            sensors.tracking_range_cm,
-            sensors.max_tracked,
+            obs["lidar"],
+            obs["obstacles_rel_pos"],
+            obs["obstacles_vel"],
+            obs["obstacles_radius"],
+            obs["obstacles_mask"],
+            obs["position"],
+            obs["velocity"],
         )
-        obs = {
-            "position": position,
-            "velocity": velocity,
-            "goal": goal,
-            "lidar": lidar,
-            "obstacles_rel_pos": rel,
-            "obstacles_vel": vel,
-            "obstacles_radius": radius,
-            "obstacles_mask": mask,
-        }
-        return obs, float(cost)
+        return obs, cost
 
     def _metrics(self) -> dict[str, Any]:
-        state = self._metric_state
-        travelled_m = state[_PATH_LENGTH] / 100.0
+        path_length, turn, min_clearance, clearance_sum = self._metric_values
+        steps = self._steps
         return {
             "outcome": self._outcome,
-            "path_length_cm": float(state[_PATH_LENGTH]),
-            "travel_time_s": self._steps * self.config.episode.control_dt_s,
+            "path_length_cm": path_length,
+            "travel_time_s": steps * self._control_dt,
             "collisions": self._world.collision_events,
-            "min_clearance_cm": float(state[_MIN_CLEARANCE]),
-            "mean_clearance_cm": float(state[_CLEARANCE_SUM]) / (self._steps + 1),
-            "smoothness": float(state[_TURN]) / travelled_m if travelled_m > 0 else 0.0,
-            "steps": self._steps,
+            "min_clearance_cm": min_clearance,
+            "mean_clearance_cm": clearance_sum / (steps + 1),
+            "smoothness": turn / (path_length / 100.0) if path_length > 0 else 0.0,
+            "steps": steps,
         }
 
     # -- rendering -------------------------------------------------------------------
@@ -688,6 +718,7 @@ class DynamicGridEnv(gym.Env):
         return state
 
 
+@numba.njit(cache=True)
 def _nearest_finite(cost_cm: np.ndarray, row: int, col: int, resolution_cm: float) -> float:
     """Cost-to-go for a cell without one (contact pushed the robot centre into the inflated
     margin): the nearest finite cell's value plus the distance to it, searched in a window
@@ -697,12 +728,14 @@ def _nearest_finite(cost_cm: np.ndarray, row: int, col: int, resolution_cm: floa
     while True:
         r0, r1 = max(row - half, 0), min(row + half + 1, n_rows)
         c0, c1 = max(col - half, 0), min(col + half + 1, n_cols)
-        window = cost_cm[r0:r1, c0:c1]
-        finite = np.isfinite(window)
-        if finite.any():
-            rr, cc = np.nonzero(finite)
-            gap = np.hypot(rr + r0 - row, cc + c0 - col) * resolution_cm
-            return float(np.min(window[rr, cc] + gap))
+        best = math.inf
+        for r in range(r0, r1):
+            for c in range(c0, c1):
+                value = cost_cm[r, c]
+                if value < math.inf:
+                    best = min(best, value + math.hypot(r - row, c - col) * resolution_cm)
+        if best < math.inf:
+            return best
         if r0 == 0 and c0 == 0 and r1 == n_rows and c1 == n_cols:
             return 0.0  # no finite cell at all (cannot happen after reset's checks)
         half *= 2
