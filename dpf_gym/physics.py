@@ -225,7 +225,8 @@ _FREE_MARGIN_CM = 1.0
 
 @numba.njit(cache=True)
 def _period_kernel(
-    pos, half, is_circle, motion, speed, heading, noise, wp, wp_arc, n_wp, arc, rects, dt,
+    pos, half, is_circle, motion, speed, heading, noise_block, noise_row, wp, wp_arc, n_wp,
+    arc, rects, dt,
     out, vel, changed, robot_x, robot_y, robot_radius, cmd_x, cmd_y, substeps, allow_free,
     shadow, shadow_start,
 ):  # fmt: skip
@@ -237,9 +238,12 @@ def _period_kernel(
     last bits; the pymunk space is synced to the shadow (``shadow_start``, this period's
     start), so skipping changes no bit of any later contact.
 
+    ``noise_block[noise_row]`` holds this period's heading changes.
+
     Returns ``(n_changed, free, x, y)``: bodies whose velocity changed, whether pymunk may be
     skipped, and the robot's end position when it is (its start position otherwise).
     """
+    noise = noise_block[noise_row]
     n_changed = _advance_bodies(
         pos, half, is_circle, motion, speed, heading, noise, wp, wp_arc, n_wp, arc, rects, dt,
         out, vel, changed,
@@ -312,7 +316,7 @@ class World:
         self._next_positions = np.zeros_like(self.bodies.position_cm)
         self._body_velocities = np.zeros_like(self.bodies.position_cm)
         self._changed = np.zeros(self.bodies.count, dtype=np.bool_)
-        self._no_noise = np.zeros(self.bodies.count)
+        self._no_noise = np.zeros((1, self.bodies.count))
         self._noise = np.zeros((0, self.bodies.count))
         self._noise_index = 0
         self._has_random_walk = bool(np.any(self.bodies.motion == MOTION_CODES["random_walk"]))
@@ -404,15 +408,16 @@ class World:
         self._separated_period = self._period
 
     # -- stepping ---------------------------------------------------------------------
-    def _next_noise(self) -> np.ndarray:
-        """Heading changes of this period: rows of a block drawn from the world's RNG at once
-        (one generator call per 256 periods instead of one per period)."""
+    def _next_noise_row(self) -> int:
+        """Row of ``self._noise`` holding this period's heading changes: a block drawn from
+        the world's RNG at once (one generator call per 256 periods instead of one per
+        period)."""
         if self._noise_index >= self._noise.shape[0]:
             self._noise = (
                 self.rng.normal(0.0, 1.0, (256, self.bodies.count)) * self.bodies.heading_noise_rad
             )
             self._noise_index = 0
-        row = self._noise[self._noise_index]
+        row = self._noise_index
         self._noise_index += 1
         return row
 
@@ -430,7 +435,11 @@ class World:
             vx, vy = vx * max_speed / speed, vy * max_speed / speed
         dt = layout.control_dt_s
         bodies = self.bodies
-        noise = self._next_noise() if self._has_random_walk else self._no_noise
+        if self._has_random_walk:
+            noise_row = self._next_noise_row()  # may draw a new block: before reading it
+            noise_block = self._noise
+        else:
+            noise_block, noise_row = self._no_noise, 0
         start_x, start_y = self.robot_xy
         allow_free = (
             self.skip_contact_free
@@ -444,7 +453,8 @@ class World:
             bodies.motion,
             bodies.speed_cm_s,
             bodies.heading_rad,
-            noise,
+            noise_block,
+            noise_row,
             bodies.waypoints_cm,
             bodies.waypoint_arc_cm,
             bodies.n_waypoints,

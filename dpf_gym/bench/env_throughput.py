@@ -2,8 +2,11 @@
 
 Protocol, identical for every env: ``gym.make(id)`` with its default wrappers, random actions
 drawn up front from the env's own action space (so the sampler's cost is not timed), no
-rendering, resets included whenever an episode ends. The median of ``--repeats`` timings of
-``--steps`` steps is reported, with the ratio to CartPole-v1's median.
+rendering, resets included whenever an episode ends. The envs are timed in interleaved
+rounds (CartPole-v1, then each id, then CartPole-v1 again, ...), so a slow spell of a shared
+machine hits the reference and the env alike; each round gives a ratio to that round's
+CartPole-v1 timing. The table reports the median steps/s and the median ratio over
+``--repeats`` rounds of ``--steps`` steps, with the ratio's range across rounds.
 
 Usage: ``dpf-gym bench env [--steps N] [--repeats R] [--json]``
 """
@@ -17,28 +20,66 @@ import time
 
 import gymnasium as gym
 
-__all__ = ["measure", "main"]
+__all__ = ["measure", "measure_interleaved", "main"]
+
+REFERENCE_ID = "CartPole-v1"
+
+
+class _Timer:
+    """One env and its pre-drawn actions, timed ``steps`` steps at a time."""
+
+    def __init__(self, env_id: str, steps: int, seed: int, **kwargs) -> None:
+        self.env = gym.make(env_id, **kwargs)
+        self.env.action_space.seed(seed)
+        self.actions = [self.env.action_space.sample() for _ in range(steps)]
+        self.seed = seed
+        self.env.reset(seed=seed)
+        for _ in range(3):  # warm-up: compiled kernels, caches
+            self.env.step(self.actions[0])
+
+    def rate(self, repeat: int) -> float:
+        env = self.env
+        env.reset(seed=self.seed + repeat)
+        started = time.perf_counter()
+        for action in self.actions:
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+        return len(self.actions) / (time.perf_counter() - started)
 
 
 def measure(env_id: str, steps: int, repeats: int, seed: int = 0, **kwargs) -> float:
     """Median steps/s of ``env_id`` over ``repeats`` runs of ``steps`` random steps."""
-    env = gym.make(env_id, **kwargs)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(steps)]
-    rates = []
-    env.reset(seed=seed)
-    for _ in range(3):  # warm-up: compiled kernels, caches
-        env.step(actions[0])
-    for repeat in range(repeats):
-        env.reset(seed=seed + repeat)
-        started = time.perf_counter()
-        for action in actions:
-            _, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                env.reset()
-        rates.append(steps / (time.perf_counter() - started))
-    env.close()
+    timer = _Timer(env_id, steps, seed, **kwargs)
+    rates = [timer.rate(repeat) for repeat in range(repeats)]
+    timer.env.close()
     return statistics.median(rates)
+
+
+def measure_interleaved(
+    env_ids: list[str], steps: int, repeats: int, seed: int = 0
+) -> list[dict[str, float | str]]:
+    """Interleaved rounds of CartPole-v1 and ``env_ids``: median steps/s and ratio per id."""
+    timers = {env_id: _Timer(env_id, steps, seed) for env_id in [REFERENCE_ID, *env_ids]}
+    rates: dict[str, list[float]] = {env_id: [] for env_id in timers}
+    for repeat in range(repeats):
+        for env_id, timer in timers.items():
+            rates[env_id].append(timer.rate(repeat))
+    for timer in timers.values():
+        timer.env.close()
+    rows = []
+    for env_id, values in rates.items():
+        ratios = [v / r for v, r in zip(values, rates[REFERENCE_ID], strict=True)]
+        rows.append(
+            {
+                "env_id": env_id,
+                "steps_per_s": statistics.median(values),
+                "ratio_cartpole": statistics.median(ratios),
+                "ratio_min": min(ratios),
+                "ratio_max": max(ratios),
+            }
+        )
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,35 +87,39 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="dpf-gym bench env", description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="steps per timing")
-    parser.add_argument("--repeats", type=int, default=5, help="timings per env (median)")
+    parser.add_argument("--repeats", type=int, default=7, help="interleaved rounds (median)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = parser.parse_args(argv)
     if args.steps < 1 or args.repeats < 1:
         parser.error("--steps and --repeats must be >= 1")
 
-    reference = measure("CartPole-v1", args.steps, args.repeats)
-    rows = [("CartPole-v1", reference, 1.0)]
-    for env_id in dpf_gym.ENV_IDS:
-        rate = measure(env_id, args.steps, args.repeats)
-        rows.append((env_id, rate, rate / reference))
+    rows = measure_interleaved(list(dpf_gym.ENV_IDS), args.steps, args.repeats)
     if args.json:
-        print(
-            json.dumps([{"env_id": e, "steps_per_s": r, "ratio_cartpole": q} for e, r, q in rows])
-        )
+        print(json.dumps(rows))
         return 0
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"env throughput ({args.steps} random steps, median of {args.repeats})")
+    table = Table(
+        title=f"env throughput ({args.steps} random steps, median of {args.repeats} "
+        "interleaved rounds)"
+    )
     table.add_column("env id")
     table.add_column("steps/s", justify="right")
     table.add_column("x CartPole-v1", justify="right")
+    table.add_column("range", justify="right")
     table.add_column("us/step", justify="right")
-    for env_id, rate, ratio in rows:
-        table.add_row(env_id, f"{rate:,.0f}", f"{ratio:.2f}", f"{1e6 / rate:.1f}")
+    for row in rows:
+        table.add_row(
+            str(row["env_id"]),
+            f"{row['steps_per_s']:,.0f}",
+            f"{row['ratio_cartpole']:.2f}",
+            f"{row['ratio_min']:.2f}-{row['ratio_max']:.2f}",
+            f"{1e6 / float(row['steps_per_s']):.1f}",
+        )
     Console().print(table)
-    goal = next(q for e, _, q in rows if e == "dpf_gym/Dynamic600x600-v0")
-    print(f"goal: Dynamic600x600-v0 >= 0.40x CartPole-v1 -> {goal:.2f}x")
+    goal = next(r for r in rows if r["env_id"] == "dpf_gym/Dynamic600x600-v0")
+    print(f"goal: Dynamic600x600-v0 >= 0.40x CartPole-v1 -> {goal['ratio_cartpole']:.2f}x")
     return 0
 
 

@@ -398,6 +398,9 @@ class DynamicGridEnv(gym.Env):
         self._goal_xy = (float(goal[0]), float(goal[1]))
         self._radii = np.ascontiguousarray(bodies.bounding_radius_cm, dtype=np.float64)
         self._static_rects = static_rects
+        # arrays the world updates in place: looked up once per episode, not per step
+        self._blocking_rects = self._world.blocking_rects_cm
+        self._body_velocities = self._world.moving_velocities_cm_s
         self._trajectory = [(float(start[0]), float(start[1]))]
         self._steps = 0
         self._outcome = "running"
@@ -456,11 +459,15 @@ class DynamicGridEnv(gym.Env):
         goal = self._goal_xy
         reached = math.hypot(position[0] - goal[0], position[1] - goal[1]) <= self._goal_tolerance
         collided = new_events > 0 and self._terminate_on_collision
+        progress = float(progress)
+        goal_term = reward_cfg.goal_bonus if reached else 0.0
+        collision_term = -reward_cfg.collision_penalty * new_events
+        time_term = self._time_term
         terms = {
-            "progress": float(progress),
-            "goal": reward_cfg.goal_bonus if reached else 0.0,
-            "collision": -reward_cfg.collision_penalty * new_events,
-            "time": self._time_term,
+            "progress": progress,
+            "goal": goal_term,
+            "collision": collision_term,
+            "time": time_term,
         }
         if collided:
             self._outcome = "collision"
@@ -469,7 +476,8 @@ class DynamicGridEnv(gym.Env):
         info = {"metrics": self._metrics(), "reward_terms": terms, "collision_events": new_events}
         if self.render_mode == "human":
             self.render()
-        return obs, float(sum(terms.values())), reached or collided, False, info
+        reward = float(progress + goal_term + collision_term + time_term)  # = sum(terms)
+        return obs, reward, reached or collided, False, info
 
     # -- internals -------------------------------------------------------------------
     def _jitter(
@@ -596,7 +604,7 @@ class DynamicGridEnv(gym.Env):
         """
         world = self._world
         x, y = world.robot_xy
-        vx, vy = world.robot_velocity_cm_s
+        vx, vy = world._velocity
         bodies = world.bodies
         px, py = previous_xy if previous_xy is not None else (x, y)
         empty = np.empty
@@ -624,12 +632,12 @@ class DynamicGridEnv(gym.Env):
             self._cost_to_go_cm,
             self._params,
             self._beam_directions,
-            world.blocking_rects_cm,
+            self._blocking_rects,
             self._static_rects,
             bodies.position_cm,
             bodies.half_extent_cm,
             bodies.is_circle,
-            world.moving_velocities_cm_s,
+            self._body_velocities,
             self._radii,
             obs["lidar"],
             obs["obstacles_rel_pos"],
@@ -716,6 +724,12 @@ class DynamicGridEnv(gym.Env):
         state = self.__dict__.copy()
         state["_renderer"] = None  # figures are not picklable; rebuilt on the next render
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self._world is not None:  # the world unpickles into fresh arrays: look them up again
+            self._blocking_rects = self._world.blocking_rects_cm
+            self._body_velocities = self._world.moving_velocities_cm_s
 
 
 @numba.njit(cache=True)
