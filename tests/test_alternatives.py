@@ -215,6 +215,13 @@ def test_candidate_errors():
         candidate_paths(free, (30, 10), (30, 20), prior, max_stretch=0.5)
     with pytest.raises(ValueError, match="max_overlap"):
         candidate_paths(free, (30, 10), (30, 20), prior, max_overlap=2.0)
+    # a bad start fails in the thread that builds the forward field: raised to the caller
+    with pytest.raises(ValueError, match=r"start \(30, 50\) is a blocked cell"):
+        candidate_paths(free, (30, 50), (30, 20), prior)
+    with pytest.raises(ValueError, match=r"start \(300, 10\) is outside the grid"):
+        candidate_paths(free, (300, 10), (30, 20), prior)
+    with pytest.raises(ValueError, match=r"goal \(30, 50\) is a blocked cell"):
+        candidate_paths(free, (30, 20), (30, 50), prior)
 
 
 def test_nodes_expanded_counts_both_fields():

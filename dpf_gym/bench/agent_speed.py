@@ -59,9 +59,6 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
         start = static_map.cell(observation["position"])
         goal = static_map.cell(observation["goal"])
         started = time.perf_counter()
-        distance_field(free, goal)
-        field_t.append(time.perf_counter() - started)
-        started = time.perf_counter()
         candidates = candidate_paths(
             free,
             start,
@@ -87,6 +84,9 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
         )
         net_t.append(time.perf_counter() - started)
         started = time.perf_counter()
+        distance_field(free, goal)
+        field_t.append(time.perf_counter() - started)
+        started = time.perf_counter()
         agent.reset(observation, info)
         warm_t.append(time.perf_counter() - started)
         StaticMap.clear_cache()
@@ -101,8 +101,10 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
         "path_net_ms": _median_ms(net_t),
         "reset_warm_ms": _median_ms(warm_t),
         "reset_cold_ms": _median_ms(cold_t),
-        "ratio_warm": _median_ms(warm_t) / field,
-        "ratio_cold": _median_ms(cold_t) / field,
+        # per-seed ratios (field and reset timed back to back), then the median: a slow
+        # spell of a shared machine then inflates both sides of a ratio alike
+        "ratio_warm": statistics.median(w / f for w, f in zip(warm_t, field_t, strict=True)),
+        "ratio_cold": statistics.median(c / f for c, f in zip(cold_t, field_t, strict=True)),
         "n_candidates": len(candidates.paths_cm),
     }
 
@@ -148,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="dpf-gym bench agents", description=__doc__.split("\n")[0]
     )
-    parser.add_argument("--repeats", type=int, default=5, help="D-PF resets timed (seeds)")
+    parser.add_argument("--repeats", type=int, default=9, help="D-PF resets timed (seeds)")
     parser.add_argument("--episodes", type=int, default=3, help="episodes per agent and env")
     parser.add_argument("--agents", nargs="+", default=list(PLANNERS), choices=PLANNERS)
     parser.add_argument("--json", default=None, help="also write the figures to this file")

@@ -39,6 +39,7 @@ free on the grid. A robot on one path can take a link to another mid-route.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,7 +47,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from dpf_gym.planning.search import descend_into, distance_field
+from dpf_gym.planning.search import _as_cell, descend_into, distance_field
 from dpf_gym.planning.smoothing import (
     _segment_free_cells,
     _shortcut_kernel,
@@ -433,15 +434,34 @@ def _length(polyline: np.ndarray) -> float:
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _distance_to_polyline(px: float, py: float, polyline: np.ndarray) -> float:
-    best = np.inf
-    for j in range(polyline.shape[0] - 1):
+def _within_tube(px: float, py: float, polyline: np.ndarray, tube: float) -> bool:
+    """Whether the point lies within ``tube`` of the polyline (distance to its nearest
+    segment), stopping at the first segment within the tube and skipping segments whose
+    bounding box is farther than the tube.
+
+    The same answer bit for bit: sqrt is monotone, so ``sqrt(min d2) <= tube`` holds exactly
+    when some segment has ``sqrt(d2) <= tube``; a skipped segment is more than ``tube`` (plus
+    a slack far above rounding) away along x or y.
+    """
+    m = polyline.shape[0]
+    if m == 1:
+        dx = px - polyline[0, 0]
+        dy = py - polyline[0, 1]
+        return math.sqrt(dx * dx + dy * dy) <= tube
+    reach = tube + 1e-6
+    for j in range(m - 1):
+        ax = polyline[j, 0]
+        bx = polyline[j + 1, 0]
+        if px < min(ax, bx) - reach or px > max(ax, bx) + reach:
+            continue
+        ay = polyline[j, 1]
+        by = polyline[j + 1, 1]
+        if py < min(ay, by) - reach or py > max(ay, by) + reach:
+            continue
         d2, _ = _segment_projection(px, py, polyline, j)
-        if d2 < best:
-            best = d2
-    if polyline.shape[0] == 1:
-        best = (px - polyline[0, 0]) ** 2 + (py - polyline[0, 1]) ** 2
-    return math.sqrt(best)
+        if math.sqrt(d2) <= tube:
+            return True
+    return False
 
 
 @njit(cache=True, nogil=True)
@@ -469,9 +489,9 @@ def _shared_fraction(
             continue
         n = max(int(math.ceil(seg / spacing)), 1)
         piece = seg / n
-        inside_prev = _distance_to_polyline(ax, ay, b) <= tube
+        inside_prev = _within_tube(ax, ay, b, tube)
         for k in range(1, n + 1):
-            inside = _distance_to_polyline(ax + dx * k / n, ay + dy * k / n, b) <= tube
+            inside = _within_tube(ax + dx * k / n, ay + dy * k / n, b, tube)
             if inside_prev:
                 shared += 0.5 * piece
             if inside:
@@ -496,6 +516,32 @@ def path_overlap(
 
 
 # --------------------------------------------------------------------------- public API
+
+
+def _two_fields(
+    free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+) -> tuple[np.ndarray, int, np.ndarray, int]:
+    """The forward and backward fields, side by side: the field kernel releases the GIL, so
+    on two cores the pair takes about the time of one. Each field is what it would be
+    alone (the searches share nothing)."""
+    out: dict[str, Any] = {}
+
+    def forward() -> None:
+        try:
+            out["forward"] = distance_field(free, start, return_expanded=True)
+        except BaseException as error:  # re-raised in the caller's thread
+            out["error"] = error
+
+    thread = threading.Thread(target=forward, name="dpf-forward-field", daemon=True)
+    thread.start()
+    try:
+        backward, n_backward = distance_field(free, goal, return_expanded=True)
+    finally:
+        thread.join()
+    if "error" in out:
+        raise out["error"]
+    forward_field, n_forward = out["forward"]
+    return forward_field, n_forward, backward, n_backward
 
 
 def candidate_paths(
@@ -549,14 +595,13 @@ def candidate_paths(
     free = np.ascontiguousarray(free, dtype=np.bool_)
     resolution = float(map_prior["resolution_cm"])
     origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
-    start = (int(start[0]), int(start[1]))
-    goal = (int(goal[0]), int(goal[1]))
+    start = _as_cell("start", start, free)
+    goal = _as_cell("goal", goal, free)
     centre = lambda rc: origin + (np.array([rc[1], rc[0]], dtype=np.float64) + 0.5) * resolution  # noqa: E731
     start_xy = centre(start) if start_cm is None else np.asarray(start_cm, dtype=np.float64)
     goal_xy = centre(goal) if goal_cm is None else np.asarray(goal_cm, dtype=np.float64)
 
-    forward, n_forward = distance_field(free, start, return_expanded=True)
-    backward, n_backward = distance_field(free, goal, return_expanded=True)
+    forward, n_forward, backward, n_backward = _two_fields(free, start, goal)
     shortest_cost = float(backward[start])
     if not math.isfinite(shortest_cost):
         raise ValueError(f"goal {goal} is unreachable from start {start} on the grid")
@@ -655,27 +700,38 @@ def build_path_net(
             ends = _points_at(b, arc_b[idx])
             starts = to_cell_coords(samples[idx], map_prior)
             stops = to_cell_coords(ends, map_prior)
-            for n, k in enumerate(idx):
-                if not _segment_free_cells(
-                    free, starts[n, 0], starts[n, 1], stops[n, 0], stops[n, 1]
-                ):
-                    continue
-                columns["fp"].append(i)
-                columns["tp"].append(j)
-                columns["fa"].append(sample_arc[k])
-                columns["ta"].append(arc_b[k])
-                columns["fc"].append(samples[k])
-                columns["tc"].append(ends[n])
-                columns["len"].append(distance[k])
+            ok = _links_free(free, starts, stops)
+            idx = idx[ok]
+            columns["fp"].append(np.full(idx.shape[0], i, dtype=np.int64))
+            columns["tp"].append(np.full(idx.shape[0], j, dtype=np.int64))
+            columns["fa"].append(sample_arc[idx])
+            columns["ta"].append(arc_b[idx])
+            columns["fc"].append(samples[idx])
+            columns["tc"].append(ends[ok])
+            columns["len"].append(distance[idx])
+
+    def column(name: str, dtype: type, shape: tuple[int, ...]) -> np.ndarray:
+        parts = columns[name]
+        return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype)
+
     return PathNet(
-        from_path=np.array(columns["fp"], dtype=np.int64),
-        to_path=np.array(columns["tp"], dtype=np.int64),
-        from_arc_cm=np.array(columns["fa"], dtype=np.float64),
-        to_arc_cm=np.array(columns["ta"], dtype=np.float64),
-        from_cm=np.array(columns["fc"], dtype=np.float64).reshape(-1, 2),
-        to_cm=np.array(columns["tc"], dtype=np.float64).reshape(-1, 2),
-        length_cm=np.array(columns["len"], dtype=np.float64),
+        from_path=column("fp", np.int64, (0,)),
+        to_path=column("tp", np.int64, (0,)),
+        from_arc_cm=column("fa", np.float64, (0,)),
+        to_arc_cm=column("ta", np.float64, (0,)),
+        from_cm=column("fc", np.float64, (0, 2)).reshape(-1, 2),
+        to_cm=column("tc", np.float64, (0, 2)).reshape(-1, 2),
+        length_cm=column("len", np.float64, (0,)),
     )
+
+
+@njit(cache=True, nogil=True)
+def _links_free(free: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """Whether each straight link ``starts[n] -> stops[n]`` (cell coordinates) is free."""
+    ok = np.empty(starts.shape[0], np.bool_)
+    for n in range(starts.shape[0]):
+        ok[n] = _segment_free_cells(free, starts[n, 0], starts[n, 1], stops[n, 0], stops[n, 1])
+    return ok
 
 
 def _points_at(polyline: np.ndarray, arcs: np.ndarray) -> np.ndarray:
