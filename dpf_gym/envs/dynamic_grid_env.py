@@ -99,8 +99,8 @@ __all__ = ["DynamicGridEnv"]
 _VELOCITY_BOUND_CM_S = 200.0
 
 # slots of the episode-metric state array advanced by _observe_kernel
-_PATH_LENGTH, _TURN, _HEADING, _HAS_HEADING, _MIN_CLEARANCE, _CLEARANCE_SUM, _LAST_COST = range(7)
-_N_METRICS = 7
+_PATH_LENGTH, _TURN, _HEADING, _HAS_HEADING, _MIN_CLEARANCE, _CLEARANCE_SUM = range(6)
+_N_METRICS = 6
 
 
 # slots of the per-episode parameter array handed to _observe_kernel
@@ -407,9 +407,7 @@ class DynamicGridEnv(gym.Env):
         self._metric_state = np.zeros(_N_METRICS)
         self._metric_state[_MIN_CLEARANCE] = math.inf
         obs, cost_to_go = self._observe()
-        self._metric_state[_LAST_COST] = (
-            cost_to_go if cost_to_go != math.inf else self._cost_at(start)
-        )
+        self._last_cost = float(cost_to_go if cost_to_go != math.inf else self._cost_at(start))
         self._overlay = {}
         self._renderer = None  # the static layer may have changed
         info = {
@@ -453,9 +451,8 @@ class DynamicGridEnv(gym.Env):
         if cost_to_go == math.inf:
             cost_to_go = self._cost_at(position)
         reward_cfg = self._reward_cfg
-        state = self._metric_state
-        progress = (state[_LAST_COST] - cost_to_go) * reward_cfg.progress_per_cm
-        state[_LAST_COST] = cost_to_go
+        progress = (self._last_cost - cost_to_go) * reward_cfg.progress_per_cm
+        self._last_cost = cost_to_go
         goal = self._goal_xy
         reached = math.hypot(position[0] - goal[0], position[1] - goal[1]) <= self._goal_tolerance
         collided = new_events > 0 and self._terminate_on_collision
@@ -620,7 +617,7 @@ class DynamicGridEnv(gym.Env):
             "obstacles_radius": empty(k, f32),
             "obstacles_mask": empty(k, f32),
         }
-        cost, *self._metric_values = _observe_kernel(
+        result = _observe_kernel(
             x,
             y,
             px,
@@ -647,7 +644,8 @@ class DynamicGridEnv(gym.Env):
             obs["position"],
             obs["velocity"],
         )
-        return obs, cost
+        self._metric_values = result[1:]
+        return obs, result[0]
 
     def _metrics(self) -> dict[str, Any]:
         path_length, turn, min_clearance, clearance_sum = self._metric_values
