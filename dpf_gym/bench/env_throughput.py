@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="dpf-gym bench env", description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="steps per timing")
-    parser.add_argument("--repeats", type=int, default=7, help="interleaved rounds (median)")
+    parser.add_argument("--repeats", type=int, default=9, help="interleaved rounds (median)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = parser.parse_args(argv)
     if args.steps < 1 or args.repeats < 1:
