@@ -355,7 +355,9 @@ class DynamicGridEnv(gym.Env):
         field = distance_field(free, goal_cell)
         if not math.isfinite(field[start_cell]):
             raise ValueError(f"start {start} and goal {goal} are disconnected in the inflated map")
-        self._cost_to_go_cm = field * prior["resolution_cm"]
+        # cells -> cm (read only; at 1 cm cells the field itself, without a 3 MB copy)
+        resolution = prior["resolution_cm"]
+        self._cost_to_go_cm = field if resolution == 1.0 else field * resolution
         self._resolution = prior["resolution_cm"]
         self._width, self._height = float(width), float(height)
         params = np.zeros(6)
