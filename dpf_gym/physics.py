@@ -225,13 +225,15 @@ _FREE_MARGIN_CM = 1.0
 
 @numba.njit(cache=True)
 def _period_kernel(
-    pos, half, is_circle, motion, speed, heading, noise_block, noise_row, wp, wp_arc, n_wp,
-    arc, rects, dt,
-    out, vel, changed, robot_x, robot_y, robot_radius, cmd_x, cmd_y, substeps, allow_free,
-    shadow, shadow_start,
+    pos, out, noise_block, noise_row, robot_x, robot_y, cmd_x, cmd_y, allow_free,
+    half, is_circle, motion, speed, heading, wp, wp_arc, n_wp, arc, rects, dt, vel, changed,
+    robot_radius, substeps, shadow, shadow_start,
 ):  # fmt: skip
     """One control period's compiled part: move the bodies (:func:`_advance_bodies`), then
     decide whether the period is contact-free and, if so, integrate the robot as pymunk would.
+
+    The arguments from ``half`` on are the same objects all episode long (updated in place):
+    :meth:`World._bind_kernel_arrays` gathers them once into a tuple passed with ``*``.
 
     ``shadow`` holds where pymunk has (or, skipped, would have) each kinematic body: pymunk
     integrates ``p += v * h`` per substep, which drifts from the kernel's positions in the
@@ -389,6 +391,31 @@ class World:
         self._persistence_periods = 1 + -(-space.collision_persistence // substeps)
         #: robot centre after the last step, as a plain tuple (cheap to read)
         self.robot_xy = (float(robot_position[0]), float(robot_position[1]))
+        self._bind_kernel_arrays()
+
+    def _bind_kernel_arrays(self) -> None:
+        """The period kernel's per-episode arguments, gathered once (see :func:`_period_kernel`)."""
+        b = self.bodies
+        layout = self.layout
+        self._kernel_arrays = (
+            b.half_extent_cm,
+            b.is_circle,
+            b.motion,
+            b.speed_cm_s,
+            b.heading_rad,
+            b.waypoints_cm,
+            b.waypoint_arc_cm,
+            b.n_waypoints,
+            b.arc_cm,
+            self._blocking_rects,
+            layout.control_dt_s,
+            self._body_velocities,
+            self._changed,
+            layout.robot_radius_cm,
+            layout.physics_substeps,
+            self._shadow,
+            self._shadow_start,
+        )
 
     @staticmethod
     def _obstacle_key(arbiter: pymunk.Arbiter) -> int:
@@ -448,31 +475,15 @@ class World:
         )
         n_changed, free, end_x, end_y = _period_kernel(
             bodies.position_cm,
-            bodies.half_extent_cm,
-            bodies.is_circle,
-            bodies.motion,
-            bodies.speed_cm_s,
-            bodies.heading_rad,
+            self._next_positions,
             noise_block,
             noise_row,
-            bodies.waypoints_cm,
-            bodies.waypoint_arc_cm,
-            bodies.n_waypoints,
-            bodies.arc_cm,
-            self._blocking_rects,
-            dt,
-            self._next_positions,
-            self._body_velocities,
-            self._changed,
             start_x,
             start_y,
-            layout.robot_radius_cm,
             vx,
             vy,
-            layout.physics_substeps,
             allow_free,
-            self._shadow,
-            self._shadow_start,
+            *self._kernel_arrays,
         )
         self._period += 1
         command = (vx, vy)

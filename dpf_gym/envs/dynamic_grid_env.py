@@ -109,14 +109,15 @@ _P_RESOLUTION, _P_RADIUS, _P_WIDTH, _P_HEIGHT, _P_LIDAR_RANGE, _P_TRACKING_RANGE
 
 @numba.njit(cache=True)
 def _observe_kernel(
-    x, y, px, py, vx, vy, stepped, state, cost_cm, params, directions, blocking_rects,
-    static_rects, body_pos, body_half, body_circle, body_vel, body_radius,
-    lidar, rel, vel, radius, mask, position, velocity,
+    x, y, px, py, vx, vy, stepped, body_pos, lidar, rel, vel, radius, mask, position, velocity,
+    state, cost_cm, params, directions, blocking_rects, static_rects, body_half, body_circle,
+    body_vel, body_radius,
 ):  # fmt: skip
     """Fill the observation arrays, advance the episode metrics, look up the cost-to-go.
 
     One compiled call per step, into arrays the caller allocates (a fresh set per step:
-    numba would box arrays it allocated itself at several times the cost). Metrics: path
+    numba would box arrays it allocated itself at several times the cost). The arguments
+    from ``state`` on are the same objects all episode long, passed as one tuple. Metrics: path
     length, summed absolute heading change (of steps longer than 1e-3 cm), minimum and summed
     clearance (robot surface to nearest obstacle surface).
 
@@ -400,14 +401,12 @@ class DynamicGridEnv(gym.Env):
         self._goal_xy = (float(goal[0]), float(goal[1]))
         self._radii = np.ascontiguousarray(bodies.bounding_radius_cm, dtype=np.float64)
         self._static_rects = static_rects
-        # arrays the world updates in place: looked up once per episode, not per step
-        self._blocking_rects = self._world.blocking_rects_cm
-        self._body_velocities = self._world.moving_velocities_cm_s
         self._trajectory = [(float(start[0]), float(start[1]))]
         self._steps = 0
         self._outcome = "running"
         self._metric_state = np.zeros(_N_METRICS)
         self._metric_state[_MIN_CLEARANCE] = math.inf
+        self._bind_observe_arrays()
         obs, cost_to_go = self._observe()
         self._last_cost = float(cost_to_go if cost_to_go != math.inf else self._cost_at(start))
         self._overlay = {}
@@ -604,7 +603,6 @@ class DynamicGridEnv(gym.Env):
         world = self._world
         x, y = world.robot_xy
         vx, vy = world._velocity
-        bodies = world.bodies
         px, py = previous_xy if previous_xy is not None else (x, y)
         empty = np.empty
         f32 = np.float32
@@ -627,17 +625,7 @@ class DynamicGridEnv(gym.Env):
             vx,
             vy,
             previous_xy is not None,
-            self._metric_state,
-            self._cost_to_go_cm,
-            self._params,
-            self._beam_directions,
-            self._blocking_rects,
-            self._static_rects,
-            bodies.position_cm,
-            bodies.half_extent_cm,
-            bodies.is_circle,
-            self._body_velocities,
-            self._radii,
+            world.bodies.position_cm,
             obs["lidar"],
             obs["obstacles_rel_pos"],
             obs["obstacles_vel"],
@@ -645,6 +633,7 @@ class DynamicGridEnv(gym.Env):
             obs["obstacles_mask"],
             obs["position"],
             obs["velocity"],
+            *self._observe_arrays,
         )
         self._metric_values = result[1:]
         return obs, result[0]
@@ -723,13 +712,31 @@ class DynamicGridEnv(gym.Env):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_renderer"] = None  # figures are not picklable; rebuilt on the next render
+        state.pop("_observe_arrays", None)  # rebound to the unpickled world's arrays
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         if self._world is not None:  # the world unpickles into fresh arrays: look them up again
-            self._blocking_rects = self._world.blocking_rects_cm
-            self._body_velocities = self._world.moving_velocities_cm_s
+            self._bind_observe_arrays()
+
+    def _bind_observe_arrays(self) -> None:
+        """The observation kernel's per-episode arguments, gathered once: this episode's
+        arrays and the world's, which it updates in place (see :func:`_observe_kernel`)."""
+        world = self._world
+        bodies = world.bodies
+        self._observe_arrays = (
+            self._metric_state,
+            self._cost_to_go_cm,
+            self._params,
+            self._beam_directions,
+            world.blocking_rects_cm,
+            self._static_rects,
+            bodies.half_extent_cm,
+            bodies.is_circle,
+            world.moving_velocities_cm_s,
+            self._radii,
+        )
 
 
 @numba.njit(cache=True)
