@@ -256,6 +256,32 @@ def test_skipping_contact_free_physics_changes_no_observation_reward_or_metric(e
     assert traces[0][-1][2]["collisions"] > 0
 
 
+@pytest.mark.parametrize(
+    "rates",
+    [
+        {"physics_substeps": 1, "max_speed_cm_s": 25.0},
+        {"physics_substeps": 3, "control_dt_s": 0.5},
+    ],
+)
+def test_skipping_contact_free_physics_is_exact_at_other_rates(rates: dict) -> None:
+    actions = _actions(400, seed=5)
+    for start in range(0, 400, 100):
+        actions[start : start + 50] = actions[start] / np.abs(actions[start]).max()
+    envs = [
+        gym.make(
+            "dpf_gym/Dynamic300x150-v0",
+            on_collision="continue",
+            skip_contact_free_physics=skip,
+            **rates,
+        )
+        for skip in (True, False)
+    ]
+    traces = [_rollout(env, 3, actions) for env in envs]
+    _assert_same(*traces)
+    assert envs[0].unwrapped._world.skipped_periods > 0
+    assert traces[0][-1][2]["collisions"] > 0
+
+
 def test_lidar_agrees_with_pymunk_segment_queries() -> None:
     import pymunk
 
