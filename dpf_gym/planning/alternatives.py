@@ -53,7 +53,7 @@ from dpf_gym.planning.smoothing import (
     _shortcut_kernel,
     polyline_length,
     resample_polyline,
-    to_cell_coords,
+    segments_free,
 )
 
 __all__ = [
@@ -698,9 +698,7 @@ def build_path_net(
                 continue
             idx = np.flatnonzero(keep)
             ends = _points_at(b, arc_b[idx])
-            starts = to_cell_coords(samples[idx], map_prior)
-            stops = to_cell_coords(ends, map_prior)
-            ok = _links_free(free, starts, stops)
+            ok = segments_free(free, samples[idx], ends, map_prior)
             idx = idx[ok]
             columns["fp"].append(np.full(idx.shape[0], i, dtype=np.int64))
             columns["tp"].append(np.full(idx.shape[0], j, dtype=np.int64))
@@ -723,15 +721,6 @@ def build_path_net(
         to_cm=column("tc", np.float64, (0, 2)).reshape(-1, 2),
         length_cm=column("len", np.float64, (0,)),
     )
-
-
-@njit(cache=True, nogil=True)
-def _links_free(free: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
-    """Whether each straight link ``starts[n] -> stops[n]`` (cell coordinates) is free."""
-    ok = np.empty(starts.shape[0], np.bool_)
-    for n in range(starts.shape[0]):
-        ok[n] = _segment_free_cells(free, starts[n, 0], starts[n, 1], stops[n, 0], stops[n, 1])
-    return ok
 
 
 def _points_at(polyline: np.ndarray, arcs: np.ndarray) -> np.ndarray:
