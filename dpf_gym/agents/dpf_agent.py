@@ -150,6 +150,24 @@ class DPFParams(AgentParams):
     control_dt_s: float = 0.1
     command_smoothing: float = 0.5
 
+    def candidate_kwargs(self) -> dict[str, float]:
+        """The :func:`~dpf_gym.planning.candidate_paths` options these parameters set."""
+        return {
+            "n_alternatives": self.n_alternatives,
+            "max_stretch": self.max_stretch,
+            "max_overlap": self.max_overlap,
+            "tube_cm": self.tube_cm,
+            "via_spacing_cm": self.via_spacing_cm,
+        }
+
+    def path_net_kwargs(self) -> dict[str, float]:
+        """The :func:`~dpf_gym.planning.build_path_net` options these parameters set."""
+        return {
+            "link_spacing_cm": self.link_spacing_cm,
+            "max_link_cm": self.max_link_cm,
+            "min_link_cm": self.tube_cm / 2.0,
+        }
+
     def __post_init__(self) -> None:
         owner = type(self).__name__
         if not isinstance(self.n_alternatives, int) or self.n_alternatives < 0:
@@ -470,13 +488,9 @@ class DynamicDPFAgent(Agent):
                     s_cell,
                     g_cell,
                     static_map.prior,
-                    n_alternatives=params.n_alternatives,
-                    max_stretch=params.max_stretch,
-                    max_overlap=params.max_overlap,
-                    tube_cm=params.tube_cm,
-                    via_spacing_cm=params.via_spacing_cm,
                     start_cm=start,
                     goal_cm=self._goal,
+                    **params.candidate_kwargs(),
                 )
             except ValueError:
                 continue  # unreachable on this grid: try the env's own inflation
@@ -496,9 +510,7 @@ class DynamicDPFAgent(Agent):
             self._candidates,
             self._plan_free,
             static_map.prior,
-            link_spacing_cm=params.link_spacing_cm,
-            max_link_cm=params.max_link_cm,
-            min_link_cm=params.tube_cm / 2.0,
+            **params.path_net_kwargs(),
         )
         self._routes = [
             _Route(path, self._potential, static_map, index)

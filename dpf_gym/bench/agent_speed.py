@@ -64,13 +64,9 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
             start,
             goal,
             static_map.prior,
-            n_alternatives=params.n_alternatives,
-            max_stretch=params.max_stretch,
-            max_overlap=params.max_overlap,
-            tube_cm=params.tube_cm,
-            via_spacing_cm=params.via_spacing_cm,
             start_cm=observation["position"],
             goal_cm=observation["goal"],
+            **params.candidate_kwargs(),  # exactly what the agent's reset asks for
         )
         cands_t.append(time.perf_counter() - started)
         started = time.perf_counter()
@@ -78,9 +74,7 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
             candidates.paths_cm,
             free,
             static_map.prior,
-            link_spacing_cm=params.link_spacing_cm,
-            max_link_cm=params.max_link_cm,
-            min_link_cm=params.tube_cm / 2,
+            **params.path_net_kwargs(),
         )
         net_t.append(time.perf_counter() - started)
         started = time.perf_counter()
