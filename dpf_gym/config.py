@@ -30,12 +30,14 @@ __all__ = [
     "EpisodeConfig",
     "EnvConfig",
     "MOTION_MODELS",
+    "CROSSING_PHASES",
 ]
 
 #: ``(xmin_cm, ymin_cm, xmax_cm, ymax_cm)``
 Rect = tuple[float, float, float, float]
 MotionModel = Literal["linear", "patrol", "crossing", "random_walk"]
 MOTION_MODELS: tuple[str, ...] = ("linear", "patrol", "crossing", "random_walk")
+CROSSING_PHASES: tuple[str, ...] = ("shortest_path", "random")
 
 
 def _fail(owner: str, name: str, value: Any, allowed: str) -> None:
@@ -224,9 +226,16 @@ class WorldConfig:
     start_goal_jitter_cm: float = 4.0
     moving_bodies: tuple[MovingBodyConfig, ...] = ()
     random: RandomWorldConfig | None = None
+    #: how ``crossing`` bodies are phased at reset: ``"shortest_path"`` (they meet the
+    #: static shortest start-goal path about when a robot at full speed gets there: the
+    #: obstacle that "appears accidentally", aimed at planners that drive that path) or
+    #: ``"random"`` (a phase drawn uniformly from the seed, independent of any path)
+    crossing_phase: Literal["shortest_path", "random"] = "shortest_path"
 
     def __post_init__(self) -> None:
         owner = "WorldConfig"
+        if self.crossing_phase not in CROSSING_PHASES:
+            _fail(owner, "crossing_phase", self.crossing_phase, f"must be one of {CROSSING_PHASES}")
         _positive(owner, "width_cm", self.width_cm)
         _positive(owner, "height_cm", self.height_cm)
         if self.width_cm > 20000 or self.height_cm > 20000:
@@ -305,6 +314,14 @@ class EpisodeConfig:
     Truncation is Gymnasium's ``TimeLimit``: each registered id sets ``max_episode_steps``
     (see :data:`dpf_gym.maps.presets.MAX_EPISODE_STEPS`), and ``gym.make(id,
     max_episode_steps=N)`` changes it the standard way.
+
+    Stuck (judged by the env, equally for every agent): when the best static cost-to-go
+    reached so far has not fallen by ``stuck_progress_cm`` over the last ``stuck_window_s``
+    seconds, the env truncates the episode with outcome ``"stuck"`` (a local minimum, a
+    robot that gave up, or one that oscillates without getting closer). The best value, not
+    the current one, is compared, so a detour that first climbs the cost-to-go counts as
+    not progressing only for as long as it stays above the best point. ``stuck_window_s=0``
+    turns the rule off.
     """
 
     control_dt_s: float = 0.1
@@ -315,6 +332,8 @@ class EpisodeConfig:
     resolution_cm: float = 1.0
     goal_tolerance_cm: float = 5.0
     on_collision: Literal["terminate", "continue"] = "terminate"
+    stuck_window_s: float = 30.0
+    stuck_progress_cm: float = 10.0
 
     def __post_init__(self) -> None:
         owner = "EpisodeConfig"
@@ -333,6 +352,8 @@ class EpisodeConfig:
         _positive(owner, "goal_tolerance_cm", self.goal_tolerance_cm)
         if self.on_collision not in ("terminate", "continue"):
             _fail(owner, "on_collision", self.on_collision, "must be 'terminate' or 'continue'")
+        _non_negative(owner, "stuck_window_s", self.stuck_window_s)
+        _non_negative(owner, "stuck_progress_cm", self.stuck_progress_cm)
 
 
 #: the sub-configs of EnvConfig, in the order their fields are searched

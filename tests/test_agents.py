@@ -138,7 +138,11 @@ def _handmade_episode():
     observation["obstacles_vel"][0] = (-3.0, 0.0)
     observation["obstacles_radius"][0] = 8.0
     observation["obstacles_mask"][0] = 1.0
-    info = {"map_prior": prior, "start_cm": observation["position"].astype(float)}
+    # what the runner hands an agent: the map prior and the robot's facts, nothing else
+    info = {
+        "map_prior": prior,
+        "robot": {"max_speed_cm_s": 8.0, "control_dt_s": 0.1, "radius_cm": 10.0},
+    }
     return observation_space, action_space, observation, info
 
 
@@ -147,15 +151,26 @@ def test_agent_runs_from_spaces_and_reset_info_alone(name):
     observation_space, action_space, observation, info = _handmade_episode()
     agent = make_agent(name, observation_space, action_space)
     agent.reset(observation, info)
-    for _ in range(5):
+    inflated = info["map_prior"]["inflated"]
+    goal = observation["goal"]
+    for step in range(600):
         action, state = agent.predict(observation)
         assert action_space.contains(action)
         assert state is None
         observation = dict(observation)
-        observation["position"] = observation["position"] + 0.8 * action
+        # integrate the command as the env does (8 cm/s, 0.1 s); the body vanishes after 5
+        observation["position"] = (observation["position"] + 0.8 * action).astype(np.float32)
+        if step == 5:
+            observation["obstacles_mask"] = np.zeros_like(observation["obstacles_mask"])
+        x, y = observation["position"]
+        assert not inflated[int(y), int(x)], f"{name} drove into the wall at {x:.1f}, {y:.1f}"
+        if np.hypot(*(observation["position"] - goal)) < 5.0:
+            break
     stats = agent.stats()
     for key in STAT_KEYS:
         assert key in stats
+    if name != "pf":  # the planners get around the wall from the prior alone
+        assert np.hypot(*(observation["position"] - goal)) < 5.0, name
 
 
 @pytest.mark.parametrize("name", PLANNERS)
@@ -191,10 +206,8 @@ def test_actions_in_action_space_and_plan_arrays(name):
 
 @pytest.mark.parametrize("name", PLANNERS)
 def test_same_seed_same_record(name):
-    first = _episodes(DYNAMIC_SMALL, name, [7])[0].as_dict()
-    second = _episodes(DYNAMIC_SMALL, name, [7])[0].as_dict()
-    first.pop("plan_time_s")
-    second.pop("plan_time_s")
+    first = _episodes(DYNAMIC_SMALL, name, [7])[0].without_timing()
+    second = _episodes(DYNAMIC_SMALL, name, [7])[0].without_timing()
     assert first == second
 
 

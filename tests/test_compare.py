@@ -64,7 +64,10 @@ def test_compare_writes_records_with_one_row_per_episode(compare_run):
     assert list(rows[0]) == list(RECORD_FIELDS)
     keys = [(r["env_id"], r["agent"], int(r["seed"])) for r in rows]
     expected = [
-        (env, agent, seed) for env in (STATIC, DYNAMIC) for agent in agents for seed in (0, 1)
+        (env, agent, seed)
+        for env in (STATIC, DYNAMIC)
+        for agent in agents
+        for seed in (1_500_000, 1_500_001)  # the first seeds of the test split
     ]
     assert keys == expected  # every agent meets the same seeds, in a fixed order
     assert {r["outcome"] for r in rows} <= {"success", "collision", "timeout", "stuck"}
@@ -157,7 +160,7 @@ def test_resume_through_the_cli_finishes_the_run(tmp_path):
     (out / "records.csv").write_text("".join(lines[:2]) + lines[2][:10])  # header, 1 row, torn
     assert main(args) == 0
     rows = _rows(out / "records.csv")
-    assert [int(r["seed"]) for r in rows] == [0, 1, 2]
+    assert [int(r["seed"]) for r in rows] == [1_500_000, 1_500_001, 1_500_002]
     assert rows[0] == _rows_from_text(full)[0]  # the kept row was not rerun
 
 
@@ -233,7 +236,7 @@ def test_make_plan_checks_numbers_and_skips_agents_without_a_policy():
     notes: list[str] = []
     agents = FAST_AGENTS + (["rl"] if "rl" in AGENTS else [])
     plan = make_plan([STATIC], agents, episodes=2, note=notes.append)
-    assert plan.seeds(STATIC) == [0, 1]
+    assert plan.seeds(STATIC) == [1_500_000, 1_500_001]
     assert set(FAST_AGENTS) <= set(plan.agents_by_env[STATIC])
     if "rl" in AGENTS and "rl" not in plan.agents_by_env[STATIC]:
         assert any("'rl'" in note for note in notes)  # skipped with a printed note

@@ -245,7 +245,8 @@ def test_skipping_contact_free_physics_changes_no_observation_reward_or_metric(e
     for start in range(0, 500, 100):  # long straight drives: into blocks, walls and bodies
         actions[start : start + 40] = actions[start] / np.abs(actions[start]).max()
     envs = [
-        gym.make(env_id, on_collision="continue", skip_contact_free_physics=skip)
+        # stuck_window_s=0: the env-side stuck rule would reset these aimless drives early
+        gym.make(env_id, on_collision="continue", skip_contact_free_physics=skip, stuck_window_s=0)
         for skip in (True, False)
     ]
     traces = [_rollout(env, 4, actions) for env in envs]
@@ -272,6 +273,7 @@ def test_skipping_contact_free_physics_is_exact_at_other_rates(rates: dict) -> N
             "dpf_gym/Dynamic300x150-v0",
             on_collision="continue",
             skip_contact_free_physics=skip,
+            stuck_window_s=0,
             **rates,
         )
         for skip in (True, False)

@@ -79,10 +79,15 @@ def _record(agent: str, seed: int, outcome: str, length: float) -> EpisodeRecord
         seed=seed,
         outcome=outcome,
         path_length_cm=length,
+        shortest_length_cm=290.0,
         travel_time_s=length / 8.0,
         plan_time_s=0.01,
+        plan_time_offline_s=0.004,
+        plan_time_online_s=0.006,
+        plan_cpu_s=0.01,
         nodes_expanded=100 + seed,
         switches=0,
+        switches_link=0,
         replans=0,
         collisions=int(outcome == "collision"),
         min_clearance_cm=1.0,
@@ -108,6 +113,10 @@ def test_summarize_groups_by_env_and_agent_and_separates_successes():
     assert astar["metrics"]["path_length_cm"]["success"]["mean"] == 305.0
     assert astar["metrics"]["path_length_cm"]["all"]["mean"] == pytest.approx(220.0)
     assert astar["metrics"]["nodes_expanded"]["all"]["median"] == 101.0
+    # SPL: (290/300 + 290/310 + 0) / 3; the Wilson interval of 2 of 3
+    assert astar["spl"] == pytest.approx((290 / 300 + 290 / 310) / 3)
+    low, high = astar["rate_ci"]["success"]
+    assert (round(low, 3), round(high, 3)) == (0.208, 0.939)
     pf = summary["dpf_gym/Static300x150-v0"]["pf"]
     assert pf["rates"]["stuck"] == 1.0
     assert pf["metrics"]["path_length_cm"]["success"]["n"] == 0

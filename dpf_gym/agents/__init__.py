@@ -8,10 +8,16 @@ and its parameters only (never the env). Registered names:
 * ``"dpf"``: Dynamic D-PF, the paper's method (candidate paths, path-net, eq. 6 selection,
   switching on perceived moving bodies);
 * ``"rl"``: a trained stable-baselines3 policy, when :mod:`dpf_gym.agents.rl_agent` exists.
+
+A *spec* names an agent with parameters, ``NAME`` or ``NAME:KEY=VALUE[:KEY=VALUE...]``
+(``"dpf:switching=false"``, ``"astar:replan=on_block:safety_filter=true"``):
+:func:`parse_agent_spec` reads one, :func:`make_agent` accepts one in place of a name.
+Values are read as booleans (``true``/``false``), ``none``, integers, floats, or else strings.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from gymnasium import spaces
@@ -19,7 +25,16 @@ from gymnasium import spaces
 from dpf_gym.agents.astar_agent import AStarAgent, DijkstraAgent
 from dpf_gym.agents.base import STAT_KEYS, Agent, AgentParams
 
-__all__ = ["AGENTS", "Agent", "AgentParams", "STAT_KEYS", "make_agent"]
+__all__ = [
+    "AGENTS",
+    "Agent",
+    "AgentParams",
+    "AgentSpecError",
+    "STAT_KEYS",
+    "agent_base_name",
+    "make_agent",
+    "parse_agent_spec",
+]
 
 #: agent name -> class
 AGENTS: dict[str, type[Agent]] = {
@@ -52,15 +67,84 @@ except ModuleNotFoundError as e:
         raise
 
 
+class AgentSpecError(ValueError):
+    """An agent spec that cannot be read: unknown agent, malformed ``KEY=VALUE``, a parameter
+    the agent does not have, or a value its ``Params`` refuses."""
+
+
+def _spec_value(text: str) -> Any:
+    lowered = text.strip().lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    if lowered in ("none", "null"):
+        return None
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text.strip()
+
+
+def parse_agent_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"NAME:KEY=VALUE:..."`` -> ``(NAME, {KEY: VALUE, ...})``, checked against the agent.
+
+    The agent must be registered and every key a field of its ``Params``; the parameters
+    are validated by building its ``Params`` (so a bad value fails here, not mid-run).
+
+    Raises:
+        AgentSpecError: what is wrong, with the valid names.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise AgentSpecError(f"an agent spec must be a non-empty string, got {spec!r}")
+    name, *pairs = [part.strip() for part in spec.strip().split(":")]
+    if name not in AGENTS:
+        raise AgentSpecError(f"unknown agent {name!r} in {spec!r}; valid agents: {sorted(AGENTS)}")
+    params: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise AgentSpecError(
+                f"agent spec {spec!r}: {pair!r} is not KEY=VALUE (write NAME:KEY=VALUE:KEY=VALUE)"
+            )
+        if key in params:
+            raise AgentSpecError(f"agent spec {spec!r} sets {key!r} twice")
+        params[key] = _spec_value(value)
+    params_cls = AGENTS[name].Params
+    valid = [f.name for f in dataclasses.fields(params_cls)]
+    unknown = sorted(set(params) - set(valid))
+    if unknown:
+        raise AgentSpecError(
+            f"agent spec {spec!r}: unknown parameter(s) {unknown} for agent {name!r}; "
+            f"valid parameters: {valid}"
+        )
+    try:
+        params_cls(**params)
+    except (TypeError, ValueError) as error:
+        raise AgentSpecError(f"agent spec {spec!r}: {error}") from None
+    return name, params
+
+
+def agent_base_name(spec: str) -> str:
+    """The registered name a spec starts with (``"dpf:switching=false"`` -> ``"dpf"``)."""
+    return spec.split(":", 1)[0].strip()
+
+
 def make_agent(
     name: str, observation_space: spaces.Space, action_space: spaces.Space, **params: Any
 ) -> Agent:
-    """Build the agent ``name`` from the env's spaces and its parameters.
+    """Build the agent ``name`` (a registered name or a spec) from the env's spaces and its
+    parameters; ``params`` are added to (and override) those of the spec.
 
     Raises:
-        ValueError: ``name`` is not registered (the message lists the valid names).
+        ValueError: ``name`` is not registered (the message lists the valid names), or the
+            spec is malformed (:class:`AgentSpecError`).
         TypeError: a parameter name is unknown to the agent (the message lists the valid ones).
     """
+    if ":" in name:
+        name, spec_params = parse_agent_spec(name)
+        params = {**spec_params, **params}
     try:
         cls = AGENTS[name]
     except KeyError:

@@ -12,8 +12,11 @@ shortcutting on the same inflated grid (:func:`dpf_gym.planning.smoothing.shortc
 so the robot drives an any-angle polyline that keeps the margin and whose length is what a
 real robot would travel. Its first and last points are the exact start and goal.
 
-Execution: the shared :class:`~dpf_gym.agents.tracking.PathTracker`. The agents are blind
-to moving bodies by default (``replan="never"``, as in the paper). With
+Execution: the shared :class:`~dpf_gym.agents.tracking.PathTracker`, optionally followed by
+the shared velocity safety filter (``safety_filter=True``,
+:class:`~dpf_gym.agents.safety.VelocitySafetyFilter`, the same one D-PF uses). The agents
+are blind to moving bodies by default (``replan="never"``, ``safety_filter=False``, as in
+the paper). With
 ``replan="on_block"``, when a perceived body conflicts with the path within
 ``block_horizon_cm`` ahead (space-time check under constant velocity, see
 :func:`dpf_gym.planning.obstacles.first_conflict`), the agent stamps every perceived body
@@ -31,6 +34,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from dpf_gym.agents.base import Agent, AgentParams
+from dpf_gym.agents.safety import SafetyParams, VelocitySafetyFilter, check_safety_params
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
 from dpf_gym.planning.obstacles import first_conflict, stamp_discs
 from dpf_gym.planning.search import path_to_cm, shortest_path
@@ -52,8 +56,9 @@ def _check_non_negative(owner: str, **values: float) -> None:
 
 
 @dataclass(frozen=True)
-class SearchParams(AgentParams):
-    """Parameters of the A* and Dijkstra agents.
+class SearchParams(SafetyParams):
+    """Parameters of the A* and Dijkstra agents (plus the shared safety filter's,
+    :class:`~dpf_gym.agents.safety.SafetyParams`, off by default).
 
     Attributes:
         margin_cm: extra inflation of the static map beyond the robot radius (cm).
@@ -67,8 +72,8 @@ class SearchParams(AgentParams):
         predict_s: cap of the constant-velocity prediction of perceived bodies (s).
         sweep_s: how far along its velocity a body is stamped as a temporary obstacle (s).
         replan_interval_s: minimum time between two replans (s).
-        max_speed_cm_s: the env's maximum speed, used only to time the space-time checks.
-        control_dt_s: the env's control period (s).
+
+    The robot's speed and control period come from ``info["robot"]``, not from here.
     """
 
     margin_cm: float = 2.0
@@ -82,17 +87,14 @@ class SearchParams(AgentParams):
     predict_s: float = 2.0
     sweep_s: float = 1.0
     replan_interval_s: float = 1.0
-    max_speed_cm_s: float = 8.0
-    control_dt_s: float = 0.1
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
+        check_safety_params(self)
         _check_positive(
             owner,
             lookahead_cm=self.lookahead_cm,
             block_horizon_cm=self.block_horizon_cm,
-            max_speed_cm_s=self.max_speed_cm_s,
-            control_dt_s=self.control_dt_s,
         )
         _check_non_negative(
             owner,
@@ -147,7 +149,13 @@ class SearchAgent(Agent):
 
     def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         params: SearchParams = self.params  # type: ignore[assignment]
-        self._map = StaticMap(info["map_prior"], params.margin_cm)
+        with self.offline():
+            self._map = StaticMap(info["map_prior"], params.margin_cm)
+        self._safety = (
+            VelocitySafetyFilter(self._map.safe_free, self._map.prior, self.robot.radius_cm, params)
+            if params.safety_filter
+            else None
+        )
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         self._tracker = PathTracker(
             lookahead_cm=params.lookahead_cm,
@@ -186,7 +194,14 @@ class SearchAgent(Agent):
             self._steps_since_replan += 1
             if self._blocked(observation):
                 self._replan(observation)
-        return self._tracker.command(position)
+        command = self._tracker.command(position)
+        if self._safety is not None and observation["obstacles_mask"].any():
+            speed = self.robot.max_speed_cm_s
+            vx, vy = self._safety.filter(
+                observation, float(command[0]) * speed, float(command[1]) * speed
+            )
+            command = np.array([vx / speed, vy / speed], dtype=np.float32)
+        return command
 
     # -- replanning around perceived bodies ------------------------------------------------
     def _blocked(self, observation: dict[str, np.ndarray]) -> bool:
@@ -194,7 +209,7 @@ class SearchAgent(Agent):
         mask = observation["obstacles_mask"]
         if not mask.any():
             return False
-        interval = params.replan_interval_s / params.control_dt_s
+        interval = params.replan_interval_s / self.robot.control_dt_s
         if self._steps_since_replan < interval:
             return False
         samples, arcs = self._route.ahead(self._tracker.progress_cm, params.block_horizon_cm)
@@ -212,7 +227,7 @@ class SearchAgent(Agent):
             mask,
             self._map.robot_radius_cm,
             params.block_margin_cm,
-            params.max_speed_cm_s * params.speed_fraction,
+            self.robot.max_speed_cm_s * params.speed_fraction,
             params.predict_s,
         )
         return index >= 0

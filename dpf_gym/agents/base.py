@@ -3,14 +3,22 @@
 Modelled on SB3's ``PolicyPredictor`` so an SB3 model and a planner are interchangeable:
 
 * ``agent.reset(observation, info)`` at the start of each episode: ``info["map_prior"]``
-  carries the static map (the only a-priori knowledge allowed);
+  carries the static map (the only a-priori knowledge allowed) and ``info["robot"]`` the
+  robot's own facts (``max_speed_cm_s``, ``control_dt_s``, ``radius_cm``), which no agent
+  parameter duplicates (they reach the agent as :attr:`Agent.robot`);
 * ``agent.predict(observation, state=None, episode_start=None, deterministic=True)
   -> (action, state)``;
 * ``agent.stats() -> dict``: cumulative diagnostics of the episode (see :data:`STAT_KEYS`)
   and the agent's current plan as plain arrays for a renderer.
 
 Agents are built from the spaces and their own parameters only: never from the env, its
-physics world or its RNG (the fairness boundary of DESIGN.md).
+physics world or its RNG (the fairness boundary of DESIGN.md). The runner hands ``reset``
+an info holding only ``map_prior`` and ``robot``.
+
+Planning time is split (DESIGN.md, "Metrics"): work done inside ``with self.offline():``
+(per-map preprocessing such as distance transforms and potentials, cached per map) is
+``plan_time_offline_s``; everything else in ``reset`` and ``predict`` is
+``plan_time_online_s``; ``plan_cpu_s`` is the process CPU time of both (all threads).
 
 Each agent class declares its parameters as a frozen dataclass ``Params`` with units in the
 field names; :func:`make_agent` refuses unknown names with the list of valid ones.
@@ -19,17 +27,60 @@ field names; :func:`make_agent` refuses unknown names with the list of valid one
 from __future__ import annotations
 
 import abc
+import contextlib
 import dataclasses
+import math
 import time
+from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["Agent", "AgentParams", "STAT_KEYS"]
+__all__ = ["Agent", "AgentParams", "RobotFacts", "STAT_KEYS"]
 
 #: keys every ``stats()`` dict has (scalars, cumulative over the episode)
-STAT_KEYS = ("plan_time_s", "nodes_expanded", "switches", "replans", "stuck")
+STAT_KEYS = (
+    "plan_time_s",
+    "plan_time_offline_s",
+    "plan_time_online_s",
+    "plan_cpu_s",
+    "nodes_expanded",
+    "switches",
+    "switches_link",
+    "replans",
+    "stuck",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotFacts:
+    """The robot's own facts, from ``info["robot"]`` at reset."""
+
+    max_speed_cm_s: float
+    control_dt_s: float
+    radius_cm: float
+
+    @classmethod
+    def from_info(cls, info: Mapping[str, Any], agent: str = "agent") -> RobotFacts:
+        """Read ``info["robot"]``; ValueError naming what is missing or wrong."""
+        robot = info.get("robot") if isinstance(info, Mapping) else None
+        if not isinstance(robot, Mapping):
+            raise ValueError(
+                f"{agent}: reset info has no 'robot' entry; agents read the robot's "
+                "max_speed_cm_s, control_dt_s and radius_cm from info['robot'] (a dpf_gym "
+                "env's reset info has it; pass it along when you call agent.reset yourself)"
+            )
+        values = {}
+        for name in ("max_speed_cm_s", "control_dt_s", "radius_cm"):
+            value = robot.get(name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                raise ValueError(f"{agent}: info['robot'][{name!r}]={value!r} must be a number")
+            value = float(value)
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{agent}: info['robot'][{name!r}]={value!r} must be > 0")
+            values[name] = value
+        return cls(**values)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,19 +119,43 @@ class Agent(abc.ABC):
     def _clear_stats(self) -> None:
         self._stats = {
             "plan_time_s": 0.0,
+            "plan_time_offline_s": 0.0,
+            "plan_time_online_s": 0.0,
+            "plan_cpu_s": 0.0,
             "nodes_expanded": 0,
             "switches": 0,
+            "switches_link": 0,
             "replans": 0,
             "stuck": False,
         }
 
     # -- public API (timed) ------------------------------------------------------------
+    #: the robot's facts of the current episode (set by :meth:`reset`)
+    robot: RobotFacts
+
     def reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
-        """Start an episode; ``info`` is the env's reset info (with ``map_prior``)."""
+        """Start an episode; ``info`` is the env's reset info (``map_prior`` and ``robot``)."""
         self._clear_stats()
+        self.robot = RobotFacts.from_info(info, type(self).__name__)
         started = time.perf_counter()
+        cpu_started = time.process_time()
         self._reset(observation, info)
-        self._stats["plan_time_s"] += time.perf_counter() - started
+        self._charge(started, cpu_started)
+
+    @contextlib.contextmanager
+    def offline(self) -> Iterator[None]:
+        """Time the enclosed per-map preprocessing as offline planning time."""
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self._stats["plan_time_offline_s"] += time.perf_counter() - started
+
+    def _charge(self, started: float, cpu_started: float) -> None:
+        stats = self._stats
+        stats["plan_time_s"] += time.perf_counter() - started
+        stats["plan_cpu_s"] += time.process_time() - cpu_started
+        stats["plan_time_online_s"] = stats["plan_time_s"] - stats["plan_time_offline_s"]
 
     def predict(
         self,
@@ -91,8 +166,9 @@ class Agent(abc.ABC):
     ) -> tuple[np.ndarray, Any]:
         """The action for an observation, SB3-style: returns ``(action, state)``."""
         started = time.perf_counter()
+        cpu_started = time.process_time()
         action = self._predict(observation, deterministic)
-        self._stats["plan_time_s"] += time.perf_counter() - started
+        self._charge(started, cpu_started)
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), -1.0, 1.0)
         return action, state
 

@@ -27,7 +27,10 @@ attraction point slides along a global path, the local field cannot settle in a 
 minimum (the plain potential field's failure). A velocity safety filter then checks the
 command against the perceived bodies under constant velocity for ``safety_horizon_s``
 and against the static blocks; when it would lead to contact it picks the closest safe
-direction and speed from a fixed fan (or the one that postpones contact longest).
+direction and speed from a fixed fan (or the one that postpones contact longest). The filter
+is the shared local layer of every planner (:mod:`dpf_gym.agents.safety`), on by default
+here and off by default for the paper's A*/Dijkstra baselines; ``safety_filter=False``
+ablates it.
 
 **Switching.** Every step the path ahead (``block_horizon_cm``) is checked against the
 perceived bodies in space and time (:func:`dpf_gym.planning.obstacles.first_conflict`).
@@ -40,14 +43,17 @@ If an unblocked alternative is cheaper by ``switch_hysteresis_cm`` the robot tak
 switch, its point (the link's start, or the robot for a direct segment) recorded. If no
 alternative is better the robot stays, slowing or waiting under the safety filter; if its
 path is still blocked after ``replan_after_s`` it replans with the perceived bodies stamped
-into the grid as temporary obstacles (A* from where it stands): one replan.
+into the grid as temporary obstacles (A* from where it stands): one replan. Switches over a
+path-net link are counted apart from direct joins (``switches_link``). ``switching=False``
+and ``replan=False`` ablate the two mechanisms.
 
 ``nodes_expanded`` counts the cells closed by the two Dijkstra fields and by the replans.
 
-Defaults (see :class:`DPFParams`) were tuned on the presets: with them D-PF reached the
-goal without collision on seeds 0-29 of ``dpf_gym/Dynamic600x600-v0`` (mean 879 cm,
-111 s, 2.8 switches, 3.6 replans per episode), 0-9 of ``dpf_gym/Dynamic300x150-v0`` and
-0-11 of ``dpf_gym/Random-v0``, and drove within 1% of A*'s length on the static map.
+Defaults (see :class:`DPFParams`) were tuned on ``train``-split seeds (DESIGN.md, "Seeds"):
+with them D-PF reached the goal without collision on train seeds 0-29 of
+``dpf_gym/Dynamic600x600-v0`` (mean 879 cm, 111 s, 2.8 switches, 3.6 replans per episode),
+train seeds 0-9 of ``dpf_gym/Dynamic300x150-v0`` and 0-11 of ``dpf_gym/Random-v0``, and drove
+within 1% of A*'s length on the static map. Reported figures are on the ``test`` split.
 """
 
 from __future__ import annotations
@@ -61,6 +67,12 @@ from numba import njit
 
 from dpf_gym.agents.astar_agent import _check_non_negative, _check_positive, plan_on_grid
 from dpf_gym.agents.base import Agent, AgentParams
+from dpf_gym.agents.safety import (
+    SafetyParams,
+    VelocitySafetyFilter,
+    check_safety_params,
+    safe_velocity,
+)
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
 from dpf_gym.planning.alternatives import (
     CandidateSet,
@@ -70,16 +82,16 @@ from dpf_gym.planning.alternatives import (
 )
 from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
 from dpf_gym.planning.obstacles import first_conflict, stamp_discs
-from dpf_gym.planning.smoothing import _segment_free_cells, segments_free
+from dpf_gym.planning.smoothing import segments_free
 
-__all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]
+__all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]  # safe_velocity: re-exported
 
 _SAMPLE_SPACING_CM = 4.0
 
 
 @dataclass(frozen=True)
-class DPFParams(AgentParams):
-    """Parameters of Dynamic D-PF (defaults tuned on the presets; units in the names).
+class DPFParams(SafetyParams):
+    """Parameters of Dynamic D-PF (defaults tuned on train-split seeds; units in the names).
 
     Attributes:
         margin_cm: extra inflation of the static map beyond the robot radius.
@@ -107,17 +119,21 @@ class DPFParams(AgentParams):
         switch_hysteresis_cm: how much cheaper an alternative must be to switch.
         reevaluate_s: least time between two cost re-evaluations while blocked (s).
         replan_after_s: blocked this long without a better alternative: replan (s).
-        safety_horizon_s: look-ahead of the velocity safety filter (s).
-        safety_margin_cm: clearance the safety filter keeps from predicted bodies.
-        max_speed_cm_s: the env's maximum speed (for the space-time checks).
-        control_dt_s: the env's control period (s).
+        switching: switch to another candidate when a body blocks the path (the paper's
+            mechanism; False for its ablation).
+        replan: replan around the perceived bodies when every alternative stays blocked
+            (False for its ablation).
+        safety_filter: the shared velocity safety filter (on here; see
+            :class:`~dpf_gym.agents.safety.SafetyParams` for its horizon and margin).
         command_smoothing: weight of the previous command in a first-order filter of the
             local controller's output (0 = off). Near a block's corner the repulsion's
             direction turns within a cell or two and the raw command zig-zags; the filter
             (a time constant of about ``dt * b / (1 - b)``, 0.1 s at the default) damps it.
             It is off while a moving body is tracked: there, a lagging command costs
             collisions (measured: 54/60 successes at 0.5 against 58/60 unfiltered on
-            Dynamic600x600 seeds 0-59), so evasive moves are never delayed.
+            Dynamic600x600 train seeds 0-59), so evasive moves are never delayed.
+
+    The robot's speed and control period come from ``info["robot"]``, not from here.
     """
 
     margin_cm: float = 2.0
@@ -144,11 +160,10 @@ class DPFParams(AgentParams):
     switch_hysteresis_cm: float = 20.0
     reevaluate_s: float = 0.5
     replan_after_s: float = 4.0
-    safety_horizon_s: float = 2.5
-    safety_margin_cm: float = 3.0
-    max_speed_cm_s: float = 8.0
-    control_dt_s: float = 0.1
     command_smoothing: float = 0.5
+    switching: bool = True
+    replan: bool = True
+    safety_filter: bool = True
 
     def candidate_kwargs(self) -> dict[str, float]:
         """The :func:`~dpf_gym.planning.candidate_paths` options these parameters set."""
@@ -170,6 +185,10 @@ class DPFParams(AgentParams):
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
+        check_safety_params(self)
+        for name in ("switching", "replan"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{owner}.{name}={getattr(self, name)!r} must be true or false")
         if not isinstance(self.n_alternatives, int) or self.n_alternatives < 0:
             raise ValueError(f"{owner}.n_alternatives={self.n_alternatives!r} must be an int >= 0")
         if not (isinstance(self.max_stretch, (int, float)) and self.max_stretch >= 1.0):
@@ -196,9 +215,6 @@ class DPFParams(AgentParams):
             local_static_d0_cm=self.local_static_d0_cm,
             lookahead_cm=self.lookahead_cm,
             block_horizon_cm=self.block_horizon_cm,
-            safety_horizon_s=self.safety_horizon_s,
-            max_speed_cm_s=self.max_speed_cm_s,
-            control_dt_s=self.control_dt_s,
         )
         _check_non_negative(
             owner,
@@ -210,137 +226,10 @@ class DPFParams(AgentParams):
             switch_hysteresis_cm=self.switch_hysteresis_cm,
             reevaluate_s=self.reevaluate_s,
             replan_after_s=self.replan_after_s,
-            safety_margin_cm=self.safety_margin_cm,
         )
 
 
 # --------------------------------------------------------------------------- local control
-
-
-@njit(cache=True, nogil=True)
-def _time_to_contact(
-    dx: float, dy: float, rvx: float, rvy: float, limit: float, horizon: float
-) -> float:
-    """First ``t`` in ``[0, horizon]`` with ``|d + rv t| < limit``; ``inf`` if none.
-
-    ``d`` is the body's position relative to the robot, ``rv`` the body's velocity relative
-    to the robot's candidate velocity. Already inside: inf if separating, else minus the
-    closing speed (cm/s) / 1000, so that among candidates that all close in the slowest
-    closing one ranks latest.
-    """
-    c = dx * dx + dy * dy - limit * limit
-    b = dx * rvx + dy * rvy
-    if c <= 0.0:
-        if b >= 0.0:
-            return math.inf
-        return 1e-3 * b / max(math.sqrt(dx * dx + dy * dy), 1e-9)
-    a = rvx * rvx + rvy * rvy
-    if a <= 1e-12 or b >= 0.0:
-        return math.inf
-    disc = b * b - a * c
-    if disc <= 0.0:
-        return math.inf
-    t = (-b - math.sqrt(disc)) / a
-    return t if t <= horizon else math.inf
-
-
-@njit(cache=True, nogil=True)
-def safe_velocity(
-    px: float,
-    py: float,
-    want_x: float,
-    want_y: float,
-    rel_pos: np.ndarray,
-    vel: np.ndarray,
-    radius: np.ndarray,
-    mask: np.ndarray,
-    robot_radius: float,
-    margin: float,
-    horizon: float,
-    free: np.ndarray,
-    origin_x: float,
-    origin_y: float,
-    res: float,
-    static_s: float,
-):
-    """The velocity (cm/s) nearest the wanted one that no perceived body meets within
-    ``horizon`` seconds (constant velocities) and that keeps ``static_s`` seconds of travel
-    on free cells of ``free``.
-
-    Candidates: the wanted velocity turned by 0, +-15, +-30, +-45, +-60, +-90, +-120, +-150
-    and 180 degrees at full and half its speed, and standing still. Among the safe ones the
-    most aligned with the wanted velocity wins; if none is safe, the one whose first contact
-    comes latest. Returns ``(vx, vy, n_unsafe_wanted)`` where the last is 1 when the wanted
-    velocity itself was unsafe.
-    """
-    speed = math.hypot(want_x, want_y)
-    angles = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0, 90.0, -90.0)
-    angles2 = (120.0, -120.0, 150.0, -150.0, 180.0)
-    best_score = -math.inf
-    best_vx = 0.0
-    best_vy = 0.0
-    fallback_ttc = -math.inf
-    fallback_vx = 0.0
-    fallback_vy = 0.0
-    wanted_unsafe = 0
-    x0 = (px - origin_x) / res
-    y0 = (py - origin_y) / res
-    n_angles = len(angles) + len(angles2)
-    for a_index in range(n_angles + 1):
-        for s_index in range(2):
-            if a_index == n_angles:
-                if s_index == 1:
-                    continue
-                vx = 0.0
-                vy = 0.0
-            else:
-                if a_index < len(angles):
-                    angle = math.radians(angles[a_index])
-                else:
-                    angle = math.radians(angles2[a_index - len(angles)])
-                scale = 1.0 if s_index == 0 else 0.5
-                ca = math.cos(angle)
-                sa = math.sin(angle)
-                vx = scale * (ca * want_x - sa * want_y)
-                vy = scale * (sa * want_x + ca * want_y)
-            ttc = math.inf
-            for k in range(mask.shape[0]):
-                if mask[k] < 0.5:
-                    continue
-                t = _time_to_contact(
-                    rel_pos[k, 0],
-                    rel_pos[k, 1],
-                    vel[k, 0] - vx,
-                    vel[k, 1] - vy,
-                    radius[k] + robot_radius + margin,
-                    horizon,
-                )
-                if t < ttc:
-                    ttc = t
-            static_ok = True
-            if vx != 0.0 or vy != 0.0:
-                static_ok = _segment_free_cells(
-                    free, x0, y0, x0 + vx * static_s / res, y0 + vy * static_s / res
-                )
-            if a_index == 0 and s_index == 0 and (ttc < math.inf or not static_ok):
-                wanted_unsafe = 1
-            if not static_ok:
-                continue
-            alignment = 0.0
-            if speed > 0.0:
-                alignment = (vx * want_x + vy * want_y) / (speed * speed)
-            if ttc == math.inf:
-                if alignment > best_score:
-                    best_score = alignment
-                    best_vx = vx
-                    best_vy = vy
-            elif ttc > fallback_ttc:
-                fallback_ttc = ttc
-                fallback_vx = vx
-                fallback_vy = vy
-    if best_score > -math.inf:
-        return best_vx, best_vy, wanted_unsafe
-    return fallback_vx, fallback_vy, wanted_unsafe
 
 
 @njit(cache=True, nogil=True)
@@ -455,7 +344,18 @@ class DynamicDPFAgent(Agent):
     # -- reset: path generation, path-net, selection ---------------------------------------
     def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         params: DPFParams = self.params  # type: ignore[assignment]
-        self._map = static_map = StaticMap(info["map_prior"], params.margin_cm)
+        with self.offline():
+            self._map = static_map = StaticMap(info["map_prior"], params.margin_cm)
+            self._potential = static_map.static_potential(
+                params.k_rep_cm2, params.static_d0_cm, params.rho_min_cm
+            )
+        self._safety = (
+            VelocitySafetyFilter(
+                static_map.safe_free, static_map.prior, self.robot.radius_cm, params
+            )
+            if params.safety_filter
+            else None
+        )
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         start = np.asarray(observation["position"], dtype=np.float64)
         self._tracker = PathTracker(
@@ -464,10 +364,7 @@ class DynamicDPFAgent(Agent):
             speed_fraction=params.speed_fraction,
         )
         self._tracker.set_safety_grid(static_map.safe_free, static_map.prior)
-        self._potential = static_map.static_potential(
-            params.k_rep_cm2, params.static_d0_cm, params.rho_min_cm
-        )
-        self._speed_cm_s = params.max_speed_cm_s * params.speed_fraction
+        self._speed_cm_s = self.robot.max_speed_cm_s * params.speed_fraction
         self._step = 0
         self._last_command: tuple[float, float] | None = None
         self._blocked_steps = 0
@@ -617,7 +514,8 @@ class DynamicDPFAgent(Agent):
         norm = math.hypot(fx, fy)
         if norm < 1e-12:
             return np.zeros(2, dtype=np.float32)
-        speed = tracker.speed() * params.max_speed_cm_s
+        max_speed = self.robot.max_speed_cm_s
+        speed = tracker.speed() * max_speed
         want_x, want_y = fx / norm * speed, fy / norm * speed
         smoothing = params.command_smoothing
         if smoothing > 0.0 and self._last_command is not None and not mask.any():
@@ -627,27 +525,10 @@ class DynamicDPFAgent(Agent):
             blended = math.hypot(want_x, want_y)
             if blended > 1e-12:  # keep the tracker's speed, take the filtered direction
                 want_x, want_y = want_x / blended * speed, want_y / blended * speed
-        if mask.any():
-            want_x, want_y, _unsafe = safe_velocity(
-                px,
-                py,
-                want_x,
-                want_y,
-                observation["obstacles_rel_pos"],
-                observation["obstacles_vel"],
-                observation["obstacles_radius"],
-                mask,
-                self._map.robot_radius_cm,
-                params.safety_margin_cm,
-                params.safety_horizon_s,
-                self._map.safe_free,
-                field.origin_cm[0],
-                field.origin_cm[1],
-                field.resolution_cm,
-                1.0,
-            )
+        if self._safety is not None and mask.any():
+            want_x, want_y = self._safety.filter(observation, want_x, want_y)
         self._last_command = (want_x, want_y)
-        scale = 1.0 / params.max_speed_cm_s
+        scale = 1.0 / max_speed
         return np.array([want_x * scale, want_y * scale], dtype=np.float32)
 
     def _blocked(
@@ -677,33 +558,36 @@ class DynamicDPFAgent(Agent):
     # -- switching -----------------------------------------------------------------------
     def _on_block(self, observation: dict[str, np.ndarray]) -> None:
         params: DPFParams = self.params  # type: ignore[assignment]
-        interval = params.reevaluate_s / params.control_dt_s
+        interval = params.reevaluate_s / self.robot.control_dt_s
         if self._step - self._last_eval_step < interval:
             return
         self._last_eval_step = self._step
         progress = self._tracker.progress_cm
         stay = self._route_cost(self._route, progress, observation)
-        best_cost, best_route, best_point = math.inf, None, None
-        for option, point in self._switch_options(observation):
+        best_cost, best_route, best_point, best_kind = math.inf, None, None, None
+        options = self._switch_options(observation) if params.switching else ()
+        for option, point, kind in options:
             if self._blocked(observation, option, 0.0):
                 continue
             cost = self._route_cost(option, 0.0, observation)
             if cost < best_cost:
-                best_cost, best_route, best_point = cost, option, point
+                best_cost, best_route, best_point, best_kind = cost, option, point, kind
         if best_route is not None and best_cost < stay - params.switch_hysteresis_cm:
             self._set_route(best_route)
             self._stats["switches"] += 1
+            self._stats["switches_link"] += int(best_kind == "link")
             self._switch_points.append(np.asarray(best_point, dtype=np.float64))
             self._stats["switch_points_cm"] = np.array(self._switch_points)
             self._blocked_steps = 0
             return
-        if self._blocked_steps * params.control_dt_s >= params.replan_after_s:
+        if params.replan and self._blocked_steps * self.robot.control_dt_s >= params.replan_after_s:
             self._replan(observation)
 
     def _switch_options(self, observation: dict[str, np.ndarray]):
         """Routes onto every other candidate over its nearest connection.
 
-        Yields ``(route, switch_point)``; each route starts at the robot. For each candidate ``j`` the connection
+        Yields ``(route, switch_point, kind)`` with ``kind`` ``"link"`` (over a path-net
+        link) or ``"direct"`` (a direct join); each route starts at the robot. For each candidate ``j`` the connection
         is the cheapest (in length plus static ``f_obs``) of: the path-net links from the
         current candidate that start ahead of the robot (driving on to the link, then
         along it), and direct free segments from the robot to points of ``j``.
@@ -779,7 +663,7 @@ class DynamicDPFAgent(Agent):
                 base_shift=join_arc_j - head_length,
                 join_arc=head_length,
             )
-            yield option, best[2]
+            yield option, best[2], kind
 
     def _replan(self, observation: dict[str, np.ndarray]) -> None:
         """Every alternative blocked too long: search around the perceived bodies."""

@@ -24,10 +24,14 @@ stand-off of 5 cm from a wall. Any potential field whose repulsion is local (``d
 than the trap) has a minimum inside a cup that opens toward the start, whatever its gains:
 on ``dpf_gym/Static300x150-v0`` the robot drives into the U-shaped block and stops there.
 
-Local minimum detection: the agent reports ``stuck`` (the runner then ends the episode with
-outcome ``"stuck"``) when its best distance to the goal has not improved by
-``min_progress_cm`` over the last ``stuck_window_s`` seconds: that covers both settling at
-a minimum and oscillating around it.
+Local minimum detection: the agent reports ``stuck`` in its statistics when its best
+distance to the goal has not improved by ``min_progress_cm`` over the last
+``stuck_window_s`` seconds (settling at a minimum or oscillating around it). It does not end
+the episode: the env judges ``stuck`` for every agent alike
+(:class:`~dpf_gym.config.EpisodeConfig`'s ``stuck_window_s`` and ``stuck_progress_cm``).
+
+With ``safety_filter=True`` the command goes through the shared velocity safety filter
+(:mod:`dpf_gym.agents.safety`), as for every planner.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from numba import njit
 
 from dpf_gym.agents.astar_agent import _check_non_negative, _check_positive
 from dpf_gym.agents.base import Agent, AgentParams
+from dpf_gym.agents.safety import SafetyParams, VelocitySafetyFilter, check_safety_params
 from dpf_gym.agents.tracking import StaticMap
 from dpf_gym.planning.fields import moving_repulsion, static_repulsion
 
@@ -49,7 +54,7 @@ __all__ = ["PotentialFieldAgent", "PotentialFieldParams", "potential_field_force
 
 
 @dataclass(frozen=True)
-class PotentialFieldParams(AgentParams):
+class PotentialFieldParams(SafetyParams):
     """Parameters of the plain potential field.
 
     Attributes:
@@ -62,7 +67,8 @@ class PotentialFieldParams(AgentParams):
         slowdown_radius_cm: distance to the goal over which the speed ramps down.
         stuck_window_s: time window of the local-minimum test (s).
         min_progress_cm: progress toward the goal the window must show (cm).
-        control_dt_s: the env's control period (s).
+
+    The robot's speed and control period come from ``info["robot"]``, not from here.
     """
 
     k_attr_per_cm: float = 0.02
@@ -74,10 +80,10 @@ class PotentialFieldParams(AgentParams):
     slowdown_radius_cm: float = 15.0
     stuck_window_s: float = 5.0
     min_progress_cm: float = 5.0
-    control_dt_s: float = 0.1
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
+        check_safety_params(self)
         _check_positive(
             owner,
             k_attr_per_cm=self.k_attr_per_cm,
@@ -85,7 +91,6 @@ class PotentialFieldParams(AgentParams):
             d0_cm=self.d0_cm,
             rho_min_cm=self.rho_min_cm,
             stuck_window_s=self.stuck_window_s,
-            control_dt_s=self.control_dt_s,
         )
         _check_non_negative(
             owner,
@@ -146,9 +151,15 @@ class PotentialFieldAgent(Agent):
 
     def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         params: PotentialFieldParams = self.params  # type: ignore[assignment]
-        self._map = StaticMap(info["map_prior"], 0.0)
+        with self.offline():
+            self._map = StaticMap(info["map_prior"], 0.0)
+        self._safety = (
+            VelocitySafetyFilter(self._map.safe_free, self._map.prior, self.robot.radius_cm, params)
+            if params.safety_filter
+            else None
+        )
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
-        self._window = max(int(round(params.stuck_window_s / params.control_dt_s)), 1)
+        self._window = max(int(round(params.stuck_window_s / self.robot.control_dt_s)), 1)
         # best distance to the goal at each of the last window + 1 steps
         self._best_history: deque[float] = deque(maxlen=self._window + 1)
         self._best = math.inf
@@ -191,7 +202,12 @@ class PotentialFieldAgent(Agent):
             return np.zeros(2, dtype=np.float32)
         ramp = distance / params.slowdown_radius_cm if params.slowdown_radius_cm > 0 else 1.0
         speed = params.speed_fraction * min(max(ramp, 0.3), 1.0)
-        return np.array([fx / norm * speed, fy / norm * speed], dtype=np.float32)
+        command_x, command_y = fx / norm * speed, fy / norm * speed
+        if self._safety is not None and observation["obstacles_mask"].any():
+            max_speed = self.robot.max_speed_cm_s
+            vx, vy = self._safety.filter(observation, command_x * max_speed, command_y * max_speed)
+            command_x, command_y = vx / max_speed, vy / max_speed
+        return np.array([command_x, command_y], dtype=np.float32)
 
     def _update_stuck(self, distance: float, params: PotentialFieldParams) -> None:
         self._best = min(self._best, distance)

@@ -1,7 +1,8 @@
 """``dpf-gym compare``: every agent on the paper's experiments, ours beside the paper's tables.
 
 With no options it runs Table I (``dpf_gym/Static300x150-v0``, 100 episodes) and Table II
-(``dpf_gym/Dynamic600x600-v0``, 50 episodes) with every registered agent, prints the tables
+(``dpf_gym/Dynamic600x600-v0``, 50 episodes) on the first seeds of the ``test`` split with
+every registered agent and, on the dynamic map, D-PF's ablations, prints the tables
 with the paper's figures beside ours and writes ``records.csv``, ``config.json``,
 ``summary.json``, ``report.md``, the figures and a GIF into ``--out`` (default
 ``results/``). Started again with the same ``--out``, an interrupted run resumes.
@@ -22,6 +23,7 @@ from dpf_gym.evaluation.compare import (
     make_plan,
     run_compare,
 )
+from dpf_gym.seeds import SPLITS
 
 #: parallel episode processes by default: one per core (records do not depend on it)
 _DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
@@ -61,8 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--agents",
         metavar="LIST",
-        help="comma-separated agent names (default: every registered agent, e.g. "
-        "dpf,astar,dijkstra,pf,rl)",
+        help="comma-separated agent specs NAME or NAME:KEY=VALUE[:KEY=VALUE...] (e.g. "
+        "dpf,astar:replan=on_block,dpf:switching=false); default: every registered agent, "
+        "plus D-PF's ablations on envs with moving bodies",
     )
     parser.add_argument(
         "--episodes",
@@ -71,7 +74,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="episodes per env (default: the paper's 100 on the static map, 50 on the "
         "dynamic one, 50 elsewhere)",
     )
-    parser.add_argument("--seed", type=_seed, default=0, metavar="S", help="first seed (default 0)")
+    parser.add_argument(
+        "--split",
+        choices=list(SPLITS),
+        default="test",
+        help="seed split to run on (default test, where every reported number comes from; "
+        "train and tune print a warning)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=_seed,
+        default=0,
+        metavar="S",
+        help="offset of the first seed within the split (default 0: the split's first seed)",
+    )
+    parser.add_argument(
+        "--no-ablations",
+        action="store_true",
+        help="do not add D-PF's ablation variants to the default agents",
+    )
     parser.add_argument(
         "--workers",
         type=_positive_int,
@@ -92,7 +113,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     agents = args.agents.split(",") if args.agents is not None else None
     try:
-        plan = make_plan(args.env_ids, agents, args.episodes, args.seed)
+        plan = make_plan(
+            args.env_ids,
+            agents,
+            args.episodes,
+            args.seed,
+            split=args.split,
+            ablations=False if args.no_ablations else None,
+        )
         run_compare(
             plan,
             args.out,

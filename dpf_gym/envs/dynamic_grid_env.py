@@ -90,7 +90,7 @@ from dpf_gym.physics import (
     path_position,
     wall_rects,
 )
-from dpf_gym.planning import distance_field, path_from_field
+from dpf_gym.planning import distance_field, path_from_field, polyline_length, shortcut_path
 from dpf_gym.rendering import OVERLAY_KEYS
 from dpf_gym.sensors import beam_angles, beam_directions, sense_kernel
 
@@ -194,6 +194,8 @@ class DynamicGridEnv(gym.Env):
         self._reward_cfg = cfg.reward
         self._goal_tolerance = cfg.episode.goal_tolerance_cm
         self._terminate_on_collision = cfg.episode.on_collision == "terminate"
+        self._stuck_window_steps = int(round(cfg.episode.stuck_window_s / cfg.episode.control_dt_s))
+        self._stuck_progress_cm = float(cfg.episode.stuck_progress_cm)
         self._time_term = -cfg.reward.time_penalty_per_s * cfg.episode.control_dt_s
         self._beam_angles = beam_angles(cfg.sensors.n_beams)
         self._beam_directions = beam_directions(cfg.sensors.n_beams)
@@ -370,6 +372,7 @@ class DynamicGridEnv(gym.Env):
         self._params = params
         shortest_cm = cells_to_cm(path_from_field(field, free, start_cell), prior)
         self._shortest_path_cm = shortest_cm
+        self._shortest_length_cm = _any_angle_length(shortest_cm, start, goal, free, prior)
 
         static_rects = np.array(rects, dtype=np.float64).reshape(-1, 4)
         walls = wall_rects(prior["width_cm"], prior["height_cm"])
@@ -404,11 +407,14 @@ class DynamicGridEnv(gym.Env):
         self._trajectory = [(float(start[0]), float(start[1]))]
         self._steps = 0
         self._outcome = "running"
+        self._done = False
         self._metric_state = np.zeros(_N_METRICS)
         self._metric_state[_MIN_CLEARANCE] = math.inf
         self._bind_observe_arrays()
         obs, cost_to_go = self._observe()
         self._last_cost = float(cost_to_go if cost_to_go != math.inf else self._cost_at(start))
+        # env-side stuck rule: the best cost-to-go after each step (index = step)
+        self._best_costs = [self._last_cost]
         self._overlay = {}
         self._renderer = None  # the static layer may have changed
         info = {
@@ -416,6 +422,7 @@ class DynamicGridEnv(gym.Env):
             "map_prior": {
                 k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in prior.items()
             },
+            "robot": self.robot_facts(),
             "start_cm": start.copy(),
             "goal_cm": goal.copy(),
             "metrics": self._metrics(),
@@ -467,15 +474,34 @@ class DynamicGridEnv(gym.Env):
             "collision": collision_term,
             "time": time_term,
         }
+        best = self._best_costs[-1]
+        self._best_costs.append(cost_to_go if cost_to_go < best else best)
+        stuck = False
         if collided:
             self._outcome = "collision"
         elif reached:
             self._outcome = "success"
+        elif self._stuck_window_steps and self._steps >= self._stuck_window_steps:
+            before = self._best_costs[self._steps - self._stuck_window_steps]
+            if before - self._best_costs[-1] < self._stuck_progress_cm:
+                stuck = True
+                self._outcome = "stuck"
         info = {"metrics": self._metrics(), "reward_terms": terms, "collision_events": new_events}
         if self.render_mode == "human":
             self.render()
         reward = float(progress + goal_term + collision_term + time_term)  # = sum(terms)
-        return obs, reward, reached or collided, False, info
+        return obs, reward, reached or collided, stuck, info
+
+    def robot_facts(self) -> dict[str, float]:
+        """What the robot knows about itself (``info["robot"]`` at reset): its maximum speed
+        (cm/s, what an action of norm 1 commands), control period (s) and radius (cm).
+        Agents read these instead of duplicating them in their parameters."""
+        cfg = self.config
+        return {
+            "max_speed_cm_s": float(cfg.robot.max_speed_cm_s),
+            "control_dt_s": float(cfg.episode.control_dt_s),
+            "radius_cm": float(cfg.robot.robot_radius_cm),
+        }
 
     # -- internals -------------------------------------------------------------------
     def _jitter(
@@ -544,7 +570,7 @@ class DynamicGridEnv(gym.Env):
             bodies.waypoint_arc_cm[k, : len(wp)] = cum
             bodies.n_waypoints[k] = len(wp)
             total = cum[-1]
-            if c.motion == "patrol":
+            if c.motion == "patrol" or self.config.world.crossing_phase == "random":
                 arc0 = float(rng.uniform(0.0, 2.0 * total))
             else:
                 arc0 = self._crossing_phase(wp, total, speed, shortest_cm, path_arc, c, rng)
@@ -650,6 +676,7 @@ class DynamicGridEnv(gym.Env):
             "mean_clearance_cm": clearance_sum / (steps + 1),
             "smoothness": turn / (path_length / 100.0) if path_length > 0 else 0.0,
             "steps": steps,
+            "shortest_length_cm": self._shortest_length_cm,
         }
 
     # -- rendering -------------------------------------------------------------------
@@ -737,6 +764,20 @@ class DynamicGridEnv(gym.Env):
             world.moving_velocities_cm_s,
             self._radii,
         )
+
+
+def _any_angle_length(
+    grid_path_cm: np.ndarray, start: np.ndarray, goal: np.ndarray, free: np.ndarray, prior: dict
+) -> float:
+    """Length (cm) of the static shortest path from ``start`` to ``goal``, for SPL: the
+    octile grid path from the exact endpoints, shortened by line of sight on the inflated
+    grid (the same smoothing the planners apply), so it is close to the any-angle geodesic
+    rather than the octile cost, which overestimates it by up to 8%."""
+    path = np.array(grid_path_cm, dtype=np.float64)
+    if len(path) == 0:
+        return 0.0
+    path = np.vstack([start, path[1:-1], goal]) if len(path) >= 2 else np.vstack([start, goal])
+    return polyline_length(shortcut_path(path, free, prior))
 
 
 @numba.njit(cache=True)

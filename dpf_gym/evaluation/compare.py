@@ -5,8 +5,10 @@ run on each env), then run (:func:`sweep`) into ``records.csv``, one flushed lin
 finished episode. :func:`run_compare` does the whole ``dpf-gym compare``: plan, resume or
 start ``DIR``, sweep, statistics, figures, report.
 
-Fairness: every agent of an env meets the same seeds ``seed, seed + 1, ...``, so the same
-start/goal jitter and the same moving-body draws. Records are identical whatever the number
+Fairness: every agent of an env meets the same seeds (by default the first ones of the
+``test`` split, :mod:`dpf_gym.seeds`), so the same start/goal jitter and the same
+moving-body draws. Agents are named by specs (``dpf``, ``dpf:switching=false``); on an env
+with moving bodies the default agent list adds the ablations of :data:`ABLATIONS`. Records are identical whatever the number
 of worker processes (timing columns aside), because an episode depends only on its env id,
 agent and seed.
 """
@@ -62,11 +64,21 @@ PAPER_EPISODES: dict[str, int] = {
 DEFAULT_EPISODES = 50
 #: the order agents appear in tables and figures (agents not listed follow, in registry order)
 AGENT_ORDER: tuple[str, ...] = ("dpf", "astar", "dijkstra", "pf", "rl")
+#: variants the default comparison adds on envs with moving bodies: what each part of D-PF
+#: is worth, and A* given the same replanning and local layer
+ABLATIONS: tuple[str, ...] = (
+    "dpf:switching=false",
+    "dpf:safety_filter=false",
+    "dpf:replan=false",
+    "astar:replan=on_block:safety_filter=true",
+)
+#: the split compare reports on by default
+DEFAULT_SPLIT = "test"
 
 RECORDS_NAME = "records.csv"
 CONFIG_NAME = "config.json"
 #: version of the layout of config.json and records.csv
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 class CompareError(ValueError):
@@ -113,10 +125,21 @@ class ComparePlan:
     seed: int
     agents_by_env: dict[str, tuple[str, ...]]
     skipped: dict[str, dict[str, str]] = field(default_factory=dict)
+    split: str = DEFAULT_SPLIT
 
     def seeds(self, env_id: str) -> list[int]:
-        """The seeds every agent meets on ``env_id``."""
-        return [self.seed + index for index in range(self.episodes[env_id])]
+        """The seeds every agent meets on ``env_id``: ``episodes`` seeds of the split from
+        offset ``seed``."""
+        from dpf_gym.seeds import split_seeds
+
+        return split_seeds(self.split, self.episodes[env_id], self.seed)
+
+    @property
+    def first_seed(self) -> int:
+        """The absolute first seed (the one figures replay)."""
+        from dpf_gym.seeds import SPLITS
+
+        return SPLITS[self.split].start + self.seed
 
     def jobs(self) -> list[Job]:
         """Every episode, in the canonical order of ``records.csv`` (env, agent, seed)."""
@@ -134,6 +157,7 @@ class ComparePlan:
             "env_ids": list(self.env_ids),
             "agents": list(self.agents),
             "episodes": {env_id: self.episodes[env_id] for env_id in self.env_ids},
+            "split": self.split,
             "seed": self.seed,
             "agents_by_env": {env_id: list(self.agents_by_env[env_id]) for env_id in self.env_ids},
         }
@@ -165,7 +189,10 @@ def registered_agents() -> list[str]:
 
 
 def resolve_agents(names: Iterable[str] | None) -> tuple[str, ...]:
-    """The requested agents (all registered ones for None); CompareError if one is unknown."""
+    """The requested agent specs (all registered agents for None); CompareError if one is
+    unknown or malformed (see :func:`dpf_gym.agents.parse_agent_spec`)."""
+    from dpf_gym.agents import AgentSpecError, parse_agent_spec
+
     valid = registered_agents()
     if names is None:
         if not valid:
@@ -173,13 +200,18 @@ def resolve_agents(names: Iterable[str] | None) -> tuple[str, ...]:
         return tuple(valid)
     requested: list[str] = []
     for name in names:
-        name = name.strip()
+        name = ":".join(part.strip() for part in name.strip().split(":"))
         if not name:
             continue
-        if name not in valid:
+        base = name.split(":", 1)[0]
+        if base not in valid:
             raise CompareError(
-                f"unknown agent {name!r}; valid agents: {', '.join(valid) or '(none registered)'}"
+                f"unknown agent {base!r}; valid agents: {', '.join(valid) or '(none registered)'}"
             )
+        try:
+            parse_agent_spec(name)
+        except AgentSpecError as error:
+            raise CompareError(str(error)) from None
         if name not in requested:
             requested.append(name)
     if not requested:
@@ -188,10 +220,14 @@ def resolve_agents(names: Iterable[str] | None) -> tuple[str, ...]:
 
 
 def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
-    """Parameters an agent needs for an env: ``env_id`` for an agent whose ``Params`` has
-    that field (a learned policy is trained per env id), none otherwise."""
-    from dpf_gym.agents import AGENTS
+    """Parameters an agent spec needs for an env: ``env_id`` for an agent whose ``Params``
+    has that field (a learned policy is trained per env id) and that its spec does not set,
+    none otherwise."""
+    from dpf_gym.agents import AGENTS, agent_base_name
 
+    if ":" in agent and "env_id=" in agent:
+        return {}
+    agent = agent_base_name(agent)
     params_cls = getattr(AGENTS[agent], "Params", None)
     if params_cls is not None and dataclasses.is_dataclass(params_cls):
         if "env_id" in {f.name for f in dataclasses.fields(params_cls)}:
@@ -201,12 +237,26 @@ def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
     return {}
 
 
+def has_moving_bodies(env_id: str) -> bool:
+    """Whether an env id has moving bodies (where the ablations mean something)."""
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    try:
+        world = env.unwrapped.config.world
+        return bool(world.moving_bodies) or (world.random is not None and world.random.n_moving > 0)
+    finally:
+        env.close()
+
+
 def make_plan(
     env_ids: Sequence[str] | None = None,
     agents: Sequence[str] | None = None,
     episodes: int | None = None,
     seed: int = 0,
     note: Callable[[str], None] | None = None,
+    split: str = DEFAULT_SPLIT,
+    ablations: bool | None = None,
 ) -> ComparePlan:
     """Check every name and number and decide what runs, before any episode runs.
 
@@ -215,8 +265,13 @@ def make_plan(
         agents: agent names; None for every registered agent.
         episodes: episodes per env id; None for the paper's numbers (100 on the static map,
             50 on the dynamic one, :data:`DEFAULT_EPISODES` elsewhere).
-        seed: first seed; env ``e`` runs seeds ``seed .. seed + episodes(e) - 1``.
-        note: called with a line for each agent skipped on an env (default: print to stderr).
+        seed: offset of the first seed within the split; env ``e`` runs the split's seeds
+            ``start + seed .. start + seed + episodes(e) - 1``.
+        note: called with a line for each agent skipped on an env, and with the warning
+            when the split is not ``test`` (default: print to stderr).
+        split: the seed split (:data:`dpf_gym.seeds.SPLITS`), ``test`` by default.
+        ablations: add :data:`ABLATIONS` on envs with moving bodies; None (default) adds
+            them when ``agents`` is None (the default run).
 
     Raises:
         CompareError: an unknown env id or agent (the message lists the valid names), or an
@@ -228,11 +283,16 @@ def make_plan(
         raise CompareError(f"--episodes must be a whole number >= 1, got {episodes!r}")
     if int(seed) != seed or seed < 0:
         raise CompareError(f"--seed must be a whole number >= 0, got {seed!r}")
+    from dpf_gym.seeds import SPLITS, SplitError, split_seeds
+
+    if split not in SPLITS:
+        raise CompareError(f"unknown --split {split!r}; valid splits: {', '.join(SPLITS)}")
     resolved_envs: list[str] = []
     for name in env_ids if env_ids else list(PAPER_EPISODES):
         env_id = resolve_env_id(name)
         if env_id not in resolved_envs:
             resolved_envs.append(env_id)
+    with_ablations = agents is None if ablations is None else bool(ablations)
     resolved_agents = resolve_agents(agents)
     counts = {
         env_id: int(episodes)
@@ -245,11 +305,29 @@ def make_plan(
         def note(line: str) -> None:
             print(line, file=sys.stderr)
 
+    for env_id, count in counts.items():
+        try:
+            split_seeds(split, count, int(seed))
+        except SplitError as error:
+            raise CompareError(f"{env_id}: {error}; lower --episodes or --seed") from None
+    if split != DEFAULT_SPLIT:
+        note(
+            f"warning: seeds of the {split!r} split ({SPLITS[split].purpose}); report "
+            f"numbers on the {DEFAULT_SPLIT!r} split"
+        )
     agents_by_env: dict[str, tuple[str, ...]] = {}
     skipped: dict[str, dict[str, str]] = {}
+    all_agents = list(resolved_agents)
     for env_id in resolved_envs:
         runnable = []
-        for agent in resolved_agents:
+        wanted = list(resolved_agents)
+        if with_ablations and has_moving_bodies(env_id):
+            wanted += [
+                a for a in ABLATIONS if a not in wanted and a.split(":")[0] in resolved_agents
+            ]
+        for agent in wanted:
+            if agent not in all_agents:
+                all_agents.append(agent)
             reason = _cannot_run(agent, env_id)
             if reason is None:
                 runnable.append(agent)
@@ -261,11 +339,12 @@ def make_plan(
         raise CompareError("none of the requested agents can run on the requested envs")
     return ComparePlan(
         env_ids=tuple(resolved_envs),
-        agents=resolved_agents,
+        agents=tuple(all_agents),
         episodes=counts,
         seed=int(seed),
         agents_by_env=agents_by_env,
         skipped=skipped,
+        split=split,
     )
 
 
@@ -309,6 +388,8 @@ def _warm_up(env: Any, env_id: str, agent: str) -> None:
     The env is reset again with the episode's seed afterwards, so records do not change.
     """
     from dpf_gym.agents import make_agent
+    from dpf_gym.agents.tracking import StaticMap
+    from dpf_gym.evaluation.runner import agent_reset_info
 
     if (env_id, agent) in _WARM:
         return
@@ -317,8 +398,10 @@ def _warm_up(env: Any, env_id: str, agent: str) -> None:
         agent, env.observation_space, env.action_space, **agent_params_for(agent, env_id)
     )
     observation, info = env.reset(seed=0)
-    instance.reset(observation, info)
+    instance.reset(observation, agent_reset_info(info))
     instance.predict(observation, deterministic=True)
+    # the per-map preprocessing is charged to the first real episode (plan_time_offline_s)
+    StaticMap.clear_cache()
 
 
 def run_job(job: Job) -> EpisodeRecord:
@@ -512,6 +595,7 @@ def _config_differences(stored: dict[str, Any], wanted: dict[str, Any]) -> list[
         "env_ids": "env ids",
         "agents": "agents",
         "episodes": "episodes per env",
+        "split": "seed split",
         "seed": "seed",
         "agents_by_env": "agents that run on each env",
     }
@@ -533,6 +617,7 @@ class CompareResult:
     notes: dict[str, list[str]]
     files: dict[str, Path]
     timings_s: dict[str, float]
+    paired: dict[str, Any] = field(default_factory=dict)
 
 
 def _jsonable(value: Any) -> Any:
@@ -610,7 +695,7 @@ def make_figures(
     by_key = {r.key: r for r in records}
     figures: list[tuple[str, str]] = []
     warnings: list[str] = []
-    seed = plan.seed
+    seed = plan.first_seed
 
     def check(trace) -> None:
         stored = by_key.get(trace.record.key)
@@ -697,7 +782,7 @@ def run_compare(
     from rich.console import Console
 
     from dpf_gym.evaluation import report
-    from dpf_gym.evaluation.stats import summarize
+    from dpf_gym.evaluation.stats import paired_comparisons, summarize
 
     if workers < 1:
         raise CompareError(f"--workers must be >= 1, got {workers}")
@@ -716,7 +801,8 @@ def run_compare(
             "covers only the episodes run now"
         )
     summary = summarize(records, seed=plan.seed)
-    facts = {env_id: env_facts(env_id, plan.seed) for env_id in plan.env_ids}
+    paired = paired_comparisons(records, reference="dpf", seed=plan.seed)
+    facts = {env_id: env_facts(env_id, plan.first_seed) for env_id in plan.env_ids}
     notes = report.difference_notes(summary, facts)
     figure_list: list[tuple[str, str]] = []
     warnings: list[str] = []
@@ -744,15 +830,16 @@ def run_compare(
         "warnings": warnings,
         "figures": [name for name, _ in figure_list],
         "stats": summary,
+        "paired": paired,
     }
     files["summary"].write_text(json.dumps(_jsonable(payload), indent=2) + "\n")
     markdown = report.render_markdown(
-        plan.to_json(), summary, notes, figure_list, timings, plan.skipped
+        plan.to_json(), summary, notes, figure_list, timings, plan.skipped, paired
     )
     if warnings:
         markdown += "\n## Warnings\n\n" + "\n".join(f"- {w}" for w in warnings) + "\n"
     files["report"].write_text(markdown)
-    result = CompareResult(plan, records, summary, notes, files, timings)
+    result = CompareResult(plan, records, summary, notes, files, timings, paired)
     print_report(result, console, workers)
     for warning in warnings:
         console.print(f"[yellow]warning:[/] {warning}")
@@ -776,6 +863,14 @@ def print_report(result: CompareResult, console: Any, workers: int) -> None:
             console.print(f"  • {note}", highlight=False)
     for env_id in result.plan.env_ids:
         table = report.metrics_table(summary, env_id)
+        if table is not None:
+            console.print(table.to_rich())
+        table = report.ablation_table(summary, env_id)
+        if table is not None:
+            console.print(table.to_rich())
+            for line in report.ablation_readings(summary, env_id):
+                console.print(f"  • {line}", highlight=False)
+        table = report.paired_table(result.paired, env_id)
         if table is not None:
             console.print(table.to_rich())
     timings = ", ".join(f"{k} {v:.1f} s" for k, v in result.timings_s.items())

@@ -42,10 +42,17 @@ class EpisodeRecord:
     seed: int
     outcome: str
     path_length_cm: float
+    #: the static shortest path's length from the episode's start to its goal (SPL's l_i)
+    shortest_length_cm: float
     travel_time_s: float
     plan_time_s: float
+    plan_time_offline_s: float
+    plan_time_online_s: float
+    plan_cpu_s: float
     nodes_expanded: int
     switches: int
+    #: switches that travelled a path-net link (the rest were direct joins)
+    switches_link: int
     replans: int
     collisions: int
     min_clearance_cm: float
@@ -61,6 +68,14 @@ class EpisodeRecord:
         """``(env_id, agent, seed)``: what identifies an episode in a sweep."""
         return (self.env_id, self.agent, self.seed)
 
+    @property
+    def spl(self) -> float:
+        """Success weighted by path length: ``S * l / max(p, l)`` (Anderson et al. 2018)."""
+        if self.outcome != "success":
+            return 0.0
+        shortest = self.shortest_length_cm
+        return shortest / max(self.path_length_cm, shortest) if shortest > 0 else 1.0
+
     def without_timing(self) -> dict[str, Any]:
         """The record minus wall-clock columns: equal across runs of the same episode."""
         return {k: v for k, v in self.as_dict().items() if k not in TIMING_FIELDS}
@@ -70,7 +85,12 @@ class EpisodeRecord:
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(EpisodeRecord))
 
 #: columns that hold wall-clock measurements (differ between otherwise identical runs)
-TIMING_FIELDS: tuple[str, ...] = ("plan_time_s",)
+TIMING_FIELDS: tuple[str, ...] = (
+    "plan_time_s",
+    "plan_time_offline_s",
+    "plan_time_online_s",
+    "plan_cpu_s",
+)
 
 # field types as written in the class (strings under ``from __future__ import annotations``)
 _FIELD_TYPES = {

@@ -25,7 +25,10 @@ __all__ = [
     "STATIC_ENV",
     "DYNAMIC_ENV",
     "Table",
+    "ablation_readings",
+    "ablation_table",
     "difference_notes",
+    "paired_table",
     "metrics_table",
     "table_i",
     "table_ii",
@@ -115,11 +118,144 @@ def _metric(entry: Mapping[str, Any] | None, name: str, subset: str = "success")
     return entry["metrics"][name][subset]
 
 
+#: the ablation variants' one-line readings: spec -> what removing the part measures
+_ABLATION_PARTS = {
+    "dpf:switching=false": "switching between candidate paths",
+    "dpf:safety_filter=false": "the shared velocity safety filter",
+    "dpf:replan=false": "replanning around perceived bodies",
+}
+
+
+def ablation_table(summary: Mapping[str, Any], env_id: str) -> Table | None:
+    """D-PF beside its ablations (and A* beside A* with D-PF's replanning and local layer)."""
+    by_agent = summary.get(env_id, {})
+    variants = [a for a in _ordered(list(by_agent)) if ":" in a]
+    if not variants:
+        return None
+    bases = [b for b in dict.fromkeys(a.split(":", 1)[0] for a in variants) if b in by_agent]
+    agents = []
+    for base in bases:
+        agents += [base] + [a for a in variants if a.split(":", 1)[0] == base]
+    agents += [a for a in variants if a not in agents]
+    table = metrics_table(
+        summary, env_id, agents=agents, title=f"Ablations on {env_id.split('/')[-1]}"
+    )
+    return table
+
+
+def ablation_readings(summary: Mapping[str, Any], env_id: str) -> list[str]:
+    """One line per ablation: what the removed part of D-PF is worth, in success points
+    (with both Wilson intervals), and A*'s gain from D-PF's local layer and replanning."""
+    by_agent = summary.get(env_id, {})
+    lines = []
+    dpf = by_agent.get("dpf")
+    for spec, part in _ABLATION_PARTS.items():
+        entry = by_agent.get(spec)
+        if dpf is None or entry is None:
+            continue
+        delta = 100 * (dpf["rates"]["success"] - entry["rates"]["success"])
+        lines.append(
+            f"Without {part}, D-PF succeeds in {fmt_rate_ci(entry)} of episodes against "
+            f"{fmt_rate_ci(dpf)} with it: {part} is worth {delta:+.0f} points of success."
+        )
+    astar_plus = by_agent.get("astar:replan=on_block:safety_filter=true")
+    astar = by_agent.get("astar")
+    if astar_plus is not None and astar is not None:
+        lines.append(
+            f"A* given replanning on block and the same safety filter succeeds in "
+            f"{fmt_rate_ci(astar_plus)} (blind A*: {fmt_rate_ci(astar)}"
+            + (f"; D-PF: {fmt_rate_ci(dpf)}" if dpf is not None else "")
+            + "): the gap to D-PF is what D-PF's planning adds over a replanning baseline "
+            "with the same local layer."
+        )
+    if dpf is not None:
+        switches = dpf["metrics"]["switches"]["all"]
+        links = dpf["metrics"]["switches_link"]["all"]
+        if switches.get("n"):
+            total = switches["mean"] * switches["n"]
+            linked = links["mean"] * links["n"]
+            lines.append(
+                f"D-PF switched {total:.0f} times over {switches['n']} episodes: "
+                f"{linked:.0f} over a path-net link, {total - linked:.0f} by a direct join."
+            )
+    return lines
+
+
+def paired_table(paired: Mapping[str, Any], env_id: str) -> Table | None:
+    """Every agent against the reference on the same seeds (McNemar, paired differences)."""
+    by_agent = paired.get(env_id)
+    if not by_agent:
+        return None
+    agents = _ordered(list(by_agent))
+    reference = next(iter(by_agent.values()))["reference"]
+    table = Table(
+        title=f"Paired against {reference} on {env_id.split('/')[-1]} (same seeds)",
+        columns=[
+            "agent",
+            "seeds",
+            "both ok",
+            "only agent",
+            f"only {reference}",
+            "neither",
+            "McNemar p",
+            "Δ travel (s) [95% CI]",
+            "Δ length (cm) [95% CI]",
+        ],
+        caption=(
+            "Exact McNemar test on success; differences agent minus reference over the "
+            "seeds both reached the goal, with percentile-bootstrap 95% intervals."
+        ),
+    )
+    for agent in agents:
+        entry = by_agent[agent]
+        cells = entry["success_table"]
+        row = [
+            agent,
+            str(entry["seeds"]),
+            str(cells["both"]),
+            str(cells["only_agent"]),
+            str(cells["only_reference"]),
+            str(cells["neither"]),
+            f"{entry['mcnemar_p']:.3g}",
+        ]
+        for name, digits in (("travel_time_s", 1), ("path_length_cm", 1)):
+            diff = entry["differences"][name]
+            if diff["n"]:
+                row.append(
+                    f"{fmt(diff['mean'], digits)} [{fmt(diff['ci_low'], digits)}, "
+                    f"{fmt(diff['ci_high'], digits)}]"
+                )
+            else:
+                row.append(_DASH)
+        table.rows.append(row)
+    return table
+
+
 def _ordered(agents: Sequence[str]) -> list[str]:
+    """Agent specs in :data:`~dpf_gym.evaluation.compare.AGENT_ORDER` of their base name,
+    each base's plain name before its variants, otherwise in the given order."""
     from dpf_gym.evaluation.compare import AGENT_ORDER
 
-    known = [a for a in AGENT_ORDER if a in agents]
-    return known + [a for a in agents if a not in known]
+    def key(item: tuple[int, str]) -> tuple[int, bool, int]:
+        index, agent = item
+        base = agent.split(":", 1)[0]
+        rank = AGENT_ORDER.index(base) if base in AGENT_ORDER else len(AGENT_ORDER)
+        return (rank, ":" in agent, index)
+
+    return [agent for _, agent in sorted(enumerate(agents), key=key)]
+
+
+def _rate_brackets(entry: Mapping[str, Any], outcome: str = "success") -> str:
+    """``"[84, 98]"``: the Wilson 95% interval of a rate in percent ("" when unknown)."""
+    low, high = entry.get("rate_ci", {}).get(outcome, (None, None))
+    if low is None or (isinstance(low, float) and math.isnan(low)):
+        return ""
+    return f"[{100 * low:.0f}, {100 * high:.0f}]"
+
+
+def fmt_rate_ci(entry: Mapping[str, Any], outcome: str = "success") -> str:
+    """``"94% [84, 98]"``: a rate with its Wilson 95% interval in percent."""
+    return f"{fmt_rate(entry['rates'][outcome])} {_rate_brackets(entry, outcome)}".rstrip()
 
 
 #: which episodes each paper-comparable metric is taken over: driving metrics over the
@@ -128,6 +264,8 @@ _SUBSET = {
     "travel_time_s": "success",
     "path_length_cm": "success",
     "plan_time_s": "all",
+    "plan_time_online_s": "all",
+    "plan_time_offline_s": "paid",
     "nodes_expanded": "all",
 }
 
@@ -168,10 +306,15 @@ def table_i(summary: Mapping[str, Any], env_id: str = STATIC_ENV) -> Table | Non
 
     table.rows = [
         ["success"]
-        + [f"{by_agent[a]['counts']['success']}/{by_agent[a]['episodes']}" for a in agents],
+        + [
+            f"{by_agent[a]['counts']['success']}/{by_agent[a]['episodes']} "
+            f"{_rate_brackets(by_agent[a])}".rstrip()
+            for a in agents
+        ],
         ["Time (s) paper", *paper("time_s", 2)],
         ["travel (s) ours", *ours("travel_time_s", 2)],
-        ["plan (s) ours", *ours("plan_time_s", 3)],
+        ["plan online (s) ours", *ours("plan_time_online_s", 3)],
+        ["plan offline (s/map) ours", *ours("plan_time_offline_s", 3)],
         ["Cost (node) paper", *paper("nodes", 0)],
         ["nodes ours", *ours("nodes_expanded", 0)],
         ["Length (cm) paper", *paper("length_cm", 0)],
@@ -194,7 +337,7 @@ def table_ii(
         columns=["", *(label for label, _ in statistics)],
         caption=(
             f"Ours: travel and length over the {n_ok} successful of {entry['episodes']} "
-            f"episodes (success rate {fmt_rate(entry['rates']['success'])}), plan time and "
+            f"episodes (success rate {fmt_rate_ci(entry)}, Wilson 95%), plan time and "
             "nodes over all; std with ddof=1."
         ),
     )
@@ -209,7 +352,7 @@ def table_ii(
     table.rows = [
         ["Time (s) paper", *paper("time_s", 1)],
         ["travel (s) ours", *ours("travel_time_s", 1)],
-        ["plan (s) ours", *ours("plan_time_s", 3)],
+        ["plan online (s) ours", *ours("plan_time_online_s", 3)],
         ["Cost (node) paper", *paper("nodes", 1)],
         ["nodes ours", *ours("nodes_expanded", 1)],
         ["Length (cm) paper", *paper("length_cm", 1)],
@@ -220,11 +363,16 @@ def table_ii(
 
 #: (row label, metric, subset, decimals) of the per-env table
 _FULL_ROWS: tuple[tuple[str, str, str, int], ...] = (
+    ("SPL", "spl", "all", 3),
     ("travel time (s) [ok]", "travel_time_s", "success", 1),
-    ("plan time (s)", "plan_time_s", "all", 3),
+    ("plan time online (s/episode)", "plan_time_online_s", "all", 3),
+    ("plan time offline (s/map)", "plan_time_offline_s", "paid", 3),
+    ("plan CPU time (s)", "plan_cpu_s", "all", 3),
     ("nodes expanded", "nodes_expanded", "all", 0),
     ("path length (cm) [ok]", "path_length_cm", "success", 1),
+    ("shortest path (cm)", "shortest_length_cm", "all", 1),
     ("switches", "switches", "all", 2),
+    ("switches over a path-net link", "switches_link", "all", 2),
     ("replans", "replans", "all", 2),
     ("collision events", "collisions", "all", 2),
     ("min clearance (cm)", "min_clearance_cm", "all", 1),
@@ -233,31 +381,46 @@ _FULL_ROWS: tuple[tuple[str, str, str, int], ...] = (
 )
 
 
-def metrics_table(summary: Mapping[str, Any], env_id: str, with_ci: bool = False) -> Table | None:
-    """Every agent on one env (one column each): outcome rates and every metric's mean.
+def metrics_table(
+    summary: Mapping[str, Any],
+    env_id: str,
+    with_ci: bool = False,
+    agents: Sequence[str] | None = None,
+    title: str | None = None,
+) -> Table | None:
+    """Agents on one env (one column each): outcome rates with their Wilson 95% intervals,
+    SPL and every metric's mean.
 
-    With ``with_ci`` each mean carries its 95% bootstrap interval ``[low, high]``.
+    With ``with_ci`` each mean carries its 95% bootstrap interval ``[low, high]``. By default
+    the plain agents (no ``:`` variants, which the ablation table shows).
     """
     by_agent = summary.get(env_id)
     if not by_agent:
         return None
-    agents = _ordered(list(by_agent))
+    if agents is None:
+        agents = [a for a in _ordered(list(by_agent)) if ":" not in a]
+    agents = [a for a in agents if a in by_agent]
+    if not agents:
+        return None
     table = Table(
-        title=f"All agents on {env_id.split('/')[-1]}",
+        title=title or f"All agents on {env_id.split('/')[-1]}",
         columns=["", *agents],
         caption=(
-            "Means; [ok] over the successful episodes only, the rest over all."
-            + (" Brackets: 95% bootstrap CI of the mean." if with_ci else "")
+            "Rates with Wilson 95% intervals; means; [ok] over the successful episodes only, "
+            "offline plan time over the episodes that computed the map's preprocessing, the "
+            "rest over all."
+            + (" Brackets after means: 95% bootstrap CI of the mean." if with_ci else "")
         ),
     )
     table.rows.append(["episodes", *(str(by_agent[a]["episodes"]) for a in agents)])
     for outcome in ("success", "collision", "timeout", "stuck"):
-        table.rows.append(
-            [f"{outcome} rate", *(fmt_rate(by_agent[a]["rates"][outcome]) for a in agents)]
-        )
+        table.rows.append([f"{outcome} rate", *(fmt_rate_ci(by_agent[a], outcome) for a in agents)])
     for label, name, subset, digits in _FULL_ROWS:
         row = [label]
         for agent in agents:
+            if name == "spl":
+                row.append(fmt(by_agent[agent].get("spl"), digits))
+                continue
             stats = _metric(by_agent[agent], name, subset)
             cell = fmt(stats.get("mean"), digits)
             if with_ci and stats.get("n", 0) > 1:
@@ -403,13 +566,20 @@ def render_markdown(
     figures: Sequence[tuple[str, str]],
     timings: Mapping[str, float],
     skipped: Mapping[str, Mapping[str, str]] | None = None,
+    paired: Mapping[str, Any] | None = None,
 ) -> str:
-    """The whole ``report.md``: configuration, both paper tables, every agent, figures."""
+    """The whole ``report.md``: configuration, both paper tables, every agent, ablations,
+    paired comparisons, figures."""
+    from dpf_gym.seeds import SPLITS
+
     lines = ["# dpf-gym compare", ""]
+    split = plan_json.get("split", "test")
+    first = SPLITS[split].start + plan_json["seed"]
     lines.append(
         f"Env ids: {', '.join(plan_json['env_ids'])}; episodes per env: "
         + ", ".join(f"{k.split('/')[-1]} {v}" for k, v in plan_json["episodes"].items())
-        + f"; seeds from {plan_json['seed']}; agents: {', '.join(plan_json['agents'])}."
+        + f"; seeds of the **{split}** split from {first}; agents: "
+        + f"{', '.join(plan_json['agents'])}."
     )
     lines.append("")
     if timings:
@@ -438,6 +608,17 @@ def render_markdown(
         table = metrics_table(summary, env_id, with_ci=True)
         if table is not None:
             lines.append(table.to_markdown())
+    for env_id in plan_json["env_ids"]:
+        table = ablation_table(summary, env_id)
+        if table is not None:
+            lines.append(table.to_markdown())
+            lines += [f"- {line}" for line in ablation_readings(summary, env_id)] + [""]
+    if paired:
+        lines += ["## Paired comparisons", ""]
+        for env_id in plan_json["env_ids"]:
+            table = paired_table(paired, env_id)
+            if table is not None:
+                lines.append(table.to_markdown())
     if figures:
         lines += ["## Figures", ""]
         for file_name, caption in figures:

@@ -10,10 +10,20 @@ import gymnasium as gym
 
 from dpf_gym.evaluation.records import EpisodeRecord
 
-__all__ = ["run_episode"]
+__all__ = ["AGENT_INFO_KEYS", "agent_reset_info", "run_episode"]
 
 #: called after every step with (env, agent, observation, info); e.g. to render frames
 StepCallback = Callable[[gym.Env, Any, dict, dict], None]
+
+
+def agent_reset_info(info: dict[str, Any]) -> dict[str, Any]:
+    """What an agent may see of the env's reset info (DESIGN.md, the fairness boundary):
+    ``map_prior`` and ``robot``, nothing else."""
+    return {key: info[key] for key in AGENT_INFO_KEYS if key in info}
+
+
+#: the reset-info entries handed to an agent
+AGENT_INFO_KEYS = ("map_prior", "robot")
 
 
 def run_episode(
@@ -27,17 +37,20 @@ def run_episode(
 ) -> EpisodeRecord:
     """Play one episode of ``agent_name`` on ``env_id`` with ``seed`` and score it.
 
-    The agent is built from the env's spaces alone. Planning time is the wall-clock time
+    The agent is built from the env's spaces alone and sees the observations and, at reset,
+    only ``map_prior`` and ``robot`` of the reset info. Planning time is the wall-clock time
     spent inside the agent's ``reset`` and ``predict``, measured here, apart from the env's
-    time. The episode ends on termination, truncation (outcome ``timeout``) or when the agent
-    reports ``stuck`` (outcome ``stuck``, e.g. a potential field in a local minimum).
+    time. The episode ends when the env says so: termination (success or collision) or
+    truncation (``stuck`` when the env's stuck rule fired, else ``timeout``); agents never
+    end episodes.
 
     Args:
         env_id: a registered id, e.g. ``"dpf_gym/Static300x150-v0"``.
-        agent_name: a key of :data:`dpf_gym.agents.AGENTS`.
+        agent_name: a key of :data:`dpf_gym.agents.AGENTS` or an agent spec
+            (``"dpf:switching=false"``); the record's ``agent`` column holds it as given.
         seed: the env's reset seed.
         env_kwargs: overrides for ``gym.make``.
-        agent_params: parameters for :func:`dpf_gym.agents.make_agent`.
+        agent_params: parameters for :func:`dpf_gym.agents.make_agent` (added to the spec's).
         on_step: optional callback after each step (rendering, tracing).
         env: an already made env to reuse (its id must be ``env_id``).
     """
@@ -53,11 +66,11 @@ def run_episode(
         observation, info = env.reset(seed=seed)
         plan_time = 0.0
         started = time.perf_counter()
-        agent.reset(observation, info)
+        agent.reset(observation, agent_reset_info(info))
         plan_time += time.perf_counter() - started
+        shortest = float(info["metrics"]["shortest_length_cm"])
         if on_step is not None:
             on_step(env, agent, observation, info)
-        outcome = "timeout"
         while True:
             started = time.perf_counter()
             action, _ = agent.predict(observation, deterministic=True)
@@ -65,17 +78,12 @@ def run_episode(
             observation, _reward, terminated, truncated, info = env.step(action)
             if on_step is not None:
                 on_step(env, agent, observation, info)
-            stats = agent.stats()
-            if terminated:
-                outcome = info["metrics"]["outcome"]
-                break
-            if truncated:
-                outcome = "timeout"
-                break
-            if stats.get("stuck", False):
-                outcome = "stuck"
+            if terminated or truncated:
                 break
         metrics = info["metrics"]
+        outcome = metrics["outcome"]
+        if not terminated and outcome != "stuck":
+            outcome = "timeout"
         stats = agent.stats()
         return EpisodeRecord(
             agent=agent_name,
@@ -83,10 +91,15 @@ def run_episode(
             seed=int(seed),
             outcome=outcome,
             path_length_cm=float(metrics["path_length_cm"]),
+            shortest_length_cm=shortest,
             travel_time_s=float(metrics["travel_time_s"]),
             plan_time_s=float(plan_time),
+            plan_time_offline_s=float(stats.get("plan_time_offline_s", 0.0)),
+            plan_time_online_s=float(plan_time - stats.get("plan_time_offline_s", 0.0)),
+            plan_cpu_s=float(stats.get("plan_cpu_s", 0.0)),
             nodes_expanded=int(stats.get("nodes_expanded", 0)),
             switches=int(stats.get("switches", 0)),
+            switches_link=int(stats.get("switches_link", 0)),
             replans=int(stats.get("replans", 0)),
             collisions=int(metrics["collisions"]),
             min_clearance_cm=float(metrics["min_clearance_cm"]),

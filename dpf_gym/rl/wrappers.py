@@ -53,6 +53,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from dpf_gym.seeds import SPLITS
+
 __all__ = [
     "EVAL_SEED_START",
     "FEATURE_BOUND",
@@ -67,12 +69,12 @@ __all__ = [
     "observation_signature",
 ]
 
-#: training episode seeds lie in [0, TRAIN_SEED_END)
-TRAIN_SEED_END = 1_000_000
-#: evaluation seeds used for model selection during training: EVAL_SEED_START + i
-EVAL_SEED_START = 1_000_000
-#: evaluation seeds used for the reported success rate: REPORT_SEED_START + i
-REPORT_SEED_START = 1_500_000
+#: training episode seeds lie in [0, TRAIN_SEED_END): the ``train`` split
+TRAIN_SEED_END = SPLITS["train"].stop
+#: evaluation seeds used for model selection during training: EVAL_SEED_START + i (``tune``)
+EVAL_SEED_START = SPLITS["tune"].start
+#: evaluation seeds used for the reported success rate: REPORT_SEED_START + i (``test``)
+REPORT_SEED_START = SPLITS["test"].start
 #: every encoded feature is clipped to [-FEATURE_BOUND, FEATURE_BOUND]
 FEATURE_BOUND = 5.0
 
