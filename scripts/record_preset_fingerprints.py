@@ -17,8 +17,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-import dpf_gym  # noqa: E402,F401
 from fingerprints import N_STEPS, PRESET_IDS, SEEDS, fingerprint  # noqa: E402
+
+import dpf_gym  # noqa: E402,F401
 
 
 def main() -> int:

@@ -1,28 +1,34 @@
 """MovingAI import (:mod:`dpf_gym.maps.movingai`), the published optimal lengths, and the
 ``dpf-gym movingai`` command.
 
-The benchmark files live in ``shared/benchmarks/movingai`` beside the repository (see its
-SOURCES.md); tests that need them are skipped when that folder is missing.
+The benchmark files are bundled with the package (``dpf_gym/data/movingai``, provenance and
+checksums in its SOURCES.md), so every test here runs in a plain clone.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from dpf_gym.commands import movingai as movingai_command
+from dpf_gym.maps.bundled import (
+    MOVINGAI_DIR,
+    movingai_names,
+    movingai_path,
+    movingai_scen_path,
+    resolve_movingai_map,
+)
 from dpf_gym.maps.movingai import Scenario, load_map, load_scenarios
 from dpf_gym.planning import shortest_path
 
-DATA_DIR = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "movingai"
-needs_data = pytest.mark.skipif(
-    not DATA_DIR.is_dir(), reason=f"MovingAI benchmark files not found at {DATA_DIR}"
-)
+DATA_DIR = MOVINGAI_DIR
 
 # map file -> (scen file, height, width, number of scenarios), from the files themselves
 PAIRS = {
@@ -72,7 +78,6 @@ def test_load_map_accepts_crlf_and_trailing_blank_lines(tmp_path):
     np.testing.assert_array_equal(load_map(path), [[True, False], [False, True]])
 
 
-@needs_data
 def test_load_map_real_file_matches_its_text():
     path = DATA_DIR / "arena.map"
     lines = path.read_text().splitlines()[4:]
@@ -82,7 +87,6 @@ def test_load_map_real_file_matches_its_text():
         assert [bool(x) for x in free[row]] == [char == "." for char in line]
 
 
-@needs_data
 @pytest.mark.parametrize("map_name", sorted(PAIRS))
 def test_load_map_shapes(map_name):
     _, height, width, _ = PAIRS[map_name]
@@ -152,7 +156,6 @@ def test_load_scenarios_fields_and_orientation(tmp_path):
     ]
 
 
-@needs_data
 def test_load_scenarios_real_file_first_line():
     scenarios = load_scenarios(DATA_DIR / "arena.map.scen")
     # first line: 0 arena.map 49 49 19 26 19 29 3.00000000 (x y order in the file)
@@ -162,7 +165,6 @@ def test_load_scenarios_real_file_first_line():
     assert shortest_path(free, scenarios[0].start, scenarios[0].goal).cost == 3.0
 
 
-@needs_data
 @pytest.mark.parametrize("map_name", sorted(PAIRS))
 def test_load_scenarios_counts(map_name):
     scen_name, height, width, count = PAIRS[map_name]
@@ -233,14 +235,12 @@ def check_pair(map_name: str, step: int) -> None:
     assert not failures, f"{len(failures)} failures, first: {failures[:5]}"
 
 
-@needs_data
 @pytest.mark.parametrize("map_name", sorted(PAIRS))
 def test_optimal_lengths_sample(map_name):
     check_pair(map_name, step=10)
 
 
 @pytest.mark.slow
-@needs_data
 @pytest.mark.parametrize("map_name", sorted(PAIRS))
 def test_optimal_lengths_all(map_name):
     check_pair(map_name, step=1)
@@ -255,7 +255,6 @@ def run_command(*argv: str) -> int:
     return movingai_command.run(parser.parse_args(list(argv)))
 
 
-@needs_data
 def test_cli_all_match_exits_0(capsys):
     code = run_command(
         str(DATA_DIR / "arena.map"), str(DATA_DIR / "arena.map.scen"), "--method", "dijkstra"
@@ -265,7 +264,6 @@ def test_cli_all_match_exits_0(capsys):
     assert "130 scenarios" in out and "0 mismatches" in out
 
 
-@needs_data
 def test_cli_wrong_length_exits_1_and_lists_it(tmp_path, capsys):
     lines = (DATA_DIR / "arena.map.scen").read_text().splitlines()
     fields = lines[2].split("\t")
@@ -281,7 +279,6 @@ def test_cli_wrong_length_exits_1_and_lists_it(tmp_path, capsys):
     assert summary["mismatch_list"][0]["expected"] == 99.0
 
 
-@needs_data
 def test_cli_bad_files_exit_2_with_message(tmp_path, capsys):
     bad_map = write(tmp_path, "broken.map", "type octile\nheight 2\nwidth 2\nmap\n..\n.\n")
     code = run_command(str(bad_map), str(DATA_DIR / "arena.map.scen"))
@@ -295,3 +292,55 @@ def test_cli_bad_files_exit_2_with_message(tmp_path, capsys):
 
     code = run_command(str(tmp_path / "missing.map"), str(DATA_DIR / "arena.map.scen"))
     assert code == 2 and "missing.map" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- bundled copies
+
+
+def _sources_table() -> dict[str, tuple[int, str]]:
+    """file -> (bytes, sha256) from the table in the bundled SOURCES.md."""
+    text = (DATA_DIR / "SOURCES.md").read_text()
+    rows = re.findall(
+        r"^\| `([^`]+)` \| (\d+) \| [AB] \| `[^`]+` \| `([0-9a-f]{64})` \|$", text, re.M
+    )
+    return {name: (int(size), digest) for name, size, digest in rows}
+
+
+def test_bundled_files_match_their_checksums():
+    table = _sources_table()
+    bundled = sorted(p.name for p in DATA_DIR.iterdir() if p.suffix in (".map", ".scen"))
+    # every bundled file is listed, and every listed file is bundled
+    assert sorted(table) == bundled
+    assert len(bundled) == 18
+    for name, (size, digest) in table.items():
+        data = (DATA_DIR / name).read_bytes()
+        assert len(data) == size, name
+        assert hashlib.sha256(data).hexdigest() == digest, f"{name} differs from its source"
+
+
+def test_bundled_names_resolve_to_their_map_and_scen():
+    assert len(movingai_names()) == 9
+    for map_name, (scen_name, height, width, _) in PAIRS.items():
+        stem = map_name[: -len(".map")]
+        assert movingai_path(stem).name == map_name
+        assert movingai_scen_path(stem).name == scen_name
+        assert resolve_movingai_map(stem) == DATA_DIR / map_name
+        assert load_map(resolve_movingai_map(map_name)).shape == (height, width)
+
+
+def test_unknown_bundled_name_lists_the_names(tmp_path):
+    with pytest.raises(FileNotFoundError, match="den312d"):
+        resolve_movingai_map("den313d")
+    with pytest.raises(ValueError, match="bundled maps"):
+        movingai_path("nope")
+    # a file of that name wins over the bundled map
+    own = write(tmp_path, "arena.map", "type octile\nheight 1\nwidth 1\nmap\n.\n")
+    assert resolve_movingai_map(own) == own
+
+
+def test_cli_takes_a_bundled_name_and_finds_its_scen(capsys):
+    code = run_command("arena", "--method", "dijkstra", "--limit", "20", "--json")
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert summary["scenarios"] == 20 and summary["mismatches"] == 0
+    assert summary["scen"].endswith("arena.map.scen")

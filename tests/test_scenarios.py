@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,10 +9,9 @@ import pytest
 import dpf_gym  # noqa: F401
 from dpf_gym.envs.heuristic import GoalSeeker
 from dpf_gym.grid import cm_to_cell
+from dpf_gym.maps.bundled import movingai_path
 from dpf_gym.maps.presets import PRESETS
 from dpf_gym.planning import distance_field, path_from_field
-
-MOVINGAI = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "movingai"
 
 
 def _shortest_cm(info: dict) -> float:
@@ -135,10 +132,11 @@ def test_impossible_random_density_raises() -> None:
         gym.make("dpf_gym/Random-v0", static_density=0.9)
 
 
-@pytest.mark.skipif(not MOVINGAI.is_dir(), reason="shared MovingAI maps not present")
-def test_movingai_map_as_static_layer() -> None:
-    path = MOVINGAI / "room-32-32-4.map"
-    env = gym.make("dpf_gym/Random-v0", movingai_map=str(path), cell_cm=20.0, n_moving=3)
+@pytest.mark.parametrize("by", ["name", "path"])
+def test_movingai_map_as_static_layer(by: str) -> None:
+    path = movingai_path("room-32-32-4")
+    where = "room-32-32-4" if by == "name" else str(path)
+    env = gym.make("dpf_gym/Random-v0", movingai_map=where, cell_cm=20.0, n_moving=3)
     obs, info = env.reset(seed=0)
     prior = info["map_prior"]
     assert prior["width_cm"] == 32 * 20.0 and prior["height_cm"] == 32 * 20.0

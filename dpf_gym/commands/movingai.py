@@ -1,4 +1,6 @@
-"""``dpf-gym movingai MAP SCEN``: check our search against a MovingAI scenario file.
+"""``dpf-gym movingai MAP [SCEN]``: check our search against a MovingAI scenario file.
+
+MAP is a path or a bundled map name (``den312d``); SCEN defaults to the bundled map's own.
 
 Runs every scenario (or the first ``--limit``), compares each cost with the file's optimal
 length (tolerance :data:`dpf_gym.maps.movingai.LENGTH_REL_TOL`), prints the mismatches, the
@@ -18,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dpf_gym.maps.bundled import movingai_scen_path, resolve_movingai_map
 from dpf_gym.maps.movingai import Scenario, length_matches, load_map, load_scenarios
 from dpf_gym.planning import METHODS, shortest_path
 
@@ -73,8 +76,16 @@ def solve_scenarios(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("map", type=Path, help="MovingAI .map file")
-    parser.add_argument("scen", type=Path, help="MovingAI .scen file for that map")
+    parser.add_argument(
+        "map", help="MovingAI .map file, or a bundled map's name (den312d, arena, ...)"
+    )
+    parser.add_argument(
+        "scen",
+        type=Path,
+        nargs="?",
+        default=None,
+        help="MovingAI .scen file for that map (default: the bundled map's own .scen)",
+    )
     parser.add_argument("--method", choices=METHODS, default="astar", help="search method")
     parser.add_argument("--limit", type=int, default=None, help="only the first N scenarios")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -97,6 +108,9 @@ def run(args: argparse.Namespace) -> int:
         print("error: --limit must be >= 0", file=sys.stderr)
         return 2
     try:
+        args.map = resolve_movingai_map(args.map)
+        if args.scen is None:
+            args.scen = movingai_scen_path(args.map.stem)
         free = load_map(args.map)
         scenarios = load_scenarios(args.scen)[: args.limit]
         outcomes = solve_scenarios(free, scenarios, args.method)

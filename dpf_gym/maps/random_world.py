@@ -67,11 +67,13 @@ def movingai_world_rects(path: str, cell_cm: float) -> tuple[np.ndarray, tuple[R
     """Read a MovingAI map as a world: ``(free grid with row 0 at the bottom, rectangles)``.
 
     The file's first map line is the top of the world (MovingAI's y grows downwards).
+    ``path`` may also name a bundled map (``"den312d"``, see :mod:`dpf_gym.maps.bundled`).
     Cached: every reset of a MovingAI world reuses one read (the grid is read-only).
     """
+    from dpf_gym.maps.bundled import resolve_movingai_map
     from dpf_gym.maps.movingai import load_map
 
-    free_top_first = load_map(path)
+    free_top_first = load_map(resolve_movingai_map(path))
     free = np.ascontiguousarray(free_top_first[::-1])
     free.flags.writeable = False
     return free, grid_to_rects(~free, cell_cm)
