@@ -171,9 +171,11 @@ class MovingBodyConfig:
 class RandomWorldConfig:
     """Options of the seeded random scenario generator (``dpf_gym/Random-v0``).
 
-    With ``movingai_map`` set, the static layer is read from that MovingAI ``.map`` file
-    (each cell ``cell_cm`` wide; the file's top row becomes the top of the world) instead of
-    random blocks, and start and goal are drawn among its connected free cells.
+    With ``movingai_map`` set (a ``.map`` file or a bundled map's name such as
+    ``"den312d"``), the static layer is read from that MovingAI map (each cell ``cell_cm``
+    wide; the file's top row becomes the top of the world) instead of random blocks, and start
+    and goal are drawn among its connected free cells. ``ros_map`` (a ROS ``map_server`` YAML,
+    see :mod:`dpf_gym.maps.ros_map`) does the same with a ROS map at its own resolution.
     """
 
     static_density: float = 0.12
@@ -186,6 +188,7 @@ class RandomWorldConfig:
     movingai_map: str | None = None
     cell_cm: float = 5.0
     max_attempts: int = 50
+    ros_map: str | None = None
 
     def __post_init__(self) -> None:
         owner = "RandomWorldConfig"
@@ -203,6 +206,8 @@ class RandomWorldConfig:
         _positive(owner, "cell_cm", self.cell_cm)
         if not isinstance(self.max_attempts, int) or self.max_attempts < 1:
             _fail(owner, "max_attempts", self.max_attempts, "must be an int >= 1")
+        if self.ros_map is not None and self.movingai_map is not None:
+            _fail(owner, "ros_map", self.ros_map, "cannot be combined with movingai_map")
 
 
 @dataclass(frozen=True)

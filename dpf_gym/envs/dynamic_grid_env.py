@@ -238,12 +238,14 @@ class DynamicGridEnv(gym.Env):
     # -- geometry helpers ------------------------------------------------------------
     def _world_size(self) -> tuple[float, float]:
         world = self.config.world
-        if world.random is not None and world.random.movingai_map is not None:
-            from dpf_gym.maps.random_world import movingai_world_rects
+        if world.random is not None:
+            from dpf_gym.maps.random_world import fixed_static_layer
 
-            free, _ = movingai_world_rects(world.random.movingai_map, world.random.cell_cm)
-            rows, cols = free.shape
-            return cols * world.random.cell_cm, rows * world.random.cell_cm
+            fixed = fixed_static_layer(world.random, self.config.episode.resolution_cm)
+            if fixed is not None:  # a MovingAI or ROS map
+                free, _, cell_cm = fixed
+                rows, cols = free.shape
+                return cols * cell_cm, rows * cell_cm
         return world.width_cm, world.height_cm
 
     def _map_prior(self, rects: tuple, width: float, height: float) -> dict[str, Any]:
@@ -261,7 +263,7 @@ class DynamicGridEnv(gym.Env):
                 if isinstance(value, np.ndarray):
                     value.flags.writeable = False  # the cached copy: nobody may edit it
             random = self.config.world.random
-            if random is None or random.movingai_map is not None:
+            if random is None or random.movingai_map is not None or random.ros_map is not None:
                 self._prior_cache[key] = prior  # a fixed map: rasterise once
         return prior
 

@@ -19,7 +19,14 @@ from scipy import ndimage
 from dpf_gym.config import MovingBodyConfig, RandomWorldConfig, Rect
 from dpf_gym.grid import cells_to_cm, inflate, rasterize_rects
 
-__all__ = ["RandomLayout", "generate_random_layout", "grid_to_rects", "movingai_world_rects"]
+__all__ = [
+    "RandomLayout",
+    "fixed_static_layer",
+    "generate_random_layout",
+    "grid_to_rects",
+    "movingai_world_rects",
+    "ros_world_rects",
+]
 
 #: motion models of the generated bodies, cycled (one ``crossing`` is placed by the env on
 #: the shortest path once it is known)
@@ -79,6 +86,33 @@ def movingai_world_rects(path: str, cell_cm: float) -> tuple[np.ndarray, tuple[R
     return free, grid_to_rects(~free, cell_cm)
 
 
+@functools.lru_cache(maxsize=8)
+def ros_world_rects(
+    path: str, grid_resolution_cm: float
+) -> tuple[np.ndarray, tuple[Rect, ...], float]:
+    """Read a ROS ``map_server`` map as a world: ``(free grid, row 0 at the bottom,
+    rectangles, cm per cell)``. Cached like :func:`movingai_world_rects`."""
+    from dpf_gym.maps.ros_map import load_ros_map
+
+    ros = load_ros_map(path, grid_resolution_cm=grid_resolution_cm)
+    free = ~ros.occupied
+    free.flags.writeable = False
+    return free, ros.rects_cm(), ros.resolution_cm
+
+
+def fixed_static_layer(
+    options: RandomWorldConfig, grid_resolution_cm: float
+) -> tuple[np.ndarray, tuple[Rect, ...], float] | None:
+    """The static layer a random world reads from a file (``movingai_map`` or ``ros_map``):
+    ``(free grid, row 0 at the bottom, rectangles, cm per cell)``; None for random blocks."""
+    if options.movingai_map is not None:
+        free, rects = movingai_world_rects(options.movingai_map, options.cell_cm)
+        return free, rects, options.cell_cm
+    if options.ros_map is not None:
+        return ros_world_rects(options.ros_map, grid_resolution_cm)
+    return None
+
+
 def _random_rects(
     options: RandomWorldConfig, width_cm: float, height_cm: float, rng: np.random.Generator
 ) -> list[Rect]:
@@ -105,10 +139,11 @@ def generate_random_layout(
 ) -> RandomLayout:
     """Draw a solvable random layout (or a MovingAI one with drawn start, goal, bodies)."""
     fixed_free: np.ndarray | None = None
-    if options.movingai_map is not None:
-        fixed_free, fixed_rects = movingai_world_rects(options.movingai_map, options.cell_cm)
-        height_cm = fixed_free.shape[0] * options.cell_cm
-        width_cm = fixed_free.shape[1] * options.cell_cm
+    fixed = fixed_static_layer(options, resolution_cm)
+    if fixed is not None:
+        fixed_free, fixed_rects, cell_cm = fixed
+        height_cm = fixed_free.shape[0] * cell_cm
+        width_cm = fixed_free.shape[1] * cell_cm
     for _ in range(options.max_attempts):
         rects = (
             list(fixed_rects)
