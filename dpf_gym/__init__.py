@@ -6,6 +6,7 @@ Importing the package registers its environments (idempotently)::
     import dpf_gym  # noqa: F401
 
     env = gym.make("dpf_gym/Dynamic600x600-v0")
+    env = gym.make("dpf_gym/Scenario-v0", scenario="world.yaml")  # a YAML scenario file
 """
 
 from __future__ import annotations
@@ -19,6 +20,10 @@ ENV_IDS: dict[str, str] = {
     "dpf_gym/Dynamic600x600-v0": "dynamic_600x600",
     "dpf_gym/Random-v0": "random",
 }
+
+
+#: the id that loads a YAML scenario file: gym.make(SCENARIO_ENV_ID, scenario="world.yaml")
+SCENARIO_ENV_ID = "dpf_gym/Scenario-v0"
 
 
 def _register_envs() -> None:
@@ -36,8 +41,11 @@ def _register_envs() -> None:
             kwargs={"preset": preset},
             max_episode_steps=MAX_EPISODE_STEPS[preset],
         )
+    if SCENARIO_ENV_ID not in registry:
+        # the file's max_episode_steps is applied by the entry point (a TimeLimit inside)
+        register(id=SCENARIO_ENV_ID, entry_point="dpf_gym.envs.scenario_env:make_scenario_env")
 
 
 _register_envs()
 
-__all__ = ["ENV_IDS", "__version__"]
+__all__ = ["ENV_IDS", "SCENARIO_ENV_ID", "__version__"]

@@ -126,7 +126,7 @@ def test_registration_is_idempotent() -> None:
     dpf_gym._register_envs()
     after = {k: v for k, v in gym.registry.items() if k.startswith("dpf_gym/")}
     assert before == after
-    assert set(after) == set(ENV_IDS)
+    assert set(after) == set(ENV_IDS) | {dpf_gym.SCENARIO_ENV_ID}
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
