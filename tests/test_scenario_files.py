@@ -276,3 +276,42 @@ def test_errors_found_while_building_the_world_name_the_file(tmp_path):
     )
     with pytest.raises(ScenarioError, match=rf"^{path}: start .* inflated block"):
         gym.make("dpf_gym/Scenario-v0", scenario=str(path))
+
+
+# --------------------------------------------------------------------------- CLI and examples
+
+EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples" / "scenarios").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("example", EXAMPLES, ids=lambda p: p.stem)
+def test_shipped_examples_load_and_step(example):
+    env = gym.make("dpf_gym/Scenario-v0", scenario=str(example))
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)
+
+
+def test_render_scenario_png_preview_and_gif(tmp_path):
+    from PIL import Image
+
+    from dpf_gym.cli import main
+
+    example = EXAMPLES[0]
+    assert main(["render", "--scenario", str(example), "--out", str(tmp_path / "w.png")]) == 0
+    frame = np.asarray(Image.open(tmp_path / "w.png").convert("RGB"))
+    assert frame.ndim == 3 and (frame == 0).all(axis=2).sum() > 1000  # the black blocks
+    gif = tmp_path / "w.gif"
+    assert main(["render", "--scenario", str(example), "--out", str(gif), "--every", "50"]) == 0
+    assert Image.open(gif).n_frames >= 2
+    with pytest.raises(SystemExit, match="missing.yaml"):
+        main(["render", "--scenario", str(tmp_path / "missing.yaml"), "--out", str(gif)])
+
+
+def test_envs_command_lists_bundled_maps_and_scenarios(capsys):
+    from dpf_gym.cli import main
+
+    assert main(["envs"]) == 0
+    out = capsys.readouterr().out
+    assert "dpf_gym/Scenario-v0" in out
+    for name in ("den312d", "Berlin_1_256", "arena", "dynamic_600x600"):
+        assert name in out

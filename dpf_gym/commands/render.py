@@ -1,4 +1,8 @@
-"""``dpf-gym render``: play one episode with a goal-seeking controller, save a GIF or PNG."""
+"""``dpf-gym render``: play one episode with a goal-seeking controller, save a GIF or PNG.
+
+``--scenario FILE`` previews a YAML scenario file: a PNG of the world at reset, or a GIF of an
+episode in it.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +14,11 @@ HELP = "play one episode with a simple goal-seeking controller and write a .gif 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env", default="dpf_gym/Dynamic600x600-v0", help="env id (dpf-gym envs)")
+    parser.add_argument(
+        "--scenario",
+        default=None,
+        help="a YAML scenario file to preview instead of --env (.png: the world at reset)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="reset seed")
     parser.add_argument("--out", required=True, help="output file: .gif (animation) or .png")
     parser.add_argument(
@@ -24,6 +33,16 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".gif", ".png"):
         raise SystemExit(f"--out must end in .gif or .png, got {out.name!r}")
-    summary = render_episode(args.env, args.seed, out, every=args.every, fps=args.fps)
+    if args.scenario is not None:
+        from dpf_gym.maps.scenario import ScenarioError
+
+        try:
+            summary = render_episode(
+                args.env, args.seed, out, every=args.every, fps=args.fps, scenario=args.scenario
+            )
+        except (OSError, ScenarioError) as error:
+            raise SystemExit(f"error: {error}") from None
+    else:
+        summary = render_episode(args.env, args.seed, out, every=args.every, fps=args.fps)
     print(summary)
     return 0

@@ -279,6 +279,12 @@ def parse_scenario(
     relative paths resolve.
     """
     reader = _Reader(source, lines or {}, folder)
+    if isinstance(data, dict) and {"image", "resolution"} <= set(data):
+        raise reader.error(
+            (),
+            "this is a ROS map_server YAML, not a scenario; use it from a scenario as "
+            "'map: {ros_map: FILE}' or as gym.make(\"dpf_gym/Random-v0\", ros_map=FILE)",
+        )
     top = reader.mapping(data, (), _TOP_KEYS)
     name = top.get("name", default_name)
     if not isinstance(name, str) or not name:
