@@ -315,3 +315,19 @@ def test_envs_command_lists_bundled_maps_and_scenarios(capsys):
     assert "dpf_gym/Scenario-v0" in out
     for name in ("den312d", "Berlin_1_256", "arena", "dynamic_600x600"):
         assert name in out
+
+
+def test_readme_schema_block_is_a_valid_scenario():
+    import re
+
+    import yaml
+
+    from dpf_gym.maps.scenario import parse_scenario
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## Worlds from files", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```yaml\n(.*?)```", section, re.S)
+    assert len(blocks) == 1
+    spec = parse_scenario(yaml.safe_load(blocks[0]), source="README.md")
+    assert [b.motion for b in spec.config.world.moving_bodies] == ["linear", "patrol", "crossing"]
+    assert spec.max_episode_steps == 1200
