@@ -21,6 +21,20 @@ PRESET_IDS = (
     "dpf_gym/Dynamic600x600-v0",
 )
 SEEDS = tuple(range(20))
+#: the metric keys the fixture was recorded with; metrics added since (``shortest_length_cm``)
+#: are new information, not a change of the episode, and are left out of the hash
+RECORDED_METRICS = frozenset(
+    (
+        "collisions",
+        "mean_clearance_cm",
+        "min_clearance_cm",
+        "outcome",
+        "path_length_cm",
+        "smoothness",
+        "steps",
+        "travel_time_s",
+    )
+)
 N_STEPS = 150
 
 
@@ -67,7 +81,8 @@ def fingerprint(env_id: str, seed: int, n_steps: int = N_STEPS) -> dict[str, obj
             _update(step_digest, obs[key])
         _update(step_digest, np.float64(reward))
         _update(step_digest, np.array([terminated, truncated]))
-        step_digest.update(repr(sorted(info["metrics"].items())).encode())
+        metrics = {k: v for k, v in info["metrics"].items() if k in RECORDED_METRICS}
+        step_digest.update(repr(sorted(metrics.items())).encode())
         step_digest.update(repr(sorted(info["reward_terms"].items())).encode())
         _update(step_digest, world.bodies.position_cm)
         if terminated or truncated:

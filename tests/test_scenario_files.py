@@ -49,10 +49,22 @@ def write(folder: Path, text: str, name: str = "world.yaml") -> Path:
 # --------------------------------------------------------------------------- presets
 
 
+#: repr fragments of config fields added after the fixture was recorded, at their defaults
+_ADDED_DEFAULTS = (
+    ", crossing_phase='shortest_path'",
+    ", stuck_window_s=30.0, stuck_progress_cm=10.0",
+)
+
+
 @pytest.mark.parametrize("env_id", PRESET_IDS)
 def test_yaml_presets_equal_the_python_presets_they_replaced(env_id):
     name = dpf_gym.ENV_IDS[env_id]
-    assert repr(PRESETS[name]) == FIXTURE["configs"][env_id]
+    # options added since the recording must sit at their defaults, which keep the old
+    # behaviour: strip exactly those defaults and the rest must be the recorded config
+    now = repr(PRESETS[name])
+    for added in _ADDED_DEFAULTS:
+        now = now.replace(added, "")
+    assert now == FIXTURE["configs"][env_id]
     assert MAX_EPISODE_STEPS[name] == FIXTURE["max_episode_steps"][env_id]
     assert gym.spec(env_id).max_episode_steps == FIXTURE["max_episode_steps"][env_id]
 
