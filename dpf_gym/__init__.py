@@ -23,7 +23,7 @@ ENV_IDS: dict[str, str] = {
 
 def _register_envs() -> None:
     """Register every id once; importing the package again is a no-op."""
-    from gymnasium.envs.registration import register, registry
+    from gymnasium.envs.registration import WrapperSpec, register, registry
 
     from dpf_gym.maps.presets import MAX_EPISODE_STEPS
 
@@ -35,6 +35,10 @@ def _register_envs() -> None:
             entry_point="dpf_gym.envs.dynamic_grid_env:DynamicGridEnv",
             kwargs={"preset": preset},
             max_episode_steps=MAX_EPISODE_STEPS[preset],
+            # outside TimeLimit: stepping a finished episode raises until reset()
+            additional_wrappers=(
+                WrapperSpec("EpisodeGuard", "dpf_gym.envs.guard:EpisodeGuard", {}),
+            ),
         )
 
 

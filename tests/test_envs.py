@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env
 
 import dpf_gym
 from dpf_gym.config import MovingBodyConfig, StaticBlock
+from dpf_gym.envs.dynamic_grid_env import display_available
 
 ENV_IDS = list(dpf_gym.ENV_IDS)
 
@@ -51,7 +52,10 @@ def test_gymnasium_check_env_has_no_warnings(env_id: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped, skip_render_check=False)
-    assert [str(w.message) for w in caught] == []
+    messages = [str(w.message) for w in caught]
+    if not display_available():  # check_env makes a human-mode env: it says, once, why no window
+        messages = [m for m in messages if 'render_mode="human" needs a display' not in m]
+    assert messages == []
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

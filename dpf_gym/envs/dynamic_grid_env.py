@@ -70,6 +70,8 @@ TypeError listing the valid ones.
 from __future__ import annotations
 
 import math
+import os
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -94,7 +96,24 @@ from dpf_gym.planning import distance_field, path_from_field
 from dpf_gym.rendering import OVERLAY_KEYS
 from dpf_gym.sensors import beam_angles, beam_directions, sense_kernel
 
-__all__ = ["DynamicGridEnv"]
+__all__ = ["DynamicGridEnv", "display_available"]
+
+#: matplotlib backends that never open a window
+_NON_INTERACTIVE_BACKENDS = frozenset({"agg", "pdf", "pgf", "ps", "svg", "cairo", "template"})
+
+
+def display_available() -> bool:
+    """Whether ``render_mode="human"`` can open a window here.
+
+    False on Linux/BSD without ``DISPLAY`` or ``WAYLAND_DISPLAY``, and wherever ``MPLBACKEND``
+    names a backend that draws into files only (``agg``, ``pdf``, ...).
+    """
+    backend = os.environ.get("MPLBACKEND", "").strip().lower()
+    if backend in _NON_INTERACTIVE_BACKENDS or backend.startswith("module://"):
+        return False
+    if sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
 
 _VELOCITY_BOUND_CM_S = 200.0
 
@@ -186,6 +205,15 @@ class DynamicGridEnv(gym.Env):
         self.config: EnvConfig = base.with_overrides(overrides)
         self.preset = preset
         self.render_mode = render_mode
+        # human mode without a display: say so once, then draw nothing and never sleep
+        self._no_window = render_mode == "human" and not display_available()
+        if self._no_window:
+            gym.logger.warn(
+                'render_mode="human" needs a display, and none is available here (no DISPLAY '
+                'or WAYLAND_DISPLAY, or a file-only MPLBACKEND): nothing will be shown. Use '
+                'render_mode="rgb_array" and save the frames env.render() returns.'
+            )
+        self._episode_over = False
         cfg = self.config
         self._max_speed = cfg.robot.max_speed_cm_s
         self._max_tracked = cfg.sensors.max_tracked
@@ -404,6 +432,7 @@ class DynamicGridEnv(gym.Env):
         self._trajectory = [(float(start[0]), float(start[1]))]
         self._steps = 0
         self._outcome = "running"
+        self._episode_over = False
         self._metric_state = np.zeros(_N_METRICS)
         self._metric_state[_MIN_CLEARANCE] = math.inf
         self._bind_observe_arrays()
@@ -428,6 +457,11 @@ class DynamicGridEnv(gym.Env):
         world = self._world
         if world is None:
             raise RuntimeError("call reset() before step()")
+        if self._episode_over:
+            raise RuntimeError(
+                f"the episode is over (outcome {self._outcome!r}: terminated); call reset() "
+                "before step() again"
+            )
         if type(action) is np.ndarray and action.shape == (2,):
             ax, ay = action.tolist()  # the common case, without numpy scalars
         elif np.shape(action) != (2,):
@@ -475,7 +509,9 @@ class DynamicGridEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         reward = float(progress + goal_term + collision_term + time_term)  # = sum(terms)
-        return obs, reward, reached or collided, False, info
+        terminated = reached or collided
+        self._episode_over = terminated
+        return obs, reward, terminated, False, info
 
     # -- internals -------------------------------------------------------------------
     def _jitter(
@@ -676,6 +712,8 @@ class DynamicGridEnv(gym.Env):
             return None
         if self._world is None:
             raise RuntimeError("call reset() before render()")
+        if self._no_window:
+            return None  # warned at construction; drawing nowhere and sleeping would waste time
         if self._renderer is None:
             from dpf_gym.rendering import WorldRenderer
 
