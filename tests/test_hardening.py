@@ -3,6 +3,7 @@ clear line for every bad input. One test per behaviour a user relies on."""
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import gymnasium as gym
@@ -17,9 +18,7 @@ ZERO = np.zeros(2, dtype=np.float32)
 # -- 11. Gymnasium conventions ---------------------------------------------------------------
 def test_step_after_termination_raises_until_reset() -> None:
     # start 1 cm from the goal: the first step terminates with success
-    env = gym.make(
-        "dpf_gym/Static300x150-v0", start_cm=(279.0, 130.0), start_goal_jitter_cm=0.0
-    )
+    env = gym.make("dpf_gym/Static300x150-v0", start_cm=(279.0, 130.0), start_goal_jitter_cm=0.0)
     env.reset(seed=0)
     *_, terminated, truncated, info = env.step(ZERO)
     assert terminated and info["metrics"]["outcome"] == "success"
@@ -68,3 +67,162 @@ def test_human_render_without_display_warns_once_naming_rgb_array(monkeypatch) -
     messages = [str(w.message) for w in caught if "display" in str(w.message)]
     assert len(messages) == 1 and "rgb_array" in messages[0]
     assert env.unwrapped._renderer is None  # no figure drawn for nobody
+
+
+# -- 9. one line, no traceback -----------------------------------------------------------------
+def _cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    """Run ``dpf-gym ARGV`` in-process: (exit status, stdout, stderr)."""
+    from dpf_gym.cli import main
+
+    try:
+        code = main(argv)
+    except SystemExit as stop:  # argparse exits by itself
+        code = stop.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+TINY_MAP = "type octile\nheight 1\nwidth 3\nmap\n.@.\n"
+TINY_SCEN = "version 1\n0\ttiny.map\t3\t1\t0\t0\t2\t0\t2.00000000\n"
+
+
+@pytest.fixture
+def bad_inputs(tmp_path) -> list[tuple[list[str], str]]:
+    """Each subcommand with each kind of bad input it can get, and a word the message has."""
+    from dpf_gym.evaluation.compare import make_plan, prepare_out_dir
+
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
+    earlier_run = tmp_path / "earlier_run"
+    earlier_run.mkdir()
+    (earlier_run / "config.json").write_text("{}")
+    (tmp_path / "tiny.map").write_text(TINY_MAP)
+    (tmp_path / "tiny.scen").write_text(TINY_SCEN)
+    (tmp_path / "other.scen").write_text(TINY_SCEN.replace("tiny.map", "other.map"))
+    (tmp_path / "empty.scen").write_text("version 1\n")
+    bad_records = {}
+    for name, body in (("utf8", b"\xff\xfe\x00garbage\n"), ("outcome", None)):
+        out = tmp_path / f"records_{name}"
+        plan = make_plan(["Static300x150-v0"], ["astar"], 1, 0)
+        prepare_out_dir(out, plan)
+        if body is None:
+            from dpf_gym.evaluation.records import RECORD_FIELDS
+
+            row = ["astar", "dpf_gym/Static300x150-v0", "0", "exploded"] + ["0"] * (
+                len(RECORD_FIELDS) - 4
+            )
+            body = (",".join(RECORD_FIELDS) + "\n" + ",".join(row) + "\n").encode()
+        (out / "records.csv").write_bytes(body)
+        bad_records[name] = out
+    compare = ["compare", "--env", "Static300x150-v0", "--agents", "astar", "--episodes", "1"]
+    compare += ["--quiet", "--no-figures", "--workers", "1"]
+    train = ["train", "--env", "dpf_gym/Static300x150-v0", "--timesteps", "64"]
+    gif = str(tmp_path / "x.gif")
+    return [
+        (["nope"], "invalid choice"),
+        (["envs", "--what"], "unrecognized"),
+        (["render", "--out", gif, "--fps", "0"], "--fps"),
+        (["render", "--out", gif, "--every", "-1"], "--every"),
+        (["render", "--out", gif, "--seed", "-3"], "--seed"),
+        (["render", "--out", str(tmp_path / "x.txt")], ".gif or .png"),
+        (["render", "--out", str(a_file / "x.gif")], "not a folder"),
+        (["render", "--out", gif, "--env", "Nope-v0"], "unknown env id"),
+        ([*compare, "--out", str(a_file / "sub")], "not a folder"),
+        ([*compare, "--out", "/proc/no_such_place/out"], "cannot be created"),
+        ([*compare, "--out", str(tmp_path / "c"), "--env", "Nope-v0"], "unknown env id"),
+        ([*compare, "--out", str(tmp_path / "c"), "--agents", "nope"], "nope"),
+        ([*compare, "--out", str(tmp_path / "c"), "--workers", "0"], "--workers"),
+        ([*compare, "--out", str(bad_records["utf8"])], "UTF-8"),
+        ([*compare, "--out", str(bad_records["outcome"])], "exploded"),
+        ([*train, "--out", str(tmp_path / "t"), "--env", "CartPole-v1"], "not a dpf_gym env"),
+        ([*train, "--out", str(tmp_path / "t"), "--env", "dpf_gym/Nope-v0"], "unknown env id"),
+        ([*train, "--out", str(tmp_path / "t"), "--timesteps", "0"], "timesteps"),
+        ([*train, "--out", str(tmp_path / "t"), "--algo", "dqn"], "dqn"),
+        ([*train, "--out", str(tmp_path / "t"), "--env-kwargs", "{bad"], "JSON"),
+        ([*train, "--out", str(tmp_path / "t"), "--env-kwargs", '{"max_speed_cm_s": -1}'], "max"),
+        ([*train, "--out", str(a_file / "t")], "not a folder"),
+        ([*train, "--out", str(earlier_run)], "--resume"),
+        ([*train, "--out", str(earlier_run), "--resume"], "model.zip"),
+        (["movingai", str(tmp_path / "missing.map"), str(tmp_path / "tiny.scen")], "missing.map"),
+        (["movingai", str(tmp_path / "tiny.map"), str(tmp_path / "empty.scen")], "no scenarios"),
+        (["movingai", str(tmp_path / "tiny.map"), str(tmp_path / "other.scen")], "other.map"),
+        (
+            ["movingai", str(tmp_path / "tiny.map"), str(tmp_path / "tiny.scen"), "--limit", "0"],
+            "--limit",
+        ),  # noqa: E501
+        (["movingai", str(tmp_path / "tiny.map"), str(a_file)], "version 1"),
+        (["bench", "nope"], "invalid choice"),
+    ]
+
+
+def test_every_subcommand_reports_bad_input_in_one_line_with_exit_2(bad_inputs, capsys) -> None:
+    pytest.importorskip("stable_baselines3")  # train validates its options with SB3
+    failures = []
+    for argv, word in bad_inputs:
+        code, _, err = _cli(argv, capsys)
+        lines = err.strip().splitlines()
+        if code != 2 or len(lines) != 1 or word not in lines[0] or "Traceback" in err:
+            failures.append(f"dpf-gym {' '.join(argv)} -> exit {code}, stderr {err!r}")
+    assert not failures, "\n".join(failures)
+
+
+# -- 7. MovingAI tool ----------------------------------------------------------------------------
+def test_movingai_json_is_strict_with_null_for_unreachable(tmp_path, capsys) -> None:
+    (tmp_path / "tiny.map").write_text(TINY_MAP)  # the goal is walled off
+    (tmp_path / "tiny.scen").write_text(TINY_SCEN)
+    code, out, _ = _cli(
+        ["movingai", str(tmp_path / "tiny.map"), str(tmp_path / "tiny.scen"), "--json"], capsys
+    )
+    assert code == 1
+
+    def refuse(constant: str):
+        raise AssertionError(f"{constant} is not JSON")
+
+    summary = json.loads(out, parse_constant=refuse)
+    assert summary["mismatch_list"][0]["computed"] is None
+    assert summary["mismatch_list"][0]["expected"] == 2.0
+
+
+def test_movingai_refuses_a_scen_of_another_map_naming_both(tmp_path, capsys) -> None:
+    (tmp_path / "tiny.map").write_text(TINY_MAP)
+    (tmp_path / "other.scen").write_text(TINY_SCEN.replace("tiny.map", "maps/other.map"))
+    code, _, err = _cli(
+        ["movingai", str(tmp_path / "tiny.map"), str(tmp_path / "other.scen")], capsys
+    )
+    assert code == 2 and "'other.map'" in err and "'tiny.map'" in err
+    code, _, _ = _cli(
+        ["movingai", str(tmp_path / "tiny.map"), str(tmp_path / "other.scen"), "--ignore-map-name"],
+        capsys,
+    )
+    assert code == 1  # checked, and the unreachable goal is a mismatch
+
+
+def test_movingai_empty_scen_is_an_error(tmp_path, capsys) -> None:
+    (tmp_path / "tiny.map").write_text(TINY_MAP)
+    (tmp_path / "empty.scen").write_text("version 1\n")
+    code, out, err = _cli(
+        ["movingai", str(tmp_path / "tiny.map"), str(tmp_path / "empty.scen")], capsys
+    )
+    assert code == 2 and "no scenarios" in err and out == ""
+
+
+# -- 5. no run overwritten -----------------------------------------------------------------------
+def test_train_refuses_an_out_holding_a_run_unless_resume_or_overwrite(tmp_path, capsys) -> None:
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "run"
+    tiny = ["train", "--env", "dpf_gym/Static300x150-v0", "--n-envs", "1", "--out", str(out)]
+    tiny += ["--algo-kwargs", json.dumps({"n_steps": 64, "batch_size": 64, "n_epochs": 1})]
+    tiny += ["--timesteps", "64", "--eval-episodes", "1", "--final-eval-episodes", "1"]
+    tiny += ["--env-kwargs", json.dumps({"max_episode_steps": 50}), "--no-progress-bar", "--quiet"]
+    assert _cli(tiny, capsys)[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+
+    code, _, err = _cli(tiny, capsys)
+    assert code == 2 and "--resume" in err and "--overwrite" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+
+    assert _cli([*tiny, "--resume"], capsys)[0] == 0
+    record = json.loads((out / "config.json").read_text())
+    trained_before = json.loads(before["config.json"])["results"]["timesteps_trained"]
+    assert record["init_from"]["timesteps"] == trained_before
+    assert record["results"]["timesteps_trained"] >= trained_before + 64

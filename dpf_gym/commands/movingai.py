@@ -3,13 +3,16 @@
 Runs every scenario (or the first ``--limit``), compares each cost with the file's optimal
 length (tolerance :data:`dpf_gym.maps.movingai.LENGTH_REL_TOL`), prints the mismatches, the
 total expansions and the time. Exit status: 0 all match, 1 any mismatch, 2 bad input (a
-malformed or unreadable file, or a scenario that does not fit the map).
+malformed or unreadable file, a ``.scen`` with no scenarios, one written for another map
+(by name, unless ``--ignore-map-name``) or a scenario that does not fit the map).
+``--json`` output is strict JSON: an unreachable cost is ``null``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -54,6 +57,28 @@ def check_fits(free: np.ndarray, scenarios: Sequence[Scenario]) -> None:
                 raise ValueError(f"{where}: {name} (x={col}, y={row}) is a blocked map cell")
 
 
+def check_map_name(map_path: Path, scenarios: Sequence[Scenario]) -> None:
+    """Raise ValueError if a scenario names another map file than ``map_path``.
+
+    Compares file names only (scenario files often write ``maps/dao/arena.map``), so a
+    ``.scen`` written for another map of the same size is refused instead of reporting its
+    lengths as the planner's mismatches.
+    """
+    for index, scenario in enumerate(scenarios):
+        named = scenario.map_name.replace("\\", "/").rsplit("/", 1)[-1]
+        if named != map_path.name:
+            raise ValueError(
+                f"scenario {index} (bucket {scenario.bucket}) was written for map {named!r}, "
+                f"not {map_path.name!r}; give the .scen of that map (or pass "
+                "--ignore-map-name if the map file was renamed)"
+            )
+
+
+def _json_number(value: float) -> float | None:
+    """JSON has no Infinity or NaN: an unreachable cost is written as null."""
+    return value if math.isfinite(value) else None
+
+
 def solve_scenarios(
     free: np.ndarray, scenarios: Sequence[Scenario], method: str = "astar"
 ) -> list[ScenarioOutcome]:
@@ -76,8 +101,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("map", type=Path, help="MovingAI .map file")
     parser.add_argument("scen", type=Path, help="MovingAI .scen file for that map")
     parser.add_argument("--method", choices=METHODS, default="astar", help="search method")
-    parser.add_argument("--limit", type=int, default=None, help="only the first N scenarios")
-    parser.add_argument("--json", action="store_true", help="print a JSON summary")
+    parser.add_argument(
+        "--limit", type=int, default=None, help="only the first N scenarios (N >= 1)"
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print a JSON summary (strict JSON: an unreachable cost is null)",
+    )
+    parser.add_argument(
+        "--ignore-map-name",
+        action="store_true",
+        help="accept a .scen whose map name differs from the map file's name",
+    )
 
 
 def _mismatch_record(outcome: ScenarioOutcome) -> dict[str, object]:
@@ -87,21 +123,27 @@ def _mismatch_record(outcome: ScenarioOutcome) -> dict[str, object]:
         "bucket": scenario.bucket,
         "start_xy": [scenario.start[1], scenario.start[0]],
         "goal_xy": [scenario.goal[1], scenario.goal[0]],
-        "expected": scenario.optimal_length,
-        "computed": outcome.cost,
+        "expected": _json_number(scenario.optimal_length),
+        "computed": _json_number(outcome.cost),
     }
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.limit is not None and args.limit < 0:
-        print("error: --limit must be >= 0", file=sys.stderr)
+    if args.limit is not None and args.limit < 1:
+        print(f"dpf-gym movingai: error: --limit must be >= 1, got {args.limit}", file=sys.stderr)
         return 2
     try:
         free = load_map(args.map)
-        scenarios = load_scenarios(args.scen)[: args.limit]
+        scenarios = load_scenarios(args.scen)
+        if not scenarios:
+            raise ValueError(f"{args.scen} holds no scenarios (only its header); nothing to check")
+        scenarios = scenarios[: args.limit]
+        check_fits(free, scenarios)
+        if not args.ignore_map_name:
+            check_map_name(Path(args.map), scenarios)
         outcomes = solve_scenarios(free, scenarios, args.method)
     except (OSError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"dpf-gym movingai: error: {error}", file=sys.stderr)
         return 2
     mismatches = [outcome for outcome in outcomes if not outcome.matches]
     summary = {
@@ -115,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
     }
     if args.json:
         summary["mismatch_list"] = [_mismatch_record(outcome) for outcome in mismatches]
-        print(json.dumps(summary, indent=2))
+        print(json.dumps(summary, indent=2, allow_nan=False))
         return 1 if mismatches else 0
 
     from rich.console import Console
@@ -133,8 +175,8 @@ def run(args: argparse.Namespace) -> int:
                 str(record["bucket"]),
                 str(tuple(record["start_xy"])),
                 str(tuple(record["goal_xy"])),
-                f"{record['expected']:.8f}",
-                f"{record['computed']:.8f}",
+                f"{outcome.scenario.optimal_length:.8f}",
+                f"{outcome.cost:.8f}",
             )
         console.print(table)
     console.print(

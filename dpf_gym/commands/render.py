@@ -8,22 +8,48 @@ from pathlib import Path
 HELP = "play one episode with a simple goal-seeking controller and write a .gif or .png"
 
 
+def _whole_number(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number >= {minimum}, got {text!r}"
+            ) from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--env", default="dpf_gym/Dynamic600x600-v0", help="env id (dpf-gym envs)")
-    parser.add_argument("--seed", type=int, default=0, help="reset seed")
+    parser.add_argument(
+        "--env",
+        default="dpf_gym/Dynamic600x600-v0",
+        help="env id (dpf-gym envs; 'dpf_gym/' may be left out)",
+    )
+    parser.add_argument("--seed", type=_whole_number(0), default=0, help="reset seed")
     parser.add_argument("--out", required=True, help="output file: .gif (animation) or .png")
     parser.add_argument(
-        "--every", type=int, default=0, help="keep every N-th frame in a GIF (default: auto)"
+        "--every",
+        type=_whole_number(0),
+        default=0,
+        help="keep every N-th frame in a GIF (default 0: auto)",
     )
-    parser.add_argument("--fps", type=int, default=15, help="GIF frames per second")
+    parser.add_argument("--fps", type=_whole_number(1), default=15, help="GIF frames per second")
 
 
 def run(args: argparse.Namespace) -> int:
     from dpf_gym.envs.rendering_io import render_episode
+    from dpf_gym.evaluation.compare import resolve_env_id
+    from dpf_gym.outputs import prepare_parent
 
     out = Path(args.out)
     if out.suffix.lower() not in (".gif", ".png"):
         raise SystemExit(f"--out must end in .gif or .png, got {out.name!r}")
-    summary = render_episode(args.env, args.seed, out, every=args.every, fps=args.fps)
+    env_id = resolve_env_id(args.env)  # the ids compare accepts, the same way
+    prepare_parent(out)  # before the episode is played, not after
+    summary = render_episode(env_id, args.seed, out, every=args.every, fps=args.fps)
     print(summary)
     return 0

@@ -4,6 +4,8 @@ Writes into ``--out DIR``: ``model.zip`` (the model selected on the evaluation s
 ``config.json`` (exact configuration and results), ``vecnormalize.pkl`` (reward statistics),
 ``learning_curve.json``, ``final_model.zip``, ``checkpoints/`` and, when tensorboard is
 installed, ``tensorboard/``. Prints the success rate on the held-out report seeds.
+An ``--out`` that holds an earlier run is refused unless ``--resume`` (continue that run's
+model for ``--timesteps`` more steps) or ``--overwrite`` (replace it) is given.
 Exit status: 0 done, 2 bad input (reported before any training starts).
 """
 
@@ -86,12 +88,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="continue training this run's model (folder or zip); --timesteps more steps",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run already in --out (its model; --timesteps more steps)",
+    )
+    parser.add_argument("--overwrite", action="store_true", help="replace the run already in --out")
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
     parser.add_argument("--quiet", action="store_true", help="no per-evaluation lines")
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpf_gym.rl.training import TrainConfig, TrainConfigError, train, validate_config
+    from dpf_gym.rl.training import (
+        TrainConfig,
+        TrainConfigError,
+        check_out_dir,
+        train,
+        validate_config,
+    )
+
+    out = args.out
+    if out is None:
+        slug = args.env.split("/")[-1].lower()
+        out = Path("runs") / f"{slug}-{args.algo}-s{args.seed}"
+    init_from = args.init_from
+    if args.resume:
+        if args.overwrite or init_from is not None:
+            raise SystemExit("--resume continues the run in --out: drop --overwrite/--init-from")
+        if not (out / "model.zip").is_file():
+            raise SystemExit(
+                f"--resume: {out} holds no finished run to continue (no model.zip); "
+                "drop --resume to start one there"
+            )
+        init_from = str(out)
 
     config = TrainConfig(
         env_id=args.env,
@@ -110,16 +139,19 @@ def run(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         final_eval_episodes=args.final_eval_episodes,
         checkpoint_freq=args.checkpoint_freq,
-        init_from=args.init_from,
+        init_from=init_from,
     )
-    out = args.out
-    if out is None:
-        slug = args.env.split("/")[-1].lower()
-        out = Path("runs") / f"{slug}-{args.algo}-s{args.seed}"
     try:
         validate_config(config)
-    except (TrainConfigError, ImportError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        check_out_dir(out, config, overwrite=args.overwrite)
+    except (TrainConfigError, ImportError, ValueError) as error:
+        print(f"dpf-gym train: error: {error}", file=sys.stderr)
         return 2
-    train(config, out, progress_bar=not args.no_progress_bar, verbose=0 if args.quiet else 1)
+    train(
+        config,
+        out,
+        progress_bar=not args.no_progress_bar,
+        verbose=0 if args.quiet else 1,
+        overwrite=args.overwrite,
+    )
     return 0

@@ -115,6 +115,7 @@ def display_available() -> bool:
         return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     return True
 
+
 _VELOCITY_BOUND_CM_S = 200.0
 
 # slots of the episode-metric state array advanced by _observe_kernel
@@ -210,7 +211,7 @@ class DynamicGridEnv(gym.Env):
         if self._no_window:
             gym.logger.warn(
                 'render_mode="human" needs a display, and none is available here (no DISPLAY '
-                'or WAYLAND_DISPLAY, or a file-only MPLBACKEND): nothing will be shown. Use '
+                "or WAYLAND_DISPLAY, or a file-only MPLBACKEND): nothing will be shown. Use "
                 'render_mode="rgb_array" and save the frames env.render() returns.'
             )
         self._episode_over = False

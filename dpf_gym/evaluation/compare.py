@@ -473,10 +473,13 @@ def prepare_out_dir(out_dir: str | os.PathLike, plan: ComparePlan) -> int:
     Raises:
         CompareError: the folder holds another comparison (the message says what differs).
     """
+    from dpf_gym.outputs import OutputPathError, prepare_folder
+
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise CompareError(f"--out {out_dir} exists and is not a folder")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        prepare_folder(out_dir, "--out")
+    except OutputPathError as error:
+        raise CompareError(str(error)) from None
     config_path = out_dir / CONFIG_NAME
     records_path = out_dir / RECORDS_NAME
     wanted = plan.to_json()

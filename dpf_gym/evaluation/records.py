@@ -111,6 +111,11 @@ def _parse_row(values: list[str], path: Path, line_number: int) -> EpisodeRecord
         }
     except ValueError as error:
         raise RecordsFileError(f"{path}:{line_number}: {error}") from None
+    if fields["outcome"] not in OUTCOMES:
+        raise RecordsFileError(
+            f"{path}:{line_number}: unknown outcome {fields['outcome']!r}; valid outcomes: "
+            f"{', '.join(OUTCOMES)} (delete the line or use another --out folder)"
+        )
     return EpisodeRecord(**fields)
 
 
@@ -135,7 +140,14 @@ def read_records(path: str | os.PathLike, repair: bool = False) -> list[EpisodeR
     if repair and len(complete) != len(data):
         with open(path, "r+b") as handle:
             handle.truncate(len(complete))
-    text = complete.decode("utf-8")
+    try:
+        text = complete.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line_number = complete[: error.start].count(b"\n") + 1
+        raise RecordsFileError(
+            f"{path}:{line_number}: not UTF-8 text (byte {complete[error.start]:#04x}); it is "
+            "not a dpf_gym records file: delete it or use another --out folder"
+        ) from None
     if not text:
         return []
     lines = text.splitlines()

@@ -323,6 +323,13 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
     except (TypeError, ValueError) as error:
         raise TrainConfigError(f"env_kwargs {dict(config.env_kwargs)} rejected: {error}") from error
     try:
+        from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
+
+        if not isinstance(probe.unwrapped, DynamicGridEnv):
+            raise TrainConfigError(
+                f"env id {config.env_id!r} is not a dpf_gym env (it makes "
+                f"{type(probe.unwrapped).__name__}); dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+            )
         observation_space = probe.observation_space
         max_speed = float(probe.unwrapped.config.robot.max_speed_cm_s)
     finally:
@@ -396,21 +403,58 @@ def _sb3_kwargs(hyper: Mapping[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
+#: files whose presence means a folder holds a ``dpf-gym train`` run
+RUN_FILES: tuple[str, ...] = ("config.json", "model.zip", "final_model.zip")
+
+
+def check_out_dir(out_dir: str | Path, config: TrainConfig, overwrite: bool = False) -> Path:
+    """Create ``out_dir``, refusing one that holds an earlier run.
+
+    An earlier run is kept unless ``overwrite`` is set or ``config.init_from`` continues
+    that very run (``dpf-gym train --resume``).
+
+    Raises:
+        TrainConfigError: the folder holds a run; the message says which options proceed.
+        OutputPathError: the folder cannot be created or written.
+    """
+    from dpf_gym.outputs import prepare_folder
+
+    out_dir = Path(out_dir)
+    present = [name for name in RUN_FILES if (out_dir / name).exists()]
+    if present and not overwrite:
+        resuming = config.init_from is not None and (
+            _init_model_path(config.init_from).resolve().parent == out_dir.resolve()
+        )
+        if not resuming:
+            raise TrainConfigError(
+                f"--out {out_dir} holds an earlier run ({', '.join(present)}); pass --resume "
+                "to continue it, --overwrite to replace it, or choose another --out"
+            )
+    return prepare_folder(out_dir, "--out")
+
+
 def train(
     config: TrainConfig,
     out_dir: str | Path,
     progress_bar: bool = True,
     verbose: int = 1,
+    overwrite: bool = False,
 ) -> TrainResult:
     """Train, select, save and evaluate one policy (see the module docstring).
 
+    Args:
+        overwrite: replace a run already in ``out_dir`` (refused otherwise, unless
+            ``config.init_from`` continues that run).
+
     Raises:
-        TrainConfigError: invalid configuration (before any work starts).
+        TrainConfigError: invalid configuration, or ``out_dir`` holds a run (before any
+            work starts).
         ImportError: stable-baselines3 is not installed.
     """
     observation_space, max_speed, hyper = validate_config(config)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = check_out_dir(out_dir, config, overwrite)
+    # read before config.json is rewritten: a resumed run's own record is the earlier one
+    previous = _check_init_from(config) if config.init_from is not None else {}
 
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
@@ -499,7 +543,6 @@ def train(
             **_sb3_kwargs(hyper),
         )
     else:
-        previous = _check_init_from(config)
         if EncoderConfig.from_dict(previous["encoder"]) != encoder_config:
             raise TrainConfigError(
                 f"init_from: encoder {previous['encoder']} differs from {encoder_config.to_dict()}"
