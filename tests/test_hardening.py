@@ -4,6 +4,7 @@ clear line for every bad input. One test per behaviour a user relies on."""
 from __future__ import annotations
 
 import json
+import shutil
 import warnings
 
 import gymnasium as gym
@@ -207,22 +208,80 @@ def test_movingai_empty_scen_is_an_error(tmp_path, capsys) -> None:
 
 
 # -- 5. no run overwritten -----------------------------------------------------------------------
-def test_train_refuses_an_out_holding_a_run_unless_resume_or_overwrite(tmp_path, capsys) -> None:
+def _tiny_train_argv(out) -> list[str]:
+    argv = ["train", "--env", "dpf_gym/Static300x150-v0", "--n-envs", "1", "--out", str(out)]
+    argv += ["--algo-kwargs", json.dumps({"n_steps": 64, "batch_size": 64, "n_epochs": 1})]
+    argv += ["--timesteps", "64", "--eval-episodes", "1", "--final-eval-episodes", "1"]
+    argv += ["--env-kwargs", json.dumps({"max_episode_steps": 50}), "--no-progress-bar", "--quiet"]
+    return argv
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A 64-step PPO run on Static300x150-v0 (read only: copy it to change it)."""
     pytest.importorskip("stable_baselines3")
+    from dpf_gym.cli import main
+
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    assert main(_tiny_train_argv(out)) == 0
+    return out
+
+
+def test_train_refuses_an_out_holding_a_run_unless_resume_or_overwrite(
+    tiny_run, tmp_path, capsys
+) -> None:
     out = tmp_path / "run"
-    tiny = ["train", "--env", "dpf_gym/Static300x150-v0", "--n-envs", "1", "--out", str(out)]
-    tiny += ["--algo-kwargs", json.dumps({"n_steps": 64, "batch_size": 64, "n_epochs": 1})]
-    tiny += ["--timesteps", "64", "--eval-episodes", "1", "--final-eval-episodes", "1"]
-    tiny += ["--env-kwargs", json.dumps({"max_episode_steps": 50}), "--no-progress-bar", "--quiet"]
-    assert _cli(tiny, capsys)[0] == 0
+    shutil.copytree(tiny_run, out)
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
 
-    code, _, err = _cli(tiny, capsys)
+    code, _, err = _cli(_tiny_train_argv(out), capsys)
     assert code == 2 and "--resume" in err and "--overwrite" in err
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
 
-    assert _cli([*tiny, "--resume"], capsys)[0] == 0
+    assert _cli([*_tiny_train_argv(out), "--resume"], capsys)[0] == 0
     record = json.loads((out / "config.json").read_text())
     trained_before = json.loads(before["config.json"])["results"]["timesteps_trained"]
     assert record["init_from"]["timesteps"] == trained_before
     assert record["results"]["timesteps_trained"] >= trained_before + 64
+
+
+# -- 6. a policy knows its env -------------------------------------------------------------------
+def test_policy_refuses_another_env_id_naming_both_unless_allowed(tiny_run) -> None:
+    from dpf_gym.agents import make_agent
+    from dpf_gym.rl.policy import PolicyEnvMismatchError
+
+    env = gym.make("dpf_gym/Dynamic300x150-v0")  # the same observation shapes
+    model = str(tiny_run / "model.zip")
+    spaces_ = (env.observation_space, env.action_space)
+    with pytest.raises(PolicyEnvMismatchError) as caught:
+        make_agent("rl", *spaces_, model_path=model, env_id="dpf_gym/Dynamic300x150-v0")
+    message = str(caught.value)
+    assert "dpf_gym/Static300x150-v0" in message and "dpf_gym/Dynamic300x150-v0" in message
+    assert "allow_other_env" in message
+    agent = make_agent(
+        "rl", *spaces_, model_path=model, env_id="dpf_gym/Dynamic300x150-v0", allow_other_env=True
+    )
+    observation, info = env.reset(seed=0)
+    agent.reset(observation, info)
+    assert env.action_space.contains(agent.predict(observation)[0])
+
+
+def test_policy_refuses_another_world_at_reset(tiny_run) -> None:
+    from dpf_gym.agents import make_agent
+    from dpf_gym.rl.policy import PolicyEnvMismatchError
+
+    record = json.loads((tiny_run / "config.json").read_text())
+    assert record["world"]["width_cm"] == 300.0 and record["world"]["static_layout_sha256"]
+    model = str(tiny_run / "model.zip")
+    # same shapes, same size, one block moved: the layout the policy learned is gone
+    from dpf_gym.config import StaticBlock
+
+    block = StaticBlock(((100.0, 0.0, 120.0, 60.0),))
+    env = gym.make("dpf_gym/Static300x150-v0", blocks=(block,))
+    agent = make_agent("rl", env.observation_space, env.action_space, model_path=model)
+    observation, info = env.reset(seed=0)
+    with pytest.raises(PolicyEnvMismatchError, match="Static300x150-v0.*static layout"):
+        agent.reset(observation, info)
+    same = gym.make("dpf_gym/Static300x150-v0")
+    observation, info = same.reset(seed=5)
+    agent.reset(observation, info)  # the world it was trained in

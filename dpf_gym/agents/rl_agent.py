@@ -15,7 +15,10 @@ Errors: a missing model file, or an env id with no shipped policy, raises
 :class:`~dpf_gym.rl.policy.PolicyNotFoundError` (a FileNotFoundError and a ValueError); a
 corrupt zip, an unreadable configuration or a model trained on other observation shapes
 raises :class:`~dpf_gym.rl.policy.PolicyFileError` (a ValueError), naming the file and
-the mismatch.
+the mismatch. A model used on another env than it was trained on (an ``env_id`` other than
+the recorded one, or, at reset, another world: map size, resolution, robot radius, static
+layout) raises :class:`~dpf_gym.rl.policy.PolicyEnvMismatchError` naming both, unless
+``allow_other_env=True``.
 """
 
 from __future__ import annotations
@@ -40,12 +43,16 @@ class RLParams(AgentParams):
         model_path: a model zip written by ``dpf-gym train`` (overrides ``env_id``).
         deterministic: act with the policy mean; False samples from the policy.
         device: torch device for inference.
+        allow_other_env: act on an env other than the one the model was trained on
+            (another ``env_id`` than the recorded one, or another world at reset); refused
+            by default with :class:`~dpf_gym.rl.policy.PolicyEnvMismatchError`.
     """
 
     env_id: str | None = None
     model_path: str | None = None
     deterministic: bool = True
     device: str = "cpu"
+    allow_other_env: bool = False
 
 
 class RLAgent(Agent):
@@ -70,6 +77,8 @@ class RLAgent(Agent):
                 "model_path (a model zip written by `dpf-gym train`)"
             )
         self.policy = load_policy(model_path, observation_space, device=self.params.device)
+        if self.params.env_id is not None and not self.params.allow_other_env:
+            self.policy.check_env_id(self.params.env_id)
 
     @property
     def model_path(self) -> str:
@@ -77,7 +86,10 @@ class RLAgent(Agent):
         return str(self.policy.model_path)
 
     def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
-        """Nothing to plan: the policy is reactive and uses no map prior."""
+        """Nothing to plan (the policy is reactive); the map prior only shows whether this is
+        the world the policy was trained in."""
+        if not self.params.allow_other_env and "map_prior" in info:
+            self.policy.check_world(info["map_prior"])
 
     def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
         return self.policy.act(

@@ -13,6 +13,7 @@ stable-baselines3 and torch are imported only inside :func:`load_policy`, so thi
 
 from __future__ import annotations
 
+import hashlib
 import json
 import zipfile
 from collections.abc import Mapping
@@ -28,6 +29,7 @@ __all__ = [
     "ALGORITHMS",
     "POLICY_DIR",
     "LoadedPolicy",
+    "PolicyEnvMismatchError",
     "PolicyFileError",
     "PolicyNotFoundError",
     "companion_path",
@@ -56,6 +58,36 @@ class PolicyFileError(ValueError):
 
 class PolicyNotFoundError(PolicyFileError, FileNotFoundError):
     """A model file does not exist, or no policy is shipped for an env id."""
+
+
+class PolicyEnvMismatchError(PolicyFileError):
+    """A policy used on another env or world than it was trained on (see ``allow_other_env``)."""
+
+
+def world_fingerprint(map_prior: Mapping[str, Any], layout_varies: bool) -> dict[str, Any]:
+    """What identifies the world a policy acts in, from an env's ``info["map_prior"]``.
+
+    Map size, grid resolution, robot radius and a hash of the static occupancy grid (None
+    where the layout is drawn anew every episode, as on ``Random-v0``).
+    """
+    occupancy = np.ascontiguousarray(map_prior["occupancy"], dtype=bool)
+    digest = hashlib.sha256(repr(occupancy.shape).encode() + np.packbits(occupancy).tobytes())
+    return {
+        "width_cm": float(map_prior["width_cm"]),
+        "height_cm": float(map_prior["height_cm"]),
+        "resolution_cm": float(map_prior["resolution_cm"]),
+        "robot_radius_cm": float(map_prior["robot_radius_cm"]),
+        "static_layout_sha256": None if layout_varies else digest.hexdigest()[:16],
+    }
+
+
+def _describe_world(world: Mapping[str, Any]) -> str:
+    layout = world.get("static_layout_sha256")
+    return (
+        f"{world['width_cm']:g}x{world['height_cm']:g} cm at {world['resolution_cm']:g} cm cells, "
+        f"robot radius {world['robot_radius_cm']:g} cm, static layout "
+        + (layout if layout else "drawn per episode")
+    )
 
 
 def require_sb3() -> Any:
@@ -159,6 +191,36 @@ class LoadedPolicy:
         self.encoder = encoder
         self.config = dict(config)
         self.model_path = model_path
+
+    @property
+    def env_id(self) -> str:
+        """The env id the policy was trained on."""
+        return str(self.config["env_id"])
+
+    def check_env_id(self, env_id: str) -> None:
+        """Raise :class:`PolicyEnvMismatchError` unless the policy was trained on ``env_id``."""
+        if env_id != self.env_id:
+            raise PolicyEnvMismatchError(
+                f"model {self.model_path} was trained on {self.env_id!r}, not on {env_id!r}; "
+                f"use a model trained on {env_id!r} (dpf-gym train --env {env_id}), or pass "
+                "allow_other_env=True if you mean to run it there"
+            )
+
+    def check_world(self, map_prior: Mapping[str, Any]) -> None:
+        """Raise :class:`PolicyEnvMismatchError` if ``map_prior`` (an env's reset info) shows
+        another world than the one recorded at training. Models trained before worlds were
+        recorded pass."""
+        trained = self.config.get("world")
+        if not trained:
+            return
+        here = world_fingerprint(map_prior, layout_varies=trained["static_layout_sha256"] is None)
+        if here != trained:
+            raise PolicyEnvMismatchError(
+                f"model {self.model_path} was trained on {self.env_id!r} in a world of "
+                f"{_describe_world(trained)}; this env's world is {_describe_world(here)}. Use "
+                "a model trained on this env, or pass allow_other_env=True if you mean to run "
+                "it here"
+            )
 
     def act(self, observation: Mapping[str, np.ndarray], deterministic: bool = True) -> np.ndarray:
         """The normalised velocity command for one raw (Dict) observation."""

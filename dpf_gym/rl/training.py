@@ -403,6 +403,21 @@ def _sb3_kwargs(hyper: Mapping[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
+def _world_of(config: TrainConfig) -> dict[str, Any]:
+    """The fingerprint of the world ``config`` trains in (see :func:`world_fingerprint`)."""
+    import gymnasium as gym
+
+    from dpf_gym.rl.policy import world_fingerprint
+
+    env = gym.make(config.env_id, **dict(config.env_kwargs))
+    try:
+        _, info = env.reset(seed=EVAL_SEED_START)
+        varies = env.unwrapped.config.world.random is not None
+        return world_fingerprint(info["map_prior"], layout_varies=varies)
+    finally:
+        env.close()
+
+
 #: files whose presence means a folder holds a ``dpf-gym train`` run
 RUN_FILES: tuple[str, ...] = ("config.json", "model.zip", "final_model.zip")
 
@@ -492,6 +507,7 @@ def train(
         },
         "encoder": encoder_config.to_dict(),
         "observation_signature": observation_signature(observation_space),
+        "world": _world_of(config),
         "seeds": {
             "training": (
                 f"episode k of worker r resets with (seed + r + k * n_envs) mod {TRAIN_SEED_END}"
