@@ -14,9 +14,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+import numpy as np
 
 __all__ = [
     "Rect",
@@ -38,12 +41,33 @@ MotionModel = Literal["linear", "patrol", "crossing", "random_walk"]
 MOTION_MODELS: tuple[str, ...] = ("linear", "patrol", "crossing", "random_walk")
 
 
+def _is_real(value: Any) -> bool:
+    """A real number: Python or numpy ints and floats; booleans are not numbers here."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_int(value: Any) -> bool:
+    """A whole number: Python or numpy integers, not booleans."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars (and tuples of them) as the Python numbers the dataclasses hold."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, tuple):
+        return tuple(_plain(v) for v in value)
+    return value
+
+
 def _fail(owner: str, name: str, value: Any, allowed: str) -> None:
     raise ValueError(f"{owner}.{name}={value!r} is invalid: {allowed}")
 
 
 def _finite(owner: str, name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value):
+    if isinstance(value, (bool, np.bool_)):
+        _fail(owner, name, value, "must be a number, not a boolean")
+    if not _is_real(value) or not math.isfinite(value):
         _fail(owner, name, value, "must be a finite number")
 
 
@@ -60,14 +84,14 @@ def _non_negative(owner: str, name: str, value: float) -> None:
 
 
 def _range_pair(owner: str, name: str, pair: Sequence[float], low: float = 0.0) -> None:
-    if len(pair) != 2 or not all(isinstance(v, (int, float)) for v in pair):
+    if len(pair) != 2 or not all(_is_real(v) for v in pair):
         _fail(owner, name, pair, "must be a pair (low, high) of numbers")
     if not (low <= pair[0] <= pair[1]) or not all(math.isfinite(v) for v in pair):
         _fail(owner, name, pair, f"must satisfy {low} <= low <= high (finite)")
 
 
 def _point(owner: str, name: str, xy: Sequence[float]) -> None:
-    if len(xy) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in xy):
+    if len(xy) != 2 or not all(_is_real(v) and math.isfinite(v) for v in xy):
         _fail(owner, name, xy, "must be a pair (x_cm, y_cm) of finite numbers")
 
 
@@ -83,7 +107,7 @@ class StaticBlock:
             _fail("StaticBlock", "rects_cm", self.rects_cm, "needs at least one rectangle")
         for rect in self.rects_cm:
             if len(rect) != 4 or not all(
-                isinstance(v, (int, float)) and math.isfinite(v) for v in rect
+                _is_real(v) and math.isfinite(v) for v in rect
             ):
                 _fail("StaticBlock", "rects_cm", rect, "each rect is (xmin, ymin, xmax, ymax)")
             if not (rect[0] < rect[2] and rect[1] < rect[3]):
@@ -192,16 +216,16 @@ class RandomWorldConfig:
         _finite(owner, "static_density", self.static_density)
         if not 0.0 <= self.static_density <= 0.5:
             _fail(owner, "static_density", self.static_density, "must be in [0, 0.5]")
-        if not isinstance(self.n_blocks_max, int) or self.n_blocks_max < 0:
+        if not _is_int(self.n_blocks_max) or self.n_blocks_max < 0:
             _fail(owner, "n_blocks_max", self.n_blocks_max, "must be an int >= 0")
         _range_pair(owner, "block_size_cm_range", self.block_size_cm_range, low=1.0)
-        if not isinstance(self.n_moving, int) or not 0 <= self.n_moving <= 32:
+        if not _is_int(self.n_moving) or not 0 <= self.n_moving <= 32:
             _fail(owner, "n_moving", self.n_moving, "must be an int in [0, 32]")
         _range_pair(owner, "moving_speed_cm_s_range", self.moving_speed_cm_s_range)
         _range_pair(owner, "moving_radius_cm_range", self.moving_radius_cm_range, low=1.0)
         _non_negative(owner, "min_start_goal_distance_cm", self.min_start_goal_distance_cm)
         _positive(owner, "cell_cm", self.cell_cm)
-        if not isinstance(self.max_attempts, int) or self.max_attempts < 1:
+        if not _is_int(self.max_attempts) or self.max_attempts < 1:
             _fail(owner, "max_attempts", self.max_attempts, "must be an int >= 1")
 
 
@@ -270,10 +294,10 @@ class SensorConfig:
 
     def __post_init__(self) -> None:
         owner = "SensorConfig"
-        if not isinstance(self.n_beams, int) or not 1 <= self.n_beams <= 4096:
+        if not _is_int(self.n_beams) or not 1 <= self.n_beams <= 4096:
             _fail(owner, "n_beams", self.n_beams, "must be an int in [1, 4096]")
         _positive(owner, "lidar_range_cm", self.lidar_range_cm)
-        if not isinstance(self.max_tracked, int) or not 0 <= self.max_tracked <= 64:
+        if not _is_int(self.max_tracked) or not 0 <= self.max_tracked <= 64:
             _fail(owner, "max_tracked", self.max_tracked, "must be an int in [0, 64]")
         _positive(owner, "tracking_range_cm", self.tracking_range_cm)
 
@@ -321,7 +345,7 @@ class EpisodeConfig:
         _positive(owner, "control_dt_s", self.control_dt_s)
         if self.control_dt_s > 2.0:
             _fail(owner, "control_dt_s", self.control_dt_s, "must be <= 2.0 s")
-        if not isinstance(self.physics_substeps, int) or not 1 <= self.physics_substeps <= 100:
+        if not _is_int(self.physics_substeps) or not 1 <= self.physics_substeps <= 100:
             _fail(owner, "physics_substeps", self.physics_substeps, "must be an int in [1, 100]")
         if not isinstance(self.skip_contact_free_physics, bool):
             _fail(
@@ -386,6 +410,7 @@ class EnvConfig:
         for key, value in overrides.items():
             if isinstance(value, list):
                 value = _to_tuple(value)
+            value = _plain(value)
             grouped.setdefault(names[key], {})[key] = value
         updated: dict[str, Any] = {}
         for section, _cls in _SECTIONS:

@@ -285,3 +285,42 @@ def test_policy_refuses_another_world_at_reset(tiny_run) -> None:
     same = gym.make("dpf_gym/Static300x150-v0")
     observation, info = same.reset(seed=5)
     agent.reset(observation, info)  # the world it was trained in
+
+
+# -- 10. numbers ---------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"max_speed_cm_s": np.float32(10)},
+        {"max_speed_cm_s": np.int64(10)},
+        {"n_beams": np.int64(16), "max_tracked": np.int32(4)},
+        {"goal_cm": (np.float64(270.0), np.float32(120.0))},
+        {"control_dt_s": np.float64(0.1)},
+    ],
+)
+def test_numpy_scalars_are_accepted_as_plain_numbers(overrides) -> None:
+    env = gym.make("dpf_gym/Static300x150-v0", **overrides)
+    config = env.unwrapped.config
+    for key, value in overrides.items():
+        section = config.override_names()[key]
+        stored = getattr(getattr(config, section), key)
+        assert stored == (tuple(v.item() for v in value) if isinstance(value, tuple) else value)
+        assert not isinstance(stored, np.generic)  # JSON-able, same arithmetic as Python's
+    env.reset(seed=0)
+    env.step(ZERO)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"max_speed_cm_s": True},
+        {"robot_radius_cm": np.True_},
+        {"n_beams": True},
+        {"physics_substeps": False},
+        {"goal_cm": (True, 120.0)},
+    ],
+)
+def test_booleans_are_refused_where_a_number_is_expected(overrides) -> None:
+    (name,) = overrides
+    with pytest.raises(ValueError, match=name):
+        gym.make("dpf_gym/Static300x150-v0", **overrides)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import numbers
 import platform
 import shlex
 import shutil
@@ -227,7 +228,7 @@ class TrainResult:
 
 
 def _positive_int(name: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value <= 0:
         raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
 
 
@@ -278,7 +279,7 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
     for name in ("eval_freq", "checkpoint_freq"):
         if getattr(config, name) is not None:
             _positive_int(name, getattr(config, name))
-    if isinstance(config.seed, bool) or not isinstance(config.seed, int):
+    if isinstance(config.seed, bool) or not isinstance(config.seed, numbers.Integral):
         raise TrainConfigError(f"seed must be an integer, got {config.seed!r}")
     if not 0 <= config.seed < TRAIN_SEED_END:
         raise TrainConfigError(
@@ -287,7 +288,7 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         )
     for name in ("clearance_penalty", "clearance_margin_cm"):
         value = getattr(config, name)
-        if not isinstance(value, (int, float)) or not value >= 0:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value >= 0:
             raise TrainConfigError(f"{name} must be a number >= 0, got {value!r}")
     if config.clearance_margin_cm <= 0:
         raise TrainConfigError(
