@@ -324,3 +324,30 @@ def test_booleans_are_refused_where_a_number_is_expected(overrides) -> None:
     (name,) = overrides
     with pytest.raises(ValueError, match=name):
         gym.make("dpf_gym/Static300x150-v0", **overrides)
+
+
+# -- 2. every reset is a valid start ---------------------------------------------------------------
+@pytest.mark.parametrize("size_cm", [(100.0, 100.0), (80.0, 80.0), (120.0, 60.0)])
+def test_no_moving_body_starts_on_the_robot_or_the_goal_in_small_random_worlds(size_cm) -> None:
+    width, height = size_cm
+    env = gym.make("dpf_gym/Random-v0", width_cm=width, height_cm=height).unwrapped
+    radius = env.config.robot.robot_radius_cm
+    valid = 0
+    for seed in range(20):
+        try:
+            env.reset(seed=seed)
+        except ValueError as error:  # impossible here: said clearly, with the option to change
+            assert "n_moving" in str(error) and "width_cm" in str(error)
+            continue
+        valid += 1
+        bodies = env._world.bodies
+        for point in (env._start, env._goal):
+            gap = np.hypot(*(bodies.position_cm - point).T) - bodies.bounding_radius_cm - radius
+            assert (gap > 0).all(), f"seed {seed}: a body starts on {point}"
+    assert valid >= 10  # most resets still give a world
+
+
+def test_a_world_too_small_for_the_robot_names_the_size_not_static_density() -> None:
+    env = gym.make("dpf_gym/Random-v0", width_cm=20.0, height_cm=20.0)
+    with pytest.raises(ValueError, match="no free cell.*width_cm/height_cm"):
+        env.reset(seed=0)

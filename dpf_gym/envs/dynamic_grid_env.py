@@ -408,6 +408,7 @@ class DynamicGridEnv(gym.Env):
                 self._auto_crossing(shortest_cm, blocking, world_cfg.random, rng),
             )
         bodies = self._sample_bodies(body_configs, shortest_cm, rng)
+        self._keep_bodies_off(bodies, body_configs, start, goal)
         layout = WorldLayout(
             width_cm=float(width),
             height_cm=float(height),
@@ -589,6 +590,55 @@ class DynamicGridEnv(gym.Env):
             bodies.position_cm[k] = path_position(wp, arc0)
         return bodies
 
+    def _keep_bodies_off(
+        self,
+        bodies: BodyArrays,
+        configs: tuple[MovingBodyConfig, ...],
+        start: np.ndarray,
+        goal: np.ndarray,
+    ) -> None:
+        """No body may start on the robot (at ``start``) or on the goal.
+
+        A body on a path (patrol, crossing) moves on along it, deterministically (no draw),
+        to the first point clear of both; a free body there, or a path with no such point,
+        is an error naming the options to change. Worlds where no body starts on them (every
+        preset's reset) are left exactly as drawn.
+        """
+        robot_radius = self.config.robot.robot_radius_cm
+        radii = bodies.bounding_radius_cm
+        points = np.array([start, goal], dtype=np.float64)
+
+        def clear(xy: np.ndarray, k: int) -> bool:
+            return bool((np.hypot(*(points - xy).T) > robot_radius + radii[k]).all())
+
+        for k, config in enumerate(configs):
+            if clear(bodies.position_cm[k], k):
+                continue
+            if config.motion in ("patrol", "crossing"):
+                n = int(bodies.n_waypoints[k])
+                waypoints = bodies.waypoints_cm[k, :n]
+                total = float(bodies.waypoint_arc_cm[k, n - 1])
+                for shift in np.arange(1.0, 2.0 * total, 1.0):
+                    arc = float((bodies.arc_cm[k] + shift) % (2.0 * total))
+                    xy = path_position(waypoints, arc)
+                    if clear(np.asarray(xy), k):
+                        bodies.arc_cm[k] = arc
+                        bodies.position_cm[k] = xy
+                        break
+                else:
+                    raise ValueError(
+                        f"moving body {k} ({config.motion}) covers the robot's start or the goal "
+                        "all along its waypoints_cm; move its waypoints, shrink it, or move "
+                        "start_cm/goal_cm (Random-v0: lower n_moving or raise width_cm/height_cm)"
+                    )
+                continue
+            raise ValueError(
+                f"moving body {k} ({config.motion}, radius {radii[k]:g} cm) starts on the robot "
+                f"at {_xy(start)} or the goal at {_xy(goal)}; move "
+                "its position_cm or start_cm/goal_cm (Random-v0: lower n_moving or "
+                "moving_radius_cm_range, or raise width_cm/height_cm)"
+            )
+
     def _auto_crossing(self, shortest_cm, blocking, options, rng) -> MovingBodyConfig:
         """A crossing body across the shortest path of a generated world.
 
@@ -608,6 +658,12 @@ class DynamicGridEnv(gym.Env):
                     speed_cm_s_range=options.moving_speed_cm_s_range,
                 )
         middle = shortest_cm[len(shortest_cm) // 2]
+        ends = shortest_cm[[0, -1]]
+        reach = self.config.robot.robot_radius_cm + radius
+        if (np.hypot(*(ends - middle).T) <= reach).any():
+            # a short path: the point of it farthest from both ends, so it starts on neither
+            gap = np.min(np.hypot(*(shortest_cm[:, None, :] - ends[None]).transpose(2, 0, 1)), 1)
+            middle = shortest_cm[int(np.argmax(gap))]
         return MovingBodyConfig(
             motion="linear",
             radius_cm=radius,
@@ -776,6 +832,10 @@ class DynamicGridEnv(gym.Env):
             world.moving_velocities_cm_s,
             self._radii,
         )
+
+
+def _xy(point: np.ndarray) -> str:
+    return f"({float(point[0]):.1f}, {float(point[1]):.1f}) cm"
 
 
 @numba.njit(cache=True)

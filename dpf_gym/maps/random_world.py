@@ -107,6 +107,7 @@ def generate_random_layout(
         fixed_free, fixed_rects = movingai_world_rects(options.movingai_map, options.cell_cm)
         height_cm = fixed_free.shape[0] * options.cell_cm
         width_cm = fixed_free.shape[1] * options.cell_cm
+    no_free = crowded = 0  # failed attempts, by reason (for the error message)
     for _ in range(options.max_attempts):
         rects = (
             list(fixed_rects)
@@ -118,6 +119,7 @@ def generate_random_layout(
         free = ~inflate(occupancy, robot_radius_cm + 2.0, resolution_cm)
         labels, n_labels = ndimage.label(free)
         if n_labels == 0:
+            no_free += 1
             continue
         sizes = np.bincount(labels.ravel())
         sizes[0] = 0
@@ -130,6 +132,9 @@ def generate_random_layout(
         far = np.flatnonzero(distance >= min(options.min_start_goal_distance_cm, distance.max()))
         goal = points[far[rng.integers(len(far))]]
         bodies = _random_bodies(options, points, start, goal, robot_radius_cm, rng)
+        if bodies is None:
+            crowded += 1
+            continue
         return RandomLayout(
             width_cm=float(width_cm),
             height_cm=float(height_cm),
@@ -138,6 +143,19 @@ def generate_random_layout(
             goal_cm=(float(goal[0]), float(goal[1])),
             bodies=bodies,
             n_crossing=1 if options.n_moving > 0 else 0,
+        )
+    if no_free == options.max_attempts:
+        raise ValueError(
+            f"the {width_cm:g}x{height_cm:g} cm world has no free cell for the robot's "
+            f"{robot_radius_cm:g} cm disc (plus a 2 cm margin) in {options.max_attempts} "
+            "attempts; raise width_cm/height_cm, or lower robot_radius_cm or static_density"
+        )
+    if crowded:
+        raise ValueError(
+            f"could not place {options.n_moving - 1} free moving bodies off the robot's start "
+            f"and goal in {crowded} of {options.max_attempts} attempts ({width_cm:g}x"
+            f"{height_cm:g} cm world); lower n_moving (now {options.n_moving}) or "
+            "moving_radius_cm_range, or raise width_cm/height_cm"
         )
     raise ValueError(
         f"could not draw a solvable random layout in {options.max_attempts} attempts "
@@ -152,13 +170,22 @@ def _random_bodies(
     goal: np.ndarray,
     robot_radius_cm: float,
     rng: np.random.Generator,
-) -> tuple[MovingBodyConfig, ...]:
-    """Free-moving bodies at free points away from start and goal (one slot is the crossing)."""
+) -> tuple[MovingBodyConfig, ...] | None:
+    """Free-moving bodies at free points away from start and goal (one slot is the crossing);
+    None where no free point keeps a body off the robot at start and goal."""
     bodies = []
     keep_away_cm = 4.0 * robot_radius_cm + options.moving_radius_cm_range[1]
     away = (np.hypot(*(free_points - start).T) > keep_away_cm) & (
         np.hypot(*(free_points - goal).T) > keep_away_cm
     )
+    if not away.any() and options.n_moving > 1:
+        # a small world: settle for bodies that merely do not touch the robot at start or goal
+        touching_cm = robot_radius_cm + min(options.moving_radius_cm_range[1], robot_radius_cm + 2)
+        away = (np.hypot(*(free_points - start).T) > touching_cm + 1.0) & (
+            np.hypot(*(free_points - goal).T) > touching_cm + 1.0
+        )
+        if not away.any():
+            return None  # no room: the caller draws another layout
     candidates = free_points[away] if away.any() else free_points
     low, high = options.moving_speed_cm_s_range
     for index in range(max(options.n_moving - 1, 0)):
