@@ -23,7 +23,13 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+#: the most grid cells a world may have (width x height in cells): about 40 bytes per cell
+#: live at once (occupancy, inflation, distance field, cost-to-go), so 16M cells ~ 0.7 GB
+MAX_GRID_CELLS = 16_000_000
+
 __all__ = [
+    "MAX_GRID_CELLS",
+    "check_grid_size",
     "rasterize_rects",
     "clearance_grid",
     "inflate",
@@ -31,6 +37,27 @@ __all__ = [
     "cm_to_cell",
     "cells_to_cm",
 ]
+
+
+def check_grid_size(width_cm: float, height_cm: float, resolution_cm: float, source: str) -> int:
+    """Estimate a world's grid before allocating it; ValueError past :data:`MAX_GRID_CELLS`.
+
+    Args:
+        source: what sets the size, for the message (e.g. ``"width_cm/height_cm"`` or a
+            MovingAI map file with its ``cell_cm``).
+
+    Returns:
+        The number of cells.
+    """
+    cells = int(np.ceil(width_cm / resolution_cm)) * int(np.ceil(height_cm / resolution_cm))
+    if cells > MAX_GRID_CELLS:
+        gigabytes = cells * 40 / 1e9
+        raise ValueError(
+            f"a {width_cm:g}x{height_cm:g} cm world at resolution_cm={resolution_cm:g} needs "
+            f"{cells:,} grid cells (about {gigabytes:.1f} GB), over the limit of "
+            f"{MAX_GRID_CELLS:,}; raise resolution_cm or shrink the world ({source})"
+        )
+    return cells
 
 
 def rasterize_rects(

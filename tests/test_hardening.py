@@ -351,3 +351,19 @@ def test_a_world_too_small_for_the_robot_names_the_size_not_static_density() -> 
     env = gym.make("dpf_gym/Random-v0", width_cm=20.0, height_cm=20.0)
     with pytest.raises(ValueError, match="no free cell.*width_cm/height_cm"):
         env.reset(seed=0)
+
+
+# -- 3. resources checked before they are spent -----------------------------------------------------
+def test_a_grid_over_the_limit_is_refused_before_allocation_naming_the_option() -> None:
+    from dpf_gym.grid import MAX_GRID_CELLS
+
+    with pytest.raises(ValueError, match=r"400,000,000 grid cells.*resolution_cm") as caught:
+        gym.make("dpf_gym/Random-v0", width_cm=20000.0, height_cm=20000.0, resolution_cm=1.0)
+    assert f"{MAX_GRID_CELLS:,}" in str(caught.value)
+
+
+def test_the_grid_limit_applies_to_movingai_maps(tmp_path) -> None:
+    path = tmp_path / "big.map"
+    path.write_text("type octile\nheight 1000\nwidth 1000\nmap\n" + ("." * 1000 + "\n") * 1000)
+    with pytest.raises(ValueError, match=r"25,000,000 grid cells.*big\.map.*cell_cm=5"):
+        gym.make("dpf_gym/Random-v0", movingai_map=str(path), cell_cm=5.0, resolution_cm=1.0)

@@ -80,7 +80,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dpf_gym.config import EnvConfig, MovingBodyConfig
-from dpf_gym.grid import cells_to_cm, cm_to_cell, make_map_prior
+from dpf_gym.grid import cells_to_cm, check_grid_size, cm_to_cell, make_map_prior
 from dpf_gym.maps.presets import preset as get_preset
 from dpf_gym.maps.random_world import crossing_segment, generate_random_layout
 from dpf_gym.physics import (
@@ -229,6 +229,8 @@ class DynamicGridEnv(gym.Env):
         self._prior_cache: dict[tuple, dict[str, Any]] = {}
         self._fixed_bodies_checked = False
 
+        world_width, world_height = self._world_size()
+        check_grid_size(world_width, world_height, cfg.episode.resolution_cm, self._size_source())
         if cfg.world.random is None:
             # Fail at construction, not at the first reset, for impossible geometry.
             prior = self._map_prior(
@@ -274,6 +276,13 @@ class DynamicGridEnv(gym.Env):
             rows, cols = free.shape
             return cols * world.random.cell_cm, rows * world.random.cell_cm
         return world.width_cm, world.height_cm
+
+    def _size_source(self) -> str:
+        """What sets the world's size, for a size error."""
+        random = self.config.world.random
+        if random is not None and random.movingai_map is not None:
+            return f"the MovingAI map {random.movingai_map} at cell_cm={random.cell_cm:g}"
+        return "width_cm/height_cm"
 
     def _map_prior(self, rects: tuple, width: float, height: float) -> dict[str, Any]:
         key = (rects, width, height)
