@@ -106,9 +106,7 @@ class StaticBlock:
         if not self.rects_cm:
             _fail("StaticBlock", "rects_cm", self.rects_cm, "needs at least one rectangle")
         for rect in self.rects_cm:
-            if len(rect) != 4 or not all(
-                _is_real(v) and math.isfinite(v) for v in rect
-            ):
+            if len(rect) != 4 or not all(_is_real(v) and math.isfinite(v) for v in rect):
                 _fail("StaticBlock", "rects_cm", rect, "each rect is (xmin, ymin, xmax, ymax)")
             if not (rect[0] < rect[2] and rect[1] < rect[3]):
                 _fail("StaticBlock", "rects_cm", rect, "each rect needs xmin < xmax, ymin < ymax")

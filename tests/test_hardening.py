@@ -367,3 +367,22 @@ def test_the_grid_limit_applies_to_movingai_maps(tmp_path) -> None:
     path.write_text("type octile\nheight 1000\nwidth 1000\nmap\n" + ("." * 1000 + "\n") * 1000)
     with pytest.raises(ValueError, match=r"25,000,000 grid cells.*big\.map.*cell_cm=5"):
         gym.make("dpf_gym/Random-v0", movingai_map=str(path), cell_cm=5.0, resolution_cm=1.0)
+
+
+# -- 4. caches never serve stale data -----------------------------------------------------------------
+def test_an_edited_movingai_map_is_read_again(tmp_path) -> None:
+    import os
+
+    path = tmp_path / "room.map"
+    open_room = "type octile\nheight 8\nwidth 8\nmap\n" + "........\n" * 8
+    path.write_text(open_room)
+    first = gym.make("dpf_gym/Random-v0", movingai_map=str(path), cell_cm=20.0, n_moving=0)
+    _, info = first.reset(seed=0)
+    assert not info["map_prior"]["occupancy"].any()
+    walled = open_room.replace("........\n", "...@@...\n", 1)  # same size, new blocks
+    path.write_text(walled)
+    stat = os.stat(path)
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000_000))  # a later edit
+    second = gym.make("dpf_gym/Random-v0", movingai_map=str(path), cell_cm=20.0, n_moving=0)
+    _, info = second.reset(seed=0)
+    assert info["map_prior"]["occupancy"].any()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,19 +63,36 @@ def grid_to_rects(blocked: np.ndarray, cell_cm: float) -> tuple[Rect, ...]:
     return tuple(sorted(rects))
 
 
-@functools.lru_cache(maxsize=8)
 def movingai_world_rects(path: str, cell_cm: float) -> tuple[np.ndarray, tuple[Rect, ...]]:
     """Read a MovingAI map as a world: ``(free grid with row 0 at the bottom, rectangles)``.
 
     The file's first map line is the top of the world (MovingAI's y grows downwards).
-    Cached: every reset of a MovingAI world reuses one read (the grid is read-only).
+    Cached: every reset of a MovingAI world reuses one read (the grid is read-only), keyed
+    by the resolved path, size and modification time, so an edited file is read again.
     """
+    try:
+        stat = os.stat(path)
+        key = (os.path.realpath(path), stat.st_size, stat.st_mtime_ns)
+    except OSError:
+        key = (str(path), -1, -1)  # let load_map report the missing file
+    return _movingai_world_rects(key, str(path), cell_cm)
+
+
+@functools.lru_cache(maxsize=8)
+def _movingai_world_rects(
+    key: tuple, path: str, cell_cm: float
+) -> tuple[np.ndarray, tuple[Rect, ...]]:
+    del key  # only part of the cache key
     from dpf_gym.maps.movingai import load_map
 
     free_top_first = load_map(path)
     free = np.ascontiguousarray(free_top_first[::-1])
     free.flags.writeable = False
     return free, grid_to_rects(~free, cell_cm)
+
+
+movingai_world_rects.cache_info = _movingai_world_rects.cache_info  # type: ignore[attr-defined]
+movingai_world_rects.cache_clear = _movingai_world_rects.cache_clear  # type: ignore[attr-defined]
 
 
 def _random_rects(
