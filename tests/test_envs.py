@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env
 
 import dpf_gym
 from dpf_gym.config import MovingBodyConfig, StaticBlock
+from dpf_gym.envs.dynamic_grid_env import display_available
 
 ENV_IDS = list(dpf_gym.ENV_IDS)
 
@@ -51,7 +52,10 @@ def test_gymnasium_check_env_has_no_warnings(env_id: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped, skip_render_check=False)
-    assert [str(w.message) for w in caught] == []
+    messages = [str(w.message) for w in caught]
+    if not display_available():  # check_env makes a human-mode env: it says, once, why no window
+        messages = [m for m in messages if 'render_mode="human" needs a display' not in m]
+    assert messages == []
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -216,7 +220,7 @@ def test_collision_terminates_by_default_with_outcome() -> None:
 def test_moving_bodies_stay_out_of_blocks_and_inside_the_map(env_id: str) -> None:
     from dpf_gym.geometry import box_hits_rects, circle_hits_rects
 
-    env = gym.make(env_id, on_collision="continue", max_episode_steps=20_000)
+    env = gym.make(env_id, on_collision="continue", max_episode_steps=20_000, stuck_window_s=0)
     env.reset(seed=11)
     world = env.unwrapped._world
     rects = world.blocking_rects_cm  # static blocks + the map edge

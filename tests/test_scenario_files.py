@@ -303,7 +303,7 @@ def test_shipped_examples_load_and_step(example):
     assert env.observation_space.contains(obs)
 
 
-def test_render_scenario_png_preview_and_gif(tmp_path):
+def test_render_scenario_png_preview_and_gif(capsys, tmp_path):
     from PIL import Image
 
     from dpf_gym.cli import main
@@ -315,8 +315,10 @@ def test_render_scenario_png_preview_and_gif(tmp_path):
     gif = tmp_path / "w.gif"
     assert main(["render", "--scenario", str(example), "--out", str(gif), "--every", "50"]) == 0
     assert Image.open(gif).n_frames >= 2
-    with pytest.raises(SystemExit, match="missing.yaml"):
-        main(["render", "--scenario", str(tmp_path / "missing.yaml"), "--out", str(gif)])
+    # a missing file is one line on stderr and exit status 2 (the CLI's rule for user errors)
+    assert main(["render", "--scenario", str(tmp_path / "missing.yaml"), "--out", str(gif)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "missing.yaml" in err and len(err.splitlines()) == 1
 
 
 def test_envs_command_lists_bundled_maps_and_scenarios(capsys):
