@@ -284,8 +284,11 @@ def _closest_gap(rel, body_vel, robot_vel, horizon_s):
 def test_safety_filter_turns_or_slows_for_a_head_on_body_and_keeps_a_clear_command():
     free = np.ones((150, 300), bool)
     prior = {"origin_cm": np.zeros(2), "resolution_cm": 1.0}
-    params = SafetyParams(safety_filter=True, safety_horizon_s=2.5, safety_margin_cm=3.0)
-    safety = VelocitySafetyFilter(free, prior, robot_radius_cm=10.0, params=params)
+    # 20 cm of travel at 8 cm/s: a 2.5 s horizon
+    params = SafetyParams(safety_filter=True, safety_horizon_cm=20.0, safety_margin_cm=3.0)
+    safety = VelocitySafetyFilter(
+        free, prior, robot_radius_cm=10.0, params=params, max_speed_cm_s=8.0
+    )
     # head-on: 40 cm ahead, closing at 8 cm/s toward a robot that wants 8 cm/s forward:
     # contact (gap 23 cm) would come after (40 - 23) / 16 = 1.06 s < 2.5 s
     observation = _filter_observation([40.0, 0.0], [-8.0, 0.0], [10.0])

@@ -25,7 +25,8 @@ shared tracker's look-ahead point on the path attracts (``k_attr_per_cm``), near
 closest approach) repel, and the robot moves along the normalised total force. Because the
 attraction point slides along a global path, the local field cannot settle in a local
 minimum (the plain potential field's failure). A velocity safety filter then checks the
-command against the perceived bodies under constant velocity for ``safety_horizon_s``
+command against the perceived bodies under constant velocity for ``safety_horizon_cm``
+of travel at full speed
 and against the static blocks; when it would lead to contact it picks the closest safe
 direction and speed from a fixed fan (or the one that postpones contact longest). The filter
 is the shared local layer of every planner (:mod:`dpf_gym.agents.safety`), on by default
@@ -351,7 +352,11 @@ class DynamicDPFAgent(Agent):
             )
         self._safety = (
             VelocitySafetyFilter(
-                static_map.safe_free, static_map.prior, self.robot.radius_cm, params
+                static_map.safe_free,
+                static_map.prior,
+                self.robot.radius_cm,
+                params,
+                self.robot.max_speed_cm_s,
             )
             if params.safety_filter
             else None

@@ -154,7 +154,13 @@ class PotentialFieldAgent(Agent):
         with self.offline():
             self._map = StaticMap(info["map_prior"], 0.0)
         self._safety = (
-            VelocitySafetyFilter(self._map.safe_free, self._map.prior, self.robot.radius_cm, params)
+            VelocitySafetyFilter(
+                self._map.safe_free,
+                self._map.prior,
+                self.robot.radius_cm,
+                params,
+                self.robot.max_speed_cm_s,
+            )
             if params.safety_filter
             else None
         )

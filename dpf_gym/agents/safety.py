@@ -7,7 +7,7 @@ through :class:`VelocitySafetyFilter` before it is sent, so an ablation of the f
 parameter, and a baseline can have the same filter as D-PF.
 
 The filter (:func:`safe_velocity`, compiled) checks the wanted velocity against each
-perceived body under constant velocity for ``safety_horizon_s`` and against the static
+perceived body under constant velocity for a horizon and against the static
 blocks for one second of travel; when it would lead to contact it picks, from a fixed fan of
 directions (0, +-15, ..., +-150, 180 degrees) at full and half speed plus standing still,
 the safe one most aligned with the wanted velocity, or, if none is safe, the one whose first
@@ -37,12 +37,18 @@ class SafetyParams(AgentParams):
     Attributes:
         safety_filter: pass the planner's command through :class:`VelocitySafetyFilter`
             whenever a moving body is perceived.
-        safety_horizon_s: look-ahead of the filter under constant velocities (s).
+        safety_horizon_cm: look-ahead of the filter, as the distance the robot covers at
+            its maximum speed (cm); in seconds it is this over ``info["robot"]
+            ["max_speed_cm_s"]`` (2.5 s at the default 8 cm/s). A slower robot needs longer
+            to step out of a faster body's way, so a horizon fixed in seconds let bodies
+            faster than a 5 cm/s robot ram it from behind: on 50 tune-split seeds of
+            Dynamic600x600 at 5 cm/s D-PF succeeded 29 times with 2.5 s, 38 with 4 s (this
+            rule), and at 12 cm/s 50 times either way; at 8 cm/s nothing changes.
         safety_margin_cm: clearance the filter keeps from the predicted bodies (cm).
     """
 
     safety_filter: bool = False
-    safety_horizon_s: float = 2.5
+    safety_horizon_cm: float = 20.0
     safety_margin_cm: float = 3.0
 
 
@@ -51,7 +57,7 @@ def check_safety_params(params: SafetyParams) -> None:
     owner = type(params).__name__
     if not isinstance(params.safety_filter, bool):
         raise ValueError(f"{owner}.safety_filter={params.safety_filter!r} must be true or false")
-    for name, low_ok in (("safety_horizon_s", False), ("safety_margin_cm", True)):
+    for name, low_ok in (("safety_horizon_cm", False), ("safety_margin_cm", True)):
         value = getattr(params, name)
         if (
             isinstance(value, bool)
@@ -199,6 +205,8 @@ class VelocitySafetyFilter:
         map_prior: gives ``origin_cm`` and ``resolution_cm`` of ``free``.
         robot_radius_cm: the robot's radius (``info["robot"]["radius_cm"]``).
         params: horizon and margin (:class:`SafetyParams`).
+        max_speed_cm_s: the robot's maximum speed (``info["robot"]["max_speed_cm_s"]``),
+            which turns the horizon in cm into seconds.
     """
 
     def __init__(
@@ -207,6 +215,7 @@ class VelocitySafetyFilter:
         map_prior: dict[str, Any],
         robot_radius_cm: float,
         params: SafetyParams,
+        max_speed_cm_s: float,
         static_horizon_s: float = 1.0,
     ) -> None:
         self.free = np.ascontiguousarray(free, dtype=np.bool_)
@@ -214,7 +223,7 @@ class VelocitySafetyFilter:
         self.origin = (float(origin[0]), float(origin[1]))
         self.resolution = float(map_prior["resolution_cm"])
         self.robot_radius_cm = float(robot_radius_cm)
-        self.horizon_s = float(params.safety_horizon_s)
+        self.horizon_s = float(params.safety_horizon_cm) / float(max_speed_cm_s)
         self.margin_cm = float(params.safety_margin_cm)
         self.static_horizon_s = float(static_horizon_s)
         #: steps on which the wanted velocity was unsafe and the filter changed it

@@ -421,7 +421,9 @@ def plot_metric_boxes(records: Sequence[EpisodeRecord], env_id: str, path: Path)
 
     mine = [r for r in records if r.env_id == env_id]
     agents = _ordered(list(dict.fromkeys(r.agent for r in mine)))
-    figure = _figure(14.0, 7.5)
+    # a variant's spec on one line per part, so long specs do not run into each other
+    labels = [agent.replace(":", "\n") for agent in agents]
+    figure = _figure(max(14.0, 1.1 * len(agents) * 2), 8.5)
     axes = figure.subplots(2, 4).ravel()
     for ax, (name, label, success_only) in zip(axes, _BOX_METRICS, strict=False):
         data = []
@@ -436,7 +438,7 @@ def plot_metric_boxes(records: Sequence[EpisodeRecord], env_id: str, path: Path)
             )
             data.append(values[np.isfinite(values)])
         ax.boxplot(data, showmeans=True)
-        ax.set_xticks(range(1, len(agents) + 1), agents, rotation=30)
+        ax.set_xticks(range(1, len(agents) + 1), labels, rotation=90, fontsize=7)
         ax.set_title(label + (" [success]" if success_only else ""), fontsize=10)
         ax.grid(axis="y", alpha=0.3)
     ax = axes[len(_BOX_METRICS)]
@@ -445,11 +447,11 @@ def plot_metric_boxes(records: Sequence[EpisodeRecord], env_id: str, path: Path)
         shares = np.array(
             [np.mean([r.outcome == outcome for r in mine if r.agent == agent]) for agent in agents]
         )
-        ax.bar(agents, shares, bottom=bottom, color=_OUTCOME_COLOURS[outcome], label=outcome)
+        ax.bar(labels, shares, bottom=bottom, color=_OUTCOME_COLOURS[outcome], label=outcome)
         bottom += shares
     ax.set_ylim(0, 1)
     ax.set_title("outcomes", fontsize=10)
-    ax.tick_params(axis="x", rotation=30)
+    ax.tick_params(axis="x", rotation=90, labelsize=7)
     ax.legend(fontsize=7, loc="lower right")
     for ax in axes[len(_BOX_METRICS) + 1 :]:
         ax.set_visible(False)
