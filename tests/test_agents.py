@@ -188,13 +188,20 @@ def test_actions_in_action_space_and_plan_arrays(name):
             break
     stats = agent.stats()
     assert stats["plan_time_s"] > 0
-    assert isinstance(stats["stuck"], bool)
     planned = np.asarray(stats["planned_path_cm"])
-    assert planned.ndim == 2 and planned.shape[1] == 2 and len(planned) >= 2
-    assert np.asarray(stats["switch_points_cm"]).reshape(-1, 2).shape[1] == 2
-    for key in ("candidate_paths_cm", "path_net_cm"):
-        assert isinstance(stats[key], list)
-        assert all(np.asarray(p).ndim == 2 and np.asarray(p).shape[1] == 2 for p in stats[key])
+    # the first plan starts at the robot and ends at the goal; a planner's plan stays off
+    # the blocks of the prior inflated by the robot radius (sampled every cm)
+    assert np.hypot(*(planned[-1] - info["goal_cm"])) < 1.0
+    if name != "pf":  # the plain field's "plan" is the straight line it is attracted along
+        prior = info["map_prior"]
+        for a, b in zip(planned[:-1], planned[1:]):
+            n = max(int(np.hypot(*(b - a))), 1) + 1
+            for x, y in a + np.linspace(0, 1, n)[:, None] * (b - a):
+                assert not prior["occupancy"][int(y), int(x)], (name, x, y)
+    # 150 periods of acting got the robot closer to the goal
+    start_gap = np.hypot(*(info["start_cm"] - info["goal_cm"]))
+    assert np.hypot(*(observation["position"] - info["goal_cm"])) < start_gap - 20.0
+
     # the env accepts the plan as a render overlay
     env.unwrapped.set_render_overlay(
         planned_path_cm=stats["planned_path_cm"],

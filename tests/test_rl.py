@@ -187,11 +187,25 @@ def test_shipped_policy_loads_by_env_id_and_acts_deterministically(env_id: str) 
 
 
 @pytest.mark.parametrize("env_id", SHIPPED_IDS)
-def test_shipped_policy_records_its_held_out_evaluation(env_id: str) -> None:
+def test_shipped_policy_reproduces_its_recorded_held_out_evaluation(env_id: str) -> None:
+    # the success rate the policy file claims (100 held-out test seeds) must lie within the
+    # Wilson 95% interval of what the shipped policy does on the first 20 of those seeds
+    pytest.importorskip("stable_baselines3")
+    from dpf_gym.evaluation.runner import run_episode
+    from dpf_gym.evaluation.stats import wilson_interval
+
     config_path = shipped_policies()[env_id].with_suffix(".config.json")
     config = json.loads(config_path.read_text())
     final = config["results"]["final_eval"]
     assert final["episodes"] == 100 and final["first_seed"] == REPORT_SEED_START
+    env = gym.make(env_id)
+    seeds = range(REPORT_SEED_START, REPORT_SEED_START + 20)
+    outcomes = [
+        run_episode(env_id, "rl", s, agent_params={"env_id": env_id}, env=env).outcome
+        for s in seeds
+    ]
+    low, high = wilson_interval(outcomes.count("success"), len(outcomes))
+    assert low <= final["success_rate"] <= high, (outcomes, final["success_rate"])
     curve_path = config_path.with_name(config_path.name.replace(".config.", ".learning_curve."))
     assert json.loads(curve_path.read_text())["evaluations"]
 
