@@ -10,7 +10,8 @@ Units are cm and s; origin bottom-left, x right, y up.
   thick boxes just outside the map, so the robot and the lidar meet it like any block.
 * Moving bodies are circles or axis-aligned boxes on kinematic bodies. Their motion models
   (see :class:`dpf_gym.config.MovingBodyConfig`) run in one compiled kernel per control step,
-  which checks each move against the static boxes and the map edge: a body never enters a
+  which checks each move against the static boxes and the map edge, all along the move and
+  not only where it ends (so no speed steps a body over a thin block): a body never enters a
   block or leaves the map (it reflects, or waits a step when boxed in). Moving bodies pass
   through each other.
 * The robot is a dynamic disc with infinite moment, driven holonomically: its velocity is
@@ -40,7 +41,15 @@ import pymunk
 
 from dpf_gym.geometry import box_hits_rects, circle_hits_rects, surface_distance
 
-__all__ = ["BodyArrays", "WorldLayout", "World", "MOTION_CODES", "wall_rects", "body_is_free"]
+__all__ = [
+    "BodyArrays",
+    "WorldLayout",
+    "World",
+    "MOTION_CODES",
+    "wall_rects",
+    "body_is_free",
+    "body_path_is_free",
+]
 
 #: motion model name -> code used by the compiled kernel
 MOTION_CODES = {"linear": 0, "patrol": 1, "crossing": 2, "random_walk": 3}
@@ -139,6 +148,70 @@ def body_is_free(x, y, hx, hy, circle, rects):
 
 
 @numba.njit(cache=True)
+def body_path_is_free(x0, y0, x1, y1, hx, hy, circle, rects):
+    """Whether a body moving in a straight line from ``(x0, y0)`` to ``(x1, y1)`` stays out
+    of every box all the way (not only at the ends): the swept test that keeps a fast body
+    from stepping over a thin block, or cutting a block's corner, between two checks.
+
+    A box body overlaps a box exactly when its centre is strictly inside the box grown by
+    its half extents (a slab test on the segment); a disc when the segment passes closer
+    than its radius to the box (the distance between a segment and a box that it does not
+    cross is reached at an end of the segment or at a corner of the box).
+    """
+    if not body_is_free(x1, y1, hx, hy, circle, rects):
+        return False
+    dx = x1 - x0
+    dy = y1 - y0
+    for j in range(rects.shape[0]):
+        if circle:
+            gx = 0.0
+            gy = 0.0
+        else:
+            gx = hx
+            gy = hy
+        # slab test against the box grown by (gx, gy), open interval (strict overlap)
+        t_in = 0.0
+        t_out = 1.0
+        crosses = True
+        for axis in range(2):
+            o = x0 if axis == 0 else y0
+            d = dx if axis == 0 else dy
+            lo = rects[j, 0] - gx if axis == 0 else rects[j, 1] - gy
+            hi = rects[j, 2] + gx if axis == 0 else rects[j, 3] + gy
+            if d == 0.0:
+                if not (lo < o < hi):
+                    crosses = False
+                    break
+            else:
+                ta = (lo - o) / d
+                tb = (hi - o) / d
+                if ta > tb:
+                    ta, tb = tb, ta
+                t_in = max(t_in, ta)
+                t_out = min(t_out, tb)
+                if t_in >= t_out:
+                    crosses = False
+                    break
+        if crosses:
+            return False
+        if circle:
+            r2 = hx * hx
+            if not body_is_free(x0, y0, hx, hx, True, rects[j : j + 1]):
+                return False
+            length2 = dx * dx + dy * dy
+            for corner in range(4):
+                cx = rects[j, 0] if corner % 2 == 0 else rects[j, 2]
+                cy = rects[j, 1] if corner < 2 else rects[j, 3]
+                t = 0.0 if length2 == 0.0 else ((cx - x0) * dx + (cy - y0) * dy) / length2
+                t = min(max(t, 0.0), 1.0)
+                ex = x0 + t * dx - cx
+                ey = y0 + t * dy - cy
+                if ex * ex + ey * ey < r2:
+                    return False
+    return True
+
+
+@numba.njit(cache=True)
 def _advance_bodies(
     pos,
     half,
@@ -164,8 +237,9 @@ def _advance_bodies(
     body needs updating).
 
     Free bodies (linear, random walk) try their move, then the move with x reflected, with y
-    reflected, with both; the first that keeps the body out of every box wins and sets the
-    new heading. Boxed in, the body waits. Path bodies (patrol, crossing) advance their arc
+    reflected, with both; the first that keeps the body out of every box all along the move
+    (:func:`body_path_is_free`, so no speed steps it over a thin block or through a corner)
+    wins and sets the new heading. Boxed in, the body waits. Path bodies (patrol, crossing) advance their arc
     position on a back-and-forth cycle of length 2L along their polyline.
     """
     for k in range(pos.shape[0]):
@@ -182,7 +256,9 @@ def _advance_bodies(
                 sy = -1.0 if attempt >= 2 else 1.0
                 nx = pos[k, 0] + sx * vx * dt
                 ny = pos[k, 1] + sy * vy * dt
-                if body_is_free(nx, ny, half[k, 0], half[k, 1], is_circle[k], rects):
+                if body_path_is_free(
+                    pos[k, 0], pos[k, 1], nx, ny, half[k, 0], half[k, 1], is_circle[k], rects
+                ):
                     out[k, 0] = nx
                     out[k, 1] = ny
                     if attempt > 0:
