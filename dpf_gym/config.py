@@ -34,6 +34,12 @@ __all__ = [
     "EnvConfig",
     "MOTION_MODELS",
     "CROSSING_PHASES",
+    "CONTACT_SLOP_CM",
+    "CONTACT_BIAS",
+    "MAX_OVERLAP_FRACTION",
+    "robot_contact_overlap_cm",
+    "max_safe_speed_cm_s",
+    "check_physics_step",
 ]
 
 #: ``(xmin_cm, ymin_cm, xmax_cm, ymax_cm)``
@@ -383,6 +389,100 @@ class EpisodeConfig:
         _non_negative(owner, "stuck_progress_cm", self.stuck_progress_cm)
 
 
+#: pymunk's contact defaults, which the world keeps (``pymunk.Space().collision_slop``, the
+#: overlap a contact leaves alone, and ``.collision_bias``, the fraction of the rest left
+#: uncorrected after 1 s: ``(1 - 0.1) ** 60``); a test checks them against pymunk
+CONTACT_SLOP_CM = 0.1
+CONTACT_BIAS = (1.0 - 0.1) ** 60
+#: the deepest a robot may sink into a wall, a block or the map edge, as a fraction of its
+#: radius: the safety factor of the physics bound (see :func:`check_physics_step`)
+MAX_OVERLAP_FRACTION = 0.5
+
+
+def robot_contact_overlap_cm(
+    max_speed_cm_s: float, control_dt_s: float, physics_substeps: int
+) -> float:
+    """How deep the robot sinks into a wall when driven straight into it at full speed.
+
+    The env sets the robot's velocity to the command at every substep, so each substep moves
+    it ``v * h`` (``h = control_dt_s / physics_substeps``) further in, and pymunk's contact
+    pushes it back only by the fraction ``1 - CONTACT_BIAS ** h`` of the overlap beyond
+    ``CONTACT_SLOP_CM``. The overlap grows until the two balance, at
+    ``CONTACT_SLOP_CM + v * h / (1 - CONTACT_BIAS ** h)``: never less than one substep's
+    displacement, and about ``v / 6.3`` cm however many substeps (the contact's relaxation
+    time, not the substep, sets it). ``python -m dpf_gym.bench.tunnelling`` measures it; the
+    formula matches the deepest overlap measured there to 0.01 cm.
+    """
+    h = control_dt_s / physics_substeps
+    return CONTACT_SLOP_CM + max_speed_cm_s * h / (1.0 - CONTACT_BIAS**h)
+
+
+def max_safe_speed_cm_s(robot_radius_cm: float, control_dt_s: float, physics_substeps: int) -> float:
+    """The highest ``max_speed_cm_s`` that :func:`check_physics_step` accepts (0 if none)."""
+    allowed = MAX_OVERLAP_FRACTION * robot_radius_cm - CONTACT_SLOP_CM
+    per_speed = robot_contact_overlap_cm(1.0, control_dt_s, physics_substeps) - CONTACT_SLOP_CM
+    return max(allowed / per_speed, 0.0)
+
+
+def check_physics_step(robot: RobotConfig, episode: EpisodeConfig) -> None:
+    """Refuse a robot so fast that the physics would let it into a wall, a block or beyond
+    the map edge.
+
+    The bound: the robot's overlap with anything it is driven into
+    (:func:`robot_contact_overlap_cm`) must stay within ``MAX_OVERLAP_FRACTION`` (half) of
+    its radius, so its centre stays at least half a radius outside every block and inside
+    the map at the end of every substep. Past a whole radius the centre enters the block,
+    and the contact then pushes it out of the far side of a thin block or the edge: measured
+    (``python -m dpf_gym.bench.tunnelling``) from 20 cm/s for a 2 cm robot and 50-100 cm/s for
+    a 10 cm one at the default 0.1 s x 2 substeps. The factor 2 is the safety margin. Since
+    the overlap is at least one substep's displacement, a robot inside the bound never steps
+    over a block either, however thin: the block size does not enter the bound, so nothing
+    is left to check when a random, MovingAI or ROS map is drawn at reset.
+
+    Refused rather than derived: more substeps barely help (they lower the overlap from
+    ``0.21 v`` to at most ``0.16 v`` at the default period, measured), so no substep count
+    can save most configurations past the bound; a config inside the bound keeps its
+    substeps exactly (the presets' episodes stay bit-identical). The default robot (10 cm,
+    8 cm/s, 0.1 s x 2 substeps) sinks at most 1.6 cm and may go up to 26.6 cm/s.
+
+    Moving bodies need no bound: they are kinematic, and each move is checked all along its
+    segment (:func:`dpf_gym.physics.body_path_is_free`), so their speed ranges may be
+    anything. A moving body that pushes the robot against a block can still squeeze it in
+    (a kinematic body has infinite mass); with ``on_collision="terminate"`` (the default)
+    the episode ends at the first contact.
+
+    Raises:
+        ValueError: past the bound; the message gives the overlap, the highest speed and the
+            smallest radius allowed, and the options to change.
+    """
+    radius = robot.robot_radius_cm
+    speed = robot.max_speed_cm_s
+    dt, substeps = episode.control_dt_s, episode.physics_substeps
+    overlap = robot_contact_overlap_cm(speed, dt, substeps)
+    if overlap <= MAX_OVERLAP_FRACTION * radius:
+        return
+    fastest = max_safe_speed_cm_s(radius, dt, substeps)
+    ceiling = max_safe_speed_cm_s(radius, dt, 10**6)
+    smallest = math.ceil(overlap / MAX_OVERLAP_FRACTION * 100) / 100
+    if fastest <= 0.0:
+        raise ValueError(
+            f"robot_radius_cm={radius:g} is too small for the physics: pymunk's contact leaves "
+            f"{CONTACT_SLOP_CM:g} cm of overlap alone, more than half its radius, at any "
+            f"max_speed_cm_s; raise robot_radius_cm to >= {smallest:g} (for "
+            f"max_speed_cm_s={speed:g} at control_dt_s={dt:g}, physics_substeps={substeps})"
+        )
+    raise ValueError(
+        f"max_speed_cm_s={speed:g} is too fast for robot_radius_cm={radius:g} at "
+        f"control_dt_s={dt:g} with physics_substeps={substeps}: the contact would let the "
+        f"robot sink {overlap:.2f} cm into a wall or block (more than half its radius; past "
+        f"that it can pass through thin blocks and the map edge). Lower max_speed_cm_s to "
+        f"<= {math.floor(fastest * 100) / 100:g}, or raise robot_radius_cm to >= "
+        f"{smallest:g}; raising physics_substeps "
+        f"or lowering control_dt_s helps only a little (never past "
+        f"{math.floor(ceiling * 100) / 100:g} cm/s for this radius)"
+    )
+
+
 #: the sub-configs of EnvConfig, in the order their fields are searched
 _SECTIONS: tuple[tuple[str, type], ...] = (
     ("world", WorldConfig),
@@ -402,6 +502,9 @@ class EnvConfig:
     sensors: SensorConfig = field(default_factory=SensorConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+
+    def __post_init__(self) -> None:
+        check_physics_step(self.robot, self.episode)
 
     @staticmethod
     def override_names() -> dict[str, str]:
