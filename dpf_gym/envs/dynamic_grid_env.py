@@ -88,7 +88,7 @@ from dpf_gym.physics import (
     BodyArrays,
     World,
     WorldLayout,
-    body_is_free,
+    body_path_is_free,
     path_position,
     wall_rects,
 )
@@ -340,20 +340,23 @@ class DynamicGridEnv(gym.Env):
         )
         for index, body in enumerate(bodies):
             hx, hy = body.half_extent_cm
+            circle = body.shape == "circle"
             if body.motion in ("linear", "random_walk"):
-                points = np.array([body.position_cm], dtype=np.float64)
+                segments = [(body.position_cm, body.position_cm)]
             else:
-                wp = np.array(body.waypoints_cm, dtype=np.float64)
-                pieces = []
-                for a, b in zip(wp[:-1], wp[1:]):
-                    n = max(int(np.hypot(*(b - a))), 1) + 1
-                    pieces.append(a + np.linspace(0, 1, n)[:, None] * (b - a))
-                points = np.concatenate(pieces)
-            for x, y in points:
-                if not body_is_free(x, y, hx, hy, body.shape == "circle", layout_rects):
+                # each leg checked all along (a swept test), so a thin block between two
+                # sample points cannot hide
+                segments = list(zip(body.waypoints_cm[:-1], body.waypoints_cm[1:]))
+            for (ax, ay), (bx, by) in segments:
+                if not body_path_is_free(
+                    float(ax), float(ay), float(bx), float(by), hx, hy, circle, layout_rects
+                ):
+                    where = f"({ax:.1f}, {ay:.1f})" + (
+                        "" if (ax, ay) == (bx, by) else f"-({bx:.1f}, {by:.1f})"
+                    )
                     raise ValueError(
                         f"moving body {index} ({body.motion}, {body.shape}) overlaps a static "
-                        f"block or the map edge at ({x:.1f}, {y:.1f}) cm; move its "
+                        f"block or the map edge at {where} cm; move its "
                         "position_cm/waypoints_cm into free space"
                     )
 
