@@ -417,7 +417,9 @@ def robot_contact_overlap_cm(
     return CONTACT_SLOP_CM + max_speed_cm_s * h / (1.0 - CONTACT_BIAS**h)
 
 
-def max_safe_speed_cm_s(robot_radius_cm: float, control_dt_s: float, physics_substeps: int) -> float:
+def max_safe_speed_cm_s(
+    robot_radius_cm: float, control_dt_s: float, physics_substeps: int
+) -> float:
     """The highest ``max_speed_cm_s`` that :func:`check_physics_step` accepts (0 if none)."""
     allowed = MAX_OVERLAP_FRACTION * robot_radius_cm - CONTACT_SLOP_CM
     per_speed = robot_contact_overlap_cm(1.0, control_dt_s, physics_substeps) - CONTACT_SLOP_CM
