@@ -264,7 +264,8 @@ def test_skipping_contact_free_physics_changes_no_observation_reward_or_metric(e
 @pytest.mark.parametrize(
     "rates",
     [
-        {"physics_substeps": 1, "max_speed_cm_s": 25.0},
+        # the fastest robot the physics bound accepts at one substep is 22.9 cm/s (issue 15)
+        {"physics_substeps": 1, "max_speed_cm_s": 22.0},
         {"physics_substeps": 3, "control_dt_s": 0.5},
     ],
 )
