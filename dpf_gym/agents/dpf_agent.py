@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from numba import njit
@@ -126,6 +126,9 @@ class DPFParams(SafetyParams):
             (False for its ablation).
         safety_filter: the shared velocity safety filter (on here; see
             :class:`~dpf_gym.agents.safety.SafetyParams` for its horizon and margin).
+        local_controller: ``"potential_field"`` (the paper's execution: attraction to the
+            look-ahead point plus repulsion) or ``"tracker"`` (the shared pure-pursuit
+            tracker that A* uses, without forces).
         command_smoothing: weight of the previous command in a first-order filter of the
             local controller's output (0 = off). Near a block's corner the repulsion's
             direction turns within a cell or two and the raw command zig-zags; the filter
@@ -165,6 +168,7 @@ class DPFParams(SafetyParams):
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
+    local_controller: Literal["potential_field", "tracker"] = "potential_field"
 
     def candidate_kwargs(self) -> dict[str, float]:
         """The :func:`~dpf_gym.planning.candidate_paths` options these parameters set."""
@@ -187,6 +191,11 @@ class DPFParams(SafetyParams):
     def __post_init__(self) -> None:
         owner = type(self).__name__
         check_safety_params(self)
+        if self.local_controller not in ("potential_field", "tracker"):
+            raise ValueError(
+                f"{owner}.local_controller={self.local_controller!r} must be "
+                "'potential_field' (the paper's) or 'tracker' (the shared pure pursuit)"
+            )
         for name in ("switching", "replan"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{owner}.{name}={getattr(self, name)!r} must be true or false")
@@ -489,6 +498,8 @@ class DynamicDPFAgent(Agent):
                 self._on_block(observation)
             else:
                 self._blocked_steps = 0
+        if params.local_controller == "tracker":
+            return self._tracker_command(observation, px, py)
         cx, cy = tracker.carrot_cm
         field = self._map.field
         velocity = observation["velocity"]
@@ -535,6 +546,23 @@ class DynamicDPFAgent(Agent):
         self._last_command = (want_x, want_y)
         scale = 1.0 / max_speed
         return np.array([want_x * scale, want_y * scale], dtype=np.float32)
+
+    def _tracker_command(self, observation: dict[str, np.ndarray], px: float, py: float):
+        """``local_controller="tracker"``: the shared pure-pursuit tracker on the selected
+        route (re-projected, since a switch may just have replaced it), then the safety
+        filter; no potential-field forces, so no zig-zag near block corners."""
+        tracker = self._tracker
+        cx, cy = tracker.update(observation["position"])
+        dx, dy = cx - px, cy - py
+        norm = math.hypot(dx, dy)
+        if norm < 1e-9:
+            return np.zeros(2, dtype=np.float32)
+        max_speed = self.robot.max_speed_cm_s
+        speed = tracker.speed() * max_speed
+        want_x, want_y = dx / norm * speed, dy / norm * speed
+        if self._safety is not None and observation["obstacles_mask"].any():
+            want_x, want_y = self._safety.filter(observation, want_x, want_y)
+        return np.array([want_x / max_speed, want_y / max_speed], dtype=np.float32)
 
     def _blocked(
         self, observation: dict[str, np.ndarray], route: _Route, progress_cm: float
