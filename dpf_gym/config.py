@@ -327,6 +327,11 @@ class EpisodeConfig:
     the current one, is compared, so a detour that first climbs the cost-to-go counts as
     not progressing only for as long as it stays above the best point. ``stuck_window_s=0``
     turns the rule off.
+
+    Privileged channel (for oracles only, off by default): ``privileged_info=True`` adds
+    ``info["future_bodies"]`` at reset, every moving body's shape, size and position at every
+    control period up to ``privileged_horizon_steps`` (None: the id's ``max_episode_steps``).
+    The evaluation runner turns it on only for agents that declare ``privileged = True``.
     """
 
     control_dt_s: float = 0.1
@@ -339,9 +344,20 @@ class EpisodeConfig:
     on_collision: Literal["terminate", "continue"] = "terminate"
     stuck_window_s: float = 30.0
     stuck_progress_cm: float = 10.0
+    privileged_info: bool = False
+    privileged_horizon_steps: int | None = None
 
     def __post_init__(self) -> None:
         owner = "EpisodeConfig"
+        if not isinstance(self.privileged_info, bool):
+            _fail(owner, "privileged_info", self.privileged_info, "must be a bool")
+        horizon = self.privileged_horizon_steps
+        if horizon is not None and (
+            isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= 10**6
+        ):
+            _fail(
+                owner, "privileged_horizon_steps", horizon, "must be None or an int in [1, 1e6]"
+            )
         _positive(owner, "control_dt_s", self.control_dt_s)
         if self.control_dt_s > 2.0:
             _fail(owner, "control_dt_s", self.control_dt_s, "must be <= 2.0 s")

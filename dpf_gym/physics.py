@@ -31,6 +31,7 @@ Units are cm and s; origin bottom-left, x right, y up.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -40,7 +41,14 @@ import pymunk
 
 from dpf_gym.geometry import box_hits_rects, circle_hits_rects, surface_distance
 
-__all__ = ["BodyArrays", "WorldLayout", "World", "MOTION_CODES", "wall_rects", "body_is_free"]
+__all__ = [
+    "BodyArrays",
+    "WorldLayout",
+    "World",
+    "MOTION_CODES",
+    "wall_rects",
+    "body_is_free",
+]
 
 #: motion model name -> code used by the compiled kernel
 MOTION_CODES = {"linear": 0, "patrol": 1, "crossing": 2, "random_walk": 3}
@@ -273,6 +281,28 @@ def _period_kernel(
         x = x + cmd_x * h
         y = y + cmd_y * h
     return n_changed, True, x, y
+
+
+@numba.njit(cache=True)
+def _future_kernel(
+    pos, half, is_circle, motion, speed, heading, noise, wp, wp_arc, n_wp, arc, rects, dt, track
+):  # fmt: skip
+    """Run :func:`_advance_bodies` ``track.shape[0] - 1`` times on (copies of) the bodies'
+    arrays, writing the positions after each period to ``track[1:]`` (``track[0]`` is the
+    start). ``noise[t]`` holds period ``t``'s heading changes (see :meth:`World.future_positions`).
+    The same kernel and the same float operations as :meth:`World.step`, so the same bits."""
+    n = pos.shape[0]
+    out = np.empty_like(pos)
+    vel = np.zeros_like(pos)
+    changed = np.zeros(n, dtype=np.bool_)
+    track[0] = pos
+    for t in range(track.shape[0] - 1):
+        _advance_bodies(
+            pos, half, is_circle, motion, speed, heading, noise[t], wp, wp_arc, n_wp, arc,
+            rects, dt, out, vel, changed,
+        )  # fmt: skip
+        pos, out = out, pos
+        track[t + 1] = pos
 
 
 def path_position(waypoints: np.ndarray, arc_cm: float) -> np.ndarray:
@@ -546,6 +576,42 @@ class World:
         """The robot's pymunk body, up to date with the reference state."""
         self._sync_space()
         return self._robot
+
+    # -- the privileged channel --------------------------------------------------------
+    def future_positions(self, n_steps: int) -> np.ndarray:
+        """Where every moving body will be after each of the next ``n_steps`` control
+        periods, ``(n_steps + 1, K, 2)`` (row 0: now), whatever the robot does.
+
+        Bodies are kinematic and ignore the robot, so their future depends only on their
+        state and on the world's RNG (the heading noise of random-walk bodies). Both are
+        copied: the episode's own state and RNG are untouched, and the rows are bit-identical
+        to :attr:`bodies` ``.position_cm`` after each :meth:`step`. The noise is drawn in the
+        same blocks of 256 periods as :meth:`_next_noise_row` draws them.
+        """
+        if not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise ValueError(f"n_steps={n_steps!r} must be a whole number >= 0")
+        b = self.bodies
+        k = b.count
+        track = np.zeros((int(n_steps) + 1, k, 2))
+        if k == 0:
+            return track
+        if self._has_random_walk:
+            rng = copy.deepcopy(self.rng)
+            rows = [self._noise[self._noise_index :]]
+            have = rows[0].shape[0]
+            while have < n_steps:
+                block = rng.normal(0.0, 1.0, (256, k)) * b.heading_noise_rad
+                rows.append(block)
+                have += 256
+            noise = np.ascontiguousarray(np.concatenate(rows)[: max(n_steps, 1)])
+        else:
+            noise = np.zeros((max(n_steps, 1), k))
+        _future_kernel(
+            b.position_cm.copy(), b.half_extent_cm, b.is_circle, b.motion, b.speed_cm_s,
+            b.heading_rad.copy(), noise, b.waypoints_cm, b.waypoint_arc_cm, b.n_waypoints,
+            b.arc_cm.copy(), self._blocking_rects, self.layout.control_dt_s, track,
+        )  # fmt: skip
+        return track
 
     # -- queries ----------------------------------------------------------------------
     @property

@@ -53,6 +53,7 @@ def write(folder: Path, text: str, name: str = "world.yaml") -> Path:
 _ADDED_DEFAULTS = (
     ", crossing_phase='shortest_path'",
     ", stuck_window_s=30.0, stuck_progress_cm=10.0",
+    ", privileged_info=False, privileged_horizon_steps=None",
 )
 
 

@@ -64,7 +64,8 @@ TypeError listing the valid ones.
 
 ## Version History
 
-* v0: initial release.
+* v0: initial release; the privileged channel (``privileged_info``, off by default)
+  added later, changing nothing of an episode without it.
 """
 
 from __future__ import annotations
@@ -429,9 +430,37 @@ class DynamicGridEnv(gym.Env):
             "goal_cm": goal.copy(),
             "metrics": self._metrics(),
         }
+        if cfg.episode.privileged_info:
+            info["future_bodies"] = self._future_bodies()
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _future_bodies(self) -> dict[str, Any]:
+        """``info["future_bodies"]`` (the privileged channel; see the module docstring)."""
+        horizon = self.config.episode.privileged_horizon_steps
+        if horizon is None and self.spec is not None:
+            # Gymnasium strips max_episode_steps from the unwrapped env's spec: read the
+            # registered id's TimeLimit instead
+            from gymnasium.envs.registration import registry
+
+            registered = registry.get(self.spec.id)
+            horizon = registered.max_episode_steps if registered is not None else None
+        if horizon is None:
+            raise ValueError(
+                "privileged_info=True needs the episode's horizon, and this env has no "
+                "max_episode_steps in its spec: pass privileged_horizon_steps=N as well"
+            )
+        bodies = self._world.bodies
+        return {
+            "position_cm": self._world.future_positions(int(horizon)),
+            "shape": ["circle" if c else "box" for c in bodies.is_circle.tolist()],
+            "is_circle": bodies.is_circle.copy(),
+            "half_extent_cm": bodies.half_extent_cm.copy(),
+            "radius_cm": bodies.bounding_radius_cm.copy(),
+            "control_dt_s": float(self._control_dt),
+            "horizon_steps": int(horizon),
+        }
 
     def step(self, action):
         world = self._world

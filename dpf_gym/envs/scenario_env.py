@@ -47,6 +47,9 @@ def make_scenario_env(
             'scenario="world.yaml")'
         )
     spec = resolve_scenario(scenario)
+    if overrides.get("privileged_info") and overrides.get("privileged_horizon_steps") is None:
+        # the TimeLimit sits inside this entry point, so the env cannot read it from its spec
+        overrides["privileged_horizon_steps"] = spec.max_episode_steps
     try:
         env = DynamicGridEnv(
             preset=spec.name, render_mode=render_mode, config=spec.config, **overrides
