@@ -7,6 +7,7 @@ and its parameters only (never the env). Registered names:
 * ``"pf"``: plain potential field (Khatib), stalls in local minima and reports ``stuck``;
 * ``"dpf"``: Dynamic D-PF, the paper's method (candidate paths, path-net, eq. 6 selection,
   switching on perceived moving bodies);
+* ``"oracle"``: SIPP on the bodies' true future (privileged: the yardstick, not a competitor);
 * ``"rl"``: a trained stable-baselines3 policy, when :mod:`dpf_gym.agents.rl_agent` exists.
 
 A *spec* names an agent with parameters, ``NAME`` or ``NAME:KEY=VALUE[:KEY=VALUE...]``
@@ -56,6 +57,14 @@ try:
     AGENTS["dpf"] = DynamicDPFAgent
 except ModuleNotFoundError as e:
     if e.name != "dpf_gym.agents.dpf_agent":
+        raise
+
+try:
+    from dpf_gym.agents.oracle_agent import OracleAgent
+
+    AGENTS["oracle"] = OracleAgent
+except ModuleNotFoundError as e:
+    if e.name != "dpf_gym.agents.oracle_agent":
         raise
 
 try:

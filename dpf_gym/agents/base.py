@@ -95,6 +95,10 @@ class Agent(abc.ABC):
     name: ClassVar[str] = ""
     #: parameter dataclass of the agent
     Params: ClassVar[type[AgentParams]] = AgentParams
+    #: True for an agent that needs the env's privileged channel (``info["future_bodies"]``,
+    #: the bodies' true future; DESIGN.md, the fairness boundary): only such an agent gets
+    #: it from the runner, and every table marks its rows
+    privileged: ClassVar[bool] = False
 
     def __init__(
         self, observation_space: spaces.Space, action_space: spaces.Space, **params: Any

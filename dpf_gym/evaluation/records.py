@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import math
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -59,6 +60,11 @@ class EpisodeRecord:
     mean_clearance_cm: float
     smoothness: float
     steps: int
+    #: on dynamic ids: whether the oracle found a safe timed path for this (env, seed), and
+    #: its travel time when it succeeded (joined from the oracle's records by
+    #: :mod:`dpf_gym.evaluation.oracle_join`; None / NaN where no oracle ran)
+    oracle_solvable: bool | None = None
+    oracle_travel_time_s: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -93,8 +99,16 @@ TIMING_FIELDS: tuple[str, ...] = (
 )
 
 # field types as written in the class (strings under ``from __future__ import annotations``)
+def _optional_bool(text: str) -> bool | None:
+    if text in ("", "None"):
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    raise ValueError(f"expected True, False or None, got {text!r}")
+
+
 _FIELD_TYPES = {
-    f.name: {"str": str, "int": int, "float": float}[str(f.type)]
+    f.name: {"str": str, "int": int, "float": float, "bool | None": _optional_bool}[str(f.type)]
     for f in dataclasses.fields(EpisodeRecord)
 }
 

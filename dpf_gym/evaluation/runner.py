@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -10,20 +11,48 @@ import gymnasium as gym
 
 from dpf_gym.evaluation.records import EpisodeRecord
 
-__all__ = ["AGENT_INFO_KEYS", "agent_reset_info", "run_episode"]
+__all__ = [
+    "AGENT_INFO_KEYS",
+    "PRIVILEGED_INFO_KEYS",
+    "agent_reset_info",
+    "episode_env_kwargs",
+    "is_privileged",
+    "run_episode",
+]
 
 #: called after every step with (env, agent, observation, info); e.g. to render frames
 StepCallback = Callable[[gym.Env, Any, dict, dict], None]
 
 
-def agent_reset_info(info: dict[str, Any]) -> dict[str, Any]:
+def agent_reset_info(info: dict[str, Any], agent: Any = None) -> dict[str, Any]:
     """What an agent may see of the env's reset info (DESIGN.md, the fairness boundary):
-    ``map_prior`` and ``robot``, nothing else."""
-    return {key: info[key] for key in AGENT_INFO_KEYS if key in info}
+    ``map_prior`` and ``robot``, nothing else; and ``future_bodies`` (the privileged
+    channel) for an ``agent`` whose class declares ``privileged = True``, never otherwise."""
+    keys = AGENT_INFO_KEYS + (PRIVILEGED_INFO_KEYS if getattr(agent, "privileged", False) else ())
+    return {key: info[key] for key in keys if key in info}
 
 
 #: the reset-info entries handed to an agent
 AGENT_INFO_KEYS = ("map_prior", "robot")
+#: the reset-info entries handed only to privileged agents (the oracle)
+PRIVILEGED_INFO_KEYS = ("future_bodies",)
+
+
+def is_privileged(agent_name: str) -> bool:
+    """Whether an agent name or spec names a privileged agent (``privileged = True``)."""
+    from dpf_gym.agents import AGENTS, agent_base_name
+
+    cls = AGENTS.get(agent_base_name(agent_name))
+    return bool(getattr(cls, "privileged", False))
+
+
+def episode_env_kwargs(agent_name: str, env_kwargs: dict[str, Any] | None = None) -> dict:
+    """``gym.make`` overrides for an episode of ``agent_name``: the privileged channel is
+    turned on for privileged agents only."""
+    kwargs = dict(env_kwargs or {})
+    if is_privileged(agent_name):
+        kwargs["privileged_info"] = True
+    return kwargs
 
 
 def run_episode(
@@ -52,13 +81,21 @@ def run_episode(
         env_kwargs: overrides for ``gym.make``.
         agent_params: parameters for :func:`dpf_gym.agents.make_agent` (added to the spec's).
         on_step: optional callback after each step (rendering, tracing).
-        env: an already made env to reuse (its id must be ``env_id``).
+        env: an already made env to reuse (its id must be ``env_id``). For a privileged
+            agent (``privileged = True``, the oracle) it must have the privileged channel on
+            (``privileged_info=True``); if it has not, a privileged env is made instead.
+
+    A privileged agent's episode runs on an env made with ``privileged_info=True`` and its
+    reset gets ``future_bodies`` too; no other agent's does.
     """
     from dpf_gym.agents import make_agent
 
+    privileged = is_privileged(agent_name)
+    if privileged and env is not None and not env.unwrapped.config.episode.privileged_info:
+        env = None
     own_env = env is None
     if env is None:
-        env = gym.make(env_id, **(env_kwargs or {}))
+        env = gym.make(env_id, **episode_env_kwargs(agent_name, env_kwargs))
     try:
         agent = make_agent(
             agent_name, env.observation_space, env.action_space, **(agent_params or {})
@@ -66,7 +103,7 @@ def run_episode(
         observation, info = env.reset(seed=seed)
         plan_time = 0.0
         started = time.perf_counter()
-        agent.reset(observation, agent_reset_info(info))
+        agent.reset(observation, agent_reset_info(info, agent))
         plan_time += time.perf_counter() - started
         shortest = float(info["metrics"]["shortest_length_cm"])
         if on_step is not None:
@@ -106,7 +143,19 @@ def run_episode(
             mean_clearance_cm=float(metrics["mean_clearance_cm"]),
             smoothness=float(metrics["smoothness"]),
             steps=int(metrics["steps"]),
+            **_oracle_fields(stats, outcome, float(metrics["travel_time_s"])),
         )
     finally:
         if own_env:
             env.close()
+
+
+def _oracle_fields(stats: dict[str, Any], outcome: str, travel_time_s: float) -> dict[str, Any]:
+    """The oracle's own record carries its solvability and (on success) travel time; other
+    agents get theirs joined later (:mod:`dpf_gym.evaluation.oracle_join`)."""
+    if "oracle_solvable" not in stats:
+        return {}
+    return {
+        "oracle_solvable": bool(stats["oracle_solvable"]),
+        "oracle_travel_time_s": travel_time_s if outcome == "success" else math.nan,
+    }
