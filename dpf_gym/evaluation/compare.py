@@ -398,7 +398,7 @@ def _warm_up(env: Any, env_id: str, agent: str) -> None:
         agent, env.observation_space, env.action_space, **agent_params_for(agent, env_id)
     )
     observation, info = env.reset(seed=0)
-    instance.reset(observation, agent_reset_info(info))
+    instance.reset(observation, agent_reset_info(info, instance))
     instance.predict(observation, deterministic=True)
     # the per-map preprocessing is charged to the first real episode (plan_time_offline_s)
     StaticMap.clear_cache()
@@ -408,9 +408,13 @@ def run_job(job: Job) -> EpisodeRecord:
     """Run one episode of a sweep (top-level, so worker processes can run it)."""
     import gymnasium as gym
 
-    env = _ENVS.get(job.env_id)
+    from dpf_gym.evaluation.runner import episode_env_kwargs
+
+    kwargs = episode_env_kwargs(job.agent)  # the privileged channel for the oracle only
+    key = (job.env_id, bool(kwargs))
+    env = _ENVS.get(key)
     if env is None:
-        env = _ENVS[job.env_id] = gym.make(job.env_id)
+        env = _ENVS[key] = gym.make(job.env_id, **kwargs)
     try:
         _warm_up(env, job.env_id, job.agent)
         return run_episode(
@@ -781,7 +785,7 @@ def run_compare(
 
     from rich.console import Console
 
-    from dpf_gym.evaluation import report
+    from dpf_gym.evaluation import oracle_join, report
     from dpf_gym.evaluation.stats import paired_comparisons, summarize
 
     if workers < 1:
@@ -794,6 +798,8 @@ def run_compare(
     if done_before:
         console.print(f"resuming {out_dir}: {done_before} of {total} episodes already done")
     records = sweep(plan.jobs(), out_dir / RECORDS_NAME, workers=workers, progress=progress)
+    records = oracle_join.join_oracle(records)  # oracle_solvable, oracle_travel_time_s
+    write_records(out_dir / RECORDS_NAME, records)
     timings = {"sweep": time.perf_counter() - started}
     if done_before:
         console.print(
@@ -831,11 +837,13 @@ def run_compare(
         "figures": [name for name, _ in figure_list],
         "stats": summary,
         "paired": paired,
+        "oracle": {env_id: oracle_join.yardstick(records, env_id) for env_id in plan.env_ids},
     }
     files["summary"].write_text(json.dumps(_jsonable(payload), indent=2) + "\n")
     markdown = report.render_markdown(
         plan.to_json(), summary, notes, figure_list, timings, plan.skipped, paired
     )
+    markdown += oracle_join.yardstick_markdown(records, plan.env_ids)
     if warnings:
         markdown += "\n## Warnings\n\n" + "\n".join(f"- {w}" for w in warnings) + "\n"
     files["report"].write_text(markdown)
@@ -848,7 +856,7 @@ def run_compare(
 
 def print_report(result: CompareResult, console: Any, workers: int) -> None:
     """The tables, the notes on differences and the timings, on a rich console."""
-    from dpf_gym.evaluation import report
+    from dpf_gym.evaluation import oracle_join, report
 
     summary = result.summary
     first = report.table_i(summary)
@@ -871,6 +879,9 @@ def print_report(result: CompareResult, console: Any, workers: int) -> None:
             for line in report.ablation_readings(summary, env_id):
                 console.print(f"  • {line}", highlight=False)
         table = report.paired_table(result.paired, env_id)
+        if table is not None:
+            console.print(table.to_rich())
+        table = oracle_join.yardstick_table(result.records, env_id)
         if table is not None:
             console.print(table.to_rich())
     timings = ", ".join(f"{k} {v:.1f} s" for k, v in result.timings_s.items())

@@ -19,6 +19,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from dpf_gym.evaluation.oracle_join import agent_label
+
 __all__ = [
     "PAPER_TABLE_I",
     "PAPER_TABLE_II",
@@ -210,7 +212,7 @@ def paired_table(paired: Mapping[str, Any], env_id: str) -> Table | None:
         entry = by_agent[agent]
         cells = entry["success_table"]
         row = [
-            agent,
+            agent_label(agent),
             str(entry["seeds"]),
             str(cells["both"]),
             str(cells["only_agent"]),
@@ -287,7 +289,10 @@ def table_i(summary: Mapping[str, Any], env_id: str = STATIC_ENV) -> Table | Non
     if not by_agent:
         return None
     agents = _paper_rows_order(by_agent)
-    headers = [f"{PAPER_TABLE_I[a]['method']} ({a})" if a in PAPER_TABLE_I else a for a in agents]
+    headers = [
+        f"{PAPER_TABLE_I[a]['method']} ({a})" if a in PAPER_TABLE_I else agent_label(a)
+        for a in agents
+    ]
     table = Table(
         title=f"Table I: static map {env_id.split('/')[-1]}, paper vs ours",
         columns=["", *headers],
@@ -404,7 +409,7 @@ def metrics_table(
         return None
     table = Table(
         title=title or f"All agents on {env_id.split('/')[-1]}",
-        columns=["", *agents],
+        columns=["", *(agent_label(a) for a in agents)],
         caption=(
             "Rates with Wilson 95% intervals; means; [ok] over the successful episodes only, "
             "offline plan time over the episodes that computed the map's preprocessing, the "
