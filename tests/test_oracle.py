@@ -165,6 +165,7 @@ def test_sipp_reports_unsolvable_when_a_faster_body_runs_the_robot_down():
     assert not result.found
     assert result.reason == "no safe timed path within the horizon"
     assert math.isnan(result.arrival_steps)
+    assert result.position_at(1000.0)[0] < 100.0  # best effort: it got no further
 
 
 def test_sipp_plans_keep_the_margin_at_every_control_step():
@@ -258,7 +259,7 @@ def test_join_and_yardstick_by_env_and_seed(tmp_path):
     ]
     joined = join_oracle(records)
     assert joined[2].oracle_solvable is True and joined[2].oracle_travel_time_s == 100.0
-    assert joined[3].oracle_solvable is False and math.isnan(joined[3].oracle_travel_time_s)
+    assert joined[3].oracle_solvable is False and joined[3].oracle_travel_time_s is None
     table = yardstick(joined, BIG)
     assert table["astar"]["solvable"] == 1 and table["astar"]["success_on_solvable"] == 1
     assert table["astar"]["time_ratio_mean"] == pytest.approx(1.2)

@@ -72,7 +72,7 @@ def yardstick(records: Sequence[EpisodeRecord], env_id: str) -> dict[str, dict[s
             r.travel_time_s / r.oracle_travel_time_s
             for r in mine
             if r.outcome == "success"
-            and math.isfinite(r.oracle_travel_time_s)
+            and r.oracle_travel_time_s is not None
             and r.oracle_travel_time_s > 0
         ]
         out[agent] = {

@@ -12,7 +12,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import math
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -62,9 +61,10 @@ class EpisodeRecord:
     steps: int
     #: on dynamic ids: whether the oracle found a safe timed path for this (env, seed), and
     #: its travel time when it succeeded (joined from the oracle's records by
-    #: :mod:`dpf_gym.evaluation.oracle_join`; None / NaN where no oracle ran)
+    #: :mod:`dpf_gym.evaluation.oracle_join`; None where no oracle ran or it failed; None,
+    #: not NaN, so that equal records compare equal)
     oracle_solvable: bool | None = None
-    oracle_travel_time_s: float = math.nan
+    oracle_travel_time_s: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -107,8 +107,18 @@ def _optional_bool(text: str) -> bool | None:
     raise ValueError(f"expected True, False or None, got {text!r}")
 
 
+def _optional_float(text: str) -> float | None:
+    return None if text in ("", "None") else float(text)
+
+
 _FIELD_TYPES = {
-    f.name: {"str": str, "int": int, "float": float, "bool | None": _optional_bool}[str(f.type)]
+    f.name: {
+        "str": str,
+        "int": int,
+        "float": float,
+        "bool | None": _optional_bool,
+        "float | None": _optional_float,
+    }[str(f.type)]
     for f in dataclasses.fields(EpisodeRecord)
 }
 

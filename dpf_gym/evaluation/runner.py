@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -157,5 +156,5 @@ def _oracle_fields(stats: dict[str, Any], outcome: str, travel_time_s: float) ->
         return {}
     return {
         "oracle_solvable": bool(stats["oracle_solvable"]),
-        "oracle_travel_time_s": travel_time_s if outcome == "success" else math.nan,
+        "oracle_travel_time_s": travel_time_s if outcome == "success" else None,
     }

@@ -206,7 +206,7 @@ def body_clearance(x, y, bx, by, hx, hy, circle):
 
 
 @numba.njit(cache=True)
-def _stamp(positions, half, circle, n_rows, n_cols, cell, threshold, near, flags):
+def _stamp(positions, half, circle, n_rows, n_cols, cell, threshold, near, flags, touched):
     n_steps = positions.shape[0]
     reach = threshold + near
     for t in range(n_steps):
@@ -227,14 +227,20 @@ def _stamp(positions, half, circle, n_rows, n_cols, cell, threshold, near, flags
                         flags[row * n_cols + col, t] |= _NEAR
                         if d < threshold:
                             flags[row * n_cols + col, t] |= _UNSAFE
+                            touched[row * n_cols + col] = True
 
 
 @numba.njit(cache=True)
-def _intervals(flags, free_flat):
+def _intervals(flags, free_flat, touched):
+    """Safe intervals per cell; a cell no body ever made unsafe has one, the whole horizon
+    (its row of ``flags`` is not read)."""
     n_cells, n_steps = flags.shape
     counts = np.zeros(n_cells + 1, dtype=np.int64)
     for c in range(n_cells):
         if not free_flat[c]:
+            continue
+        if not touched[c]:
+            counts[c + 1] = 1
             continue
         inside = False
         for t in range(n_steps):
@@ -249,6 +255,10 @@ def _intervals(flags, free_flat):
         if not free_flat[c]:
             continue
         j = offsets[c]
+        if not touched[c]:
+            starts[j] = 0
+            ends[j] = n_steps - 1
+            continue
         inside = False
         for t in range(n_steps):
             safe = (flags[c, t] & _UNSAFE) == 0
@@ -305,13 +315,14 @@ def safe_intervals(
     threshold = grid.robot_radius_cm + float(dynamic_margin_cm)
     # half the longest move (a knight move): see the module docstring
     near = 0.5 * math.sqrt(5.0) * grid.cell_cm
+    touched = np.zeros(n_cells, dtype=np.bool_)
     if positions.shape[1]:
         _stamp(
             positions, np.ascontiguousarray(half_extent_cm, dtype=np.float64),
             np.ascontiguousarray(is_circle, dtype=np.bool_), grid.n_rows, grid.n_cols,
-            grid.cell_cm, threshold, near, flags,
+            grid.cell_cm, threshold, near, flags, touched,
         )  # fmt: skip
-    offsets, starts, ends = _intervals(flags, grid.free.reshape(-1))
+    offsets, starts, ends = _intervals(flags, grid.free.reshape(-1), touched)
     return SafeIntervals(offsets, starts, ends, flags, threshold, near)
 
 
