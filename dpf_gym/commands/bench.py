@@ -8,7 +8,12 @@ import importlib
 HELP = "run a speed benchmark (env, planners, agents) and print ratios against references"
 
 #: benchmark name -> module under dpf_gym.bench exposing ``main(argv) -> int``
-BENCHMARKS = {"env": "env_throughput", "planners": "planner_speed", "agents": "agent_speed"}
+BENCHMARKS = {
+    "env": "env_throughput",
+    "planners": "planner_speed",
+    "agents": "agent_speed",
+    "oracle": "oracle",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
