@@ -63,6 +63,7 @@ def measure(env_id: str, split: str, episodes: int) -> dict[str, Any]:
                 "collisions": record.collisions,
                 "min_clearance_cm": record.min_clearance_cm,
                 "plan_time_s": record.plan_time_s,
+                "plan_cpu_s": record.plan_cpu_s,
                 "replans": record.replans,
                 "body_speed_cm_s": seen["body_speed_cm_s"],
                 "robot_speed_cm_s": seen["robot_speed_cm_s"],
@@ -79,6 +80,8 @@ def measure(env_id: str, split: str, episodes: int) -> dict[str, Any]:
         "min_clearance_cm": min(r["min_clearance_cm"] for r in rows),
         "plan_time_median_s": statistics.median(times),
         "plan_time_max_s": max(times),
+        "plan_cpu_median_s": statistics.median(r["plan_cpu_s"] for r in rows),
+        "plan_cpu_max_s": max(r["plan_cpu_s"] for r in rows),
         "travel_time_median_s": statistics.median(
             [r["travel_time_s"] for r in rows if r["outcome"] == "success"] or [float("nan")]
         ),
@@ -103,7 +106,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{result['success']}/{result['episodes']}, solvable {result['solvable']}/"
             f"{result['episodes']}, collisions {result['collisions']}, min clearance "
             f"{result['min_clearance_cm']:.2f} cm, plan time per episode median "
-            f"{result['plan_time_median_s']:.3f} s, max {result['plan_time_max_s']:.3f} s, "
+            f"{result['plan_time_median_s']:.3f} s, max {result['plan_time_max_s']:.3f} s (CPU "
+            f"{result['plan_cpu_median_s']:.3f} s, max {result['plan_cpu_max_s']:.3f} s), "
             f"travel time median {result['travel_time_median_s']:.1f} s"
         )
         for row in result["unsolvable"]:

@@ -23,6 +23,7 @@ __all__ = [
     "OUTCOMES",
     "RECORD_FIELDS",
     "TIMING_FIELDS",
+    "JOINED_FIELDS",
     "RecordsFileError",
     "RecordWriter",
     "read_records",
@@ -83,8 +84,13 @@ class EpisodeRecord:
         return shortest / max(self.path_length_cm, shortest) if shortest > 0 else 1.0
 
     def without_timing(self) -> dict[str, Any]:
-        """The record minus wall-clock columns: equal across runs of the same episode."""
-        return {k: v for k, v in self.as_dict().items() if k not in TIMING_FIELDS}
+        """The record minus wall-clock columns and the columns joined from the oracle's
+        record (:data:`JOINED_FIELDS`): equal across runs of the same episode."""
+        return {
+            k: v
+            for k, v in self.as_dict().items()
+            if k not in TIMING_FIELDS and (k not in JOINED_FIELDS or self.agent == "oracle")
+        }
 
 
 #: column order of records.csv
@@ -97,6 +103,9 @@ TIMING_FIELDS: tuple[str, ...] = (
     "plan_time_online_s",
     "plan_cpu_s",
 )
+
+#: columns copied from the oracle's record of the same (env, seed) after a sweep
+JOINED_FIELDS: tuple[str, ...] = ("oracle_solvable", "oracle_travel_time_s")
 
 # field types as written in the class (strings under ``from __future__ import annotations``)
 def _optional_bool(text: str) -> bool | None:

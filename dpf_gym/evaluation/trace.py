@@ -93,7 +93,13 @@ def trace_episode(
     """
     import gymnasium as gym
 
-    env = gym.make(env_id, render_mode="rgb_array" if frame_every else None)
+    from dpf_gym.evaluation.runner import episode_env_kwargs
+
+    env = gym.make(
+        env_id,
+        render_mode="rgb_array" if frame_every else None,
+        **episode_env_kwargs(agent),  # the privileged channel for a privileged agent only
+    )
     control_dt_s = float(env.unwrapped.config.episode.control_dt_s)
     positions: list[np.ndarray] = []
     obstacles: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
