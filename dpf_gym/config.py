@@ -355,9 +355,7 @@ class EpisodeConfig:
         if horizon is not None and (
             isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= 10**6
         ):
-            _fail(
-                owner, "privileged_horizon_steps", horizon, "must be None or an int in [1, 1e6]"
-            )
+            _fail(owner, "privileged_horizon_steps", horizon, "must be None or an int in [1, 1e6]")
         _positive(owner, "control_dt_s", self.control_dt_s)
         if self.control_dt_s > 2.0:
             _fail(owner, "control_dt_s", self.control_dt_s, "must be <= 2.0 s")

@@ -174,9 +174,7 @@ class OracleAgent(Agent):
         self._plan = self._make_plan(np.asarray(observation["position"], dtype=np.float64), 0)
         self._stats["oracle_solvable"] = bool(self._plan.found)
         self._stats["oracle_reason"] = self._plan.reason
-        self._stats["oracle_planned_arrival_s"] = (
-            self._plan.arrival_steps * self.robot.control_dt_s
-        )
+        self._stats["oracle_planned_arrival_s"] = self._plan.arrival_steps * self.robot.control_dt_s
 
     def _make_plan(self, position: np.ndarray, step: int) -> SippResult:
         plan = plan_sipp(

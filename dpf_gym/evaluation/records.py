@@ -107,6 +107,7 @@ TIMING_FIELDS: tuple[str, ...] = (
 #: columns copied from the oracle's record of the same (env, seed) after a sweep
 JOINED_FIELDS: tuple[str, ...] = ("oracle_solvable", "oracle_travel_time_s")
 
+
 # field types as written in the class (strings under ``from __future__ import annotations``)
 def _optional_bool(text: str) -> bool | None:
     if text in ("", "None"):

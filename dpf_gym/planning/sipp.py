@@ -361,7 +361,9 @@ def _point_clear(x, y, k_step, positions, half, circle, threshold):
         hx = half[k, 0]
         hy = half[k, 0] if circle[k] else half[k, 1]
         if (
-            body_clearance(x, y, positions[k_step, k, 0], positions[k_step, k, 1], hx, hy, circle[k])
+            body_clearance(
+                x, y, positions[k_step, k, 0], positions[k_step, k, 1], hx, hy, circle[k]
+            )
             < threshold
         ):
             return False
