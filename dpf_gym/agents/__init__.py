@@ -7,6 +7,8 @@ and its parameters only (never the env). Registered names:
 * ``"pf"``: plain potential field (Khatib), stalls in local minima and reports ``stuck``;
 * ``"dpf"``: Dynamic D-PF, the paper's method (candidate paths, path-net, eq. 6 selection,
   switching on perceived moving bodies);
+* ``"dpf_plus"``: the improved variant (every departure a named parameter, measured on the
+  tune split);
 * ``"oracle"``: SIPP on the bodies' true future (privileged: the yardstick, not a competitor);
 * ``"rl"``: a trained stable-baselines3 policy, when :mod:`dpf_gym.agents.rl_agent` exists.
 
@@ -52,9 +54,10 @@ except ModuleNotFoundError as e:
         raise
 
 try:
-    from dpf_gym.agents.dpf_agent import DynamicDPFAgent
+    from dpf_gym.agents.dpf_agent import DynamicDPFAgent, DynamicDPFPlusAgent
 
     AGENTS["dpf"] = DynamicDPFAgent
+    AGENTS["dpf_plus"] = DynamicDPFPlusAgent
 except ModuleNotFoundError as e:
     if e.name != "dpf_gym.agents.dpf_agent":
         raise

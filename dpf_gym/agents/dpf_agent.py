@@ -725,3 +725,33 @@ class DynamicDPFAgent(Agent):
         self._blocked_steps = 0
         if path is not None:
             self._set_route(_Route(path, self._potential, self._map, -1))
+
+
+@dataclass(frozen=True)
+class DPFPlusParams(DPFParams):
+    """:class:`DPFParams` with the improved variant's defaults (see :class:`DynamicDPFPlusAgent`)."""
+
+    local_controller: Literal["potential_field", "tracker"] = "tracker"
+
+
+class DynamicDPFPlusAgent(DynamicDPFAgent):
+    """``dpf_plus``: Dynamic D-PF with the changes that measured better on the tune split.
+
+    Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
+    so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
+    (``dpf_plus:local_controller=potential_field`` is ``dpf``). Departures, each measured
+    with ``scripts/tune_dpf_plus.py`` on the first 50 ``tune`` seeds:
+
+    1. ``local_controller="tracker"``: the selected route is executed by the shared
+       pure-pursuit tracker (then the shared safety filter) instead of the paper's
+       potential-field controller. Dynamic600x600: success 45/50 against 43/50, smoothness
+       4.8 against 6.1 rad/m, length 875 against 886 cm; Dynamic300x150: 48/50 either way,
+       smoothness 3.3 against 10.5 rad/m, length 330 against 340 cm.
+
+    Tried and not taken (same seeds): ``replan=false`` (600x600: 45/50, fewer collisions
+    but more stuck episodes, smoothness 5.7) and ``switching=false, replan=false``
+    (600x600: 45/50 with 827 cm, but 300x150: 47/50 and 13 rad/m).
+    """
+
+    name: ClassVar[str] = "dpf_plus"
+    Params: ClassVar[type[AgentParams]] = DPFPlusParams

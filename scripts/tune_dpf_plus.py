@@ -1,0 +1,49 @@
+"""The tune-split measurements behind ``dpf_plus``'s defaults (see DynamicDPFPlusAgent).
+
+Runs agent specs on the first N seeds of the ``tune`` split of one env id and prints, per
+spec, successes, collisions, stuck episodes and, over the successes, the mean travel time
+(T, s), length (L, cm), smoothness (sm, rad/m), plus SPL over all. No test seed is used.
+
+    python scripts/tune_dpf_plus.py dpf_gym/Dynamic600x600-v0 50 dpf dpf_plus \
+        dpf_plus:replan=false dpf_plus:switching=false:replan=false
+"""
+
+from __future__ import annotations
+
+import sys
+
+import gymnasium as gym
+import numpy as np
+
+import dpf_gym  # noqa: F401
+from dpf_gym.evaluation.runner import run_episode
+from dpf_gym.seeds import split_seeds
+
+
+def _count(records, outcome: str) -> int:
+    return sum(r.outcome == outcome for r in records)
+
+
+def _mean(records, name: str) -> float:
+    return float(np.mean([getattr(r, name) for r in records])) if records else float("nan")
+
+
+def main(argv: list[str]) -> None:
+    if len(argv) < 3:
+        raise SystemExit(__doc__)
+    env_id, n, specs = argv[0], int(argv[1]), argv[2:]
+    env = gym.make(env_id)
+    for spec in specs:
+        records = [run_episode(env_id, spec, s, env=env) for s in split_seeds("tune", n)]
+        ok = [r for r in records if r.outcome == "success"]
+        print(
+            f"{spec:55s} ok {len(ok)}/{n} coll {_count(records, 'collision')} "
+            f"stuck {_count(records, 'stuck')} T {_mean(ok, 'travel_time_s'):.1f} "
+            f"L {_mean(ok, 'path_length_cm'):.1f} sm {_mean(ok, 'smoothness'):.2f} "
+            f"spl {np.mean([r.spl for r in records]):.3f}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
