@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 
 #: Subcommands in the order ``dpf-gym --help`` lists them.
-COMMANDS: tuple[str, ...] = ("envs", "render", "compare", "train", "movingai", "bench")
+COMMANDS: tuple[str, ...] = ("envs", "render", "compare", "explain", "train", "movingai", "bench")
 
 
 class _Parser(argparse.ArgumentParser):

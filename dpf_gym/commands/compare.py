@@ -108,6 +108,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-figures", action="store_true", help="skip the figures and the GIF (faster)"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--explain",
+        action="store_true",
+        help="then replay every failed episode and write a picture and a cause for each into "
+        "OUT/explain (as dpf-gym explain OUT does)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -142,4 +148,8 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
+    if args.explain:
+        from dpf_gym.commands.explain import main_from_results
+
+        return main_from_results(args.out)
     return 0

@@ -103,6 +103,7 @@ __all__ = [
     "diagnose",
     "explain_failures",
     "explain_records",
+    "explain_states",
     "plot_failure",
     "replay",
 ]
@@ -189,6 +190,8 @@ class FailureState:
     max_speed_cm_s: float
     control_dt_s: float
     stuck_window_steps: int
+    #: each body's motion model (``linear``, ``patrol``, ``crossing``, ``random_walk``)
+    body_motion: tuple[str, ...] = ()
     #: the agent's plan at the last step (planned_path_cm, candidate_paths_cm, ...)
     plan: dict[str, Any] = field(default_factory=dict)
 
@@ -274,6 +277,9 @@ def replay(
     :func:`plot_failure` need, the env's true state at the end included."""
     import gymnasium as gym
 
+    from dpf_gym.physics import MOTION_CODES
+
+    motion_names = {code: name for name, code in MOTION_CODES.items()}
     if agent_params is None:
         from dpf_gym.evaluation.compare import agent_params_for
 
@@ -321,6 +327,7 @@ def replay(
             max_speed_cm_s=float(world.layout.max_speed_cm_s),
             control_dt_s=float(world.layout.control_dt_s),
             stuck_window_steps=int(inner._stuck_window_steps),
+            body_motion=tuple(motion_names.get(int(m), "?") for m in world.bodies.motion),
             plan=_copy_plan(state["agent"].stats()) if "agent" in state else {},
         )
     finally:
@@ -395,6 +402,12 @@ def _heading(state: FailureState) -> np.ndarray:
     return (p[end] - p[begin]) / ((end - begin) * state.control_dt_s)
 
 
+def _body_name(state: FailureState, k: int) -> str:
+    """``body K (MOTION)``: the index the picture labels and its motion model."""
+    motion = state.body_motion[k] if k < len(state.body_motion) else ""
+    return f"body {k} ({motion})" if motion else f"body {k}"
+
+
 def _box_name(state: FailureState, index: int) -> str:
     return f"block {index}" if index < state.n_static else "the map edge"
 
@@ -438,7 +451,7 @@ def _diagnose_collision(state: FailureState) -> Cause:
         bearing = _angle_deg(contact, heading) if speed > 0 else 0.0
         course = _angle_deg(v_body, heading) if speed > 0 and body_speed > 0 else 0.0
         numbers = (
-            f"body {k} at {body_speed:.1f} cm/s, course {course:.0f} deg, bearing "
+            f"{_body_name(state, k)} at {body_speed:.1f} cm/s, course {course:.0f} deg, bearing "
             f"{bearing:.0f} deg; robot at {speed:.1f} cm/s"
         )
         static_gap = _static_gap(state)
@@ -448,7 +461,7 @@ def _diagnose_collision(state: FailureState) -> Cause:
                 if state.touching_static
                 else f"a block {max(static_gap, 0.0):.1f} cm away"
             )
-            return Cause("squeezed", f"body {k} against {where}; robot at {speed:.1f} cm/s", k)
+            return Cause("squeezed", f"{_body_name(state, k)} against {where}; robot at {speed:.1f} cm/s", k)
         if speed < STANDING_FRACTION * state.max_speed_cm_s:
             return Cause("struck_standing", numbers, k)
         if body_speed < STILL_BODY_CM_S:
@@ -457,7 +470,7 @@ def _diagnose_collision(state: FailureState) -> Cause:
         if bearing >= 90.0 and along > speed:
             return Cause(
                 "rammed_from_behind",
-                f"body {k} at {body_speed:.1f} cm/s ({along:.1f} along the robot's heading), "
+                f"{_body_name(state, k)} at {body_speed:.1f} cm/s ({along:.1f} along the robot's heading), "
                 f"bearing {bearing:.0f} deg; robot at {speed:.1f} cm/s",
                 k,
             )
@@ -475,7 +488,7 @@ def _diagnose_collision(state: FailureState) -> Cause:
         k = int(np.argmin(gaps))
         return Cause(
             "hit_static_evading",
-            f"{where} at {speed:.1f} cm/s, body {k} {max(float(gaps[k]), 0.0):.0f} cm away",
+            f"{where} at {speed:.1f} cm/s, {_body_name(state, k)} {max(float(gaps[k]), 0.0):.0f} cm away",
             k,
         )
     return Cause("hit_static", f"{where} at {speed:.1f} cm/s")
@@ -493,7 +506,7 @@ def _diagnose_stuck(state: FailureState) -> Cause:
         if near_share[k] >= 0.5:
             return Cause(
                 "waiting_for_body",
-                f"body {k} within {NEAR_BODY_CM:g} cm in {near_share[k]:.0%} of the last "
+                f"{_body_name(state, k)} within {NEAR_BODY_CM:g} cm in {near_share[k]:.0%} of the last "
                 f"{seconds:.0f} s (now {max(float(gaps[-1, k]), 0.0):.0f} cm)",
                 k,
             )
@@ -677,6 +690,13 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr)
 
 
+def _explain_state(state: FailureState, out: Path, matches: bool) -> Explanation:
+    cause = diagnose(state)
+    name = picture_name(state.record)
+    plot_failure(state, cause, out / name)
+    return Explanation(state.record, cause, name, matches)
+
+
 def explain_records(
     records: Iterable[EpisodeRecord],
     out_dir: str | Path,
@@ -692,7 +712,7 @@ def explain_records(
         env_kwargs: the ``gym.make`` overrides the records were made with.
         check_replay: compare each replay with its record (without timing) and report a
             mismatch through ``note``.
-        note: called with warnings and progress lines (default: stderr).
+        note: called with warnings (default: stderr).
     """
     note = note or _stderr
     out = Path(out_dir)
@@ -701,12 +721,13 @@ def explain_records(
         if record.outcome == "success":
             continue
         state = replay(record.env_id, record.agent, record.seed, env_kwargs)
-        matches = state.record.without_timing() == record.without_timing()
+        replayed = state.record.without_timing()
+        matches = replayed == record.without_timing()
         if check_replay and not matches:
             changed = [
-                f"{k} {v!r} -> {state.record.without_timing()[k]!r}"
+                f"{k} {v!r} -> {replayed[k]!r}"
                 for k, v in record.without_timing().items()
-                if state.record.without_timing()[k] != v
+                if replayed[k] != v
             ]
             note(
                 f"warning: the replay of {record.agent} on {record.env_id} seed {record.seed} "
@@ -714,13 +735,25 @@ def explain_records(
                 "replay"
             )
         if state.record.outcome == "success":
-            note(f"warning: {record.agent} seed {record.seed} succeeded on replay: skipped")
+            note(
+                f"warning: {record.agent} on {record.env_id} seed {record.seed} succeeded "
+                "when replayed: nothing to draw"
+            )
             continue
-        cause = diagnose(state)
-        name = picture_name(state.record)
-        plot_failure(state, cause, out / name)
-        explanations.append(Explanation(state.record, cause, name, matches or not check_replay))
+        explanations.append(_explain_state(state, out, matches or not check_replay))
     return explanations
+
+
+def _first_per_agent(records: list[EpisodeRecord], limit: int | None) -> list[EpisodeRecord]:
+    if limit is None:
+        return records
+    kept: Counter = Counter()
+    chosen = []
+    for r in records:
+        if kept[r.agent] < limit:
+            kept[r.agent] += 1
+            chosen.append(r)
+    return chosen
 
 
 def cause_counts(explanations: Sequence[Explanation]) -> dict[str, dict[str, int]]:
@@ -806,23 +839,33 @@ def explain_failures(
             compare folder's ``records.csv``; successes are counted, not replayed.
         out_dir: the output folder.
         env_kwargs: ``gym.make`` overrides the records were made with (none for compare's).
-        note: warnings (a replay that differs from its record) and progress (default: stderr).
-        max_per_agent: explain at most this many failures per agent (the first by env, seed).
+        note: warnings, e.g. a replay that differs from its record (default: stderr).
+        max_per_agent: explain at most this many failures per agent (the first, in the
+            records' order).
     """
     from dpf_gym.outputs import prepare_folder
 
     records = list(records)
     out = prepare_folder(out_dir)
-    episodes = dict(Counter(r.agent for r in records))
-    failed = [r for r in records if r.outcome != "success"]
-    if max_per_agent is not None:
-        kept: Counter = Counter()
-        chosen = []
-        for r in failed:
-            if kept[r.agent] < max_per_agent:
-                kept[r.agent] += 1
-                chosen.append(r)
-        failed = chosen
+    failed = _first_per_agent([r for r in records if r.outcome != "success"], max_per_agent)
     explanations = explain_records(failed, out, env_kwargs=env_kwargs, note=note)
-    write_summary(explanations, out, episodes)
+    write_summary(explanations, out, dict(Counter(r.agent for r in records)))
+    return explanations
+
+
+def explain_states(
+    records: Iterable[EpisodeRecord],
+    states: Mapping[tuple[str, str, int], FailureState],
+    out_dir: str | Path,
+    max_per_agent: int | None = None,
+) -> list[Explanation]:
+    """:func:`explain_failures` for episodes just played with :func:`replay`: ``states``
+    (record key -> state) holds the failures' states, so nothing is played again."""
+    from dpf_gym.outputs import prepare_folder
+
+    records = list(records)
+    out = prepare_folder(out_dir)
+    failed = _first_per_agent([r for r in records if r.outcome != "success"], max_per_agent)
+    explanations = [_explain_state(states[r.key], out, True) for r in failed]
+    write_summary(explanations, out, dict(Counter(r.agent for r in records)))
     return explanations
