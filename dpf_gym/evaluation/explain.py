@@ -424,7 +424,7 @@ def _block_ahead(state: FailureState) -> float:
     distances = np.arange(0.0, reach + 1e-9, 1.0)
     points = robot + distances[:, None] * (to_goal / length)
     gap = _box_distance(points, state.blocking_rects_cm[: state.n_static]).min(axis=1)
-    hit = np.flatnonzero(gap < state.robot_radius_cm)
+    hit = np.flatnonzero(gap <= state.robot_radius_cm)
     return float(distances[hit[0]]) if len(hit) else math.inf
 
 
