@@ -221,9 +221,7 @@ def test_timeout_rules():
     positions = _east(steps=100, speed=4.0)
     slow = _state(positions, record=_record(outcome="timeout", path_length=40.0, steps=100))
     assert diagnose(slow).code == "too_slow"
-    detour = _state(
-        positions, record=_record(outcome="timeout", path_length=400.0, shortest=200.0)
-    )
+    detour = _state(positions, record=_record(outcome="timeout", path_length=400.0, shortest=200.0))
     assert diagnose(detour).code == "detour"
     waited = [positions[0]] * 60 + positions[:41]
     stood = _state(waited, record=_record(outcome="timeout", path_length=40.0, steps=100))

@@ -105,7 +105,11 @@ def _from_results(args: argparse.Namespace):
 
     given = [
         name
-        for name, value in (("--episodes", args.episodes), ("--split", args.split), ("--seed", args.seed))
+        for name, value in (
+            ("--episodes", args.episodes),
+            ("--split", args.split),
+            ("--seed", args.seed),
+        )
         if value is not None
     ]
     if given:
@@ -142,9 +146,7 @@ def _run_episodes(args: argparse.Namespace, out: Path):
     from dpf_gym.evaluation.records import write_records
 
     if not args.env_ids:
-        raise SystemExit(
-            "give RESULTS (a compare results folder) or --env ID to run episodes"
-        )
+        raise SystemExit("give RESULTS (a compare results folder) or --env ID to run episodes")
     plan = make_plan(
         args.env_ids,
         _agent_list(args.agents) or ["dpf"],

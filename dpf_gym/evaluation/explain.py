@@ -461,7 +461,9 @@ def _diagnose_collision(state: FailureState) -> Cause:
                 if state.touching_static
                 else f"a block {max(static_gap, 0.0):.1f} cm away"
             )
-            return Cause("squeezed", f"{_body_name(state, k)} against {where}; robot at {speed:.1f} cm/s", k)
+            return Cause(
+                "squeezed", f"{_body_name(state, k)} against {where}; robot at {speed:.1f} cm/s", k
+            )
         if speed < STANDING_FRACTION * state.max_speed_cm_s:
             return Cause("struck_standing", numbers, k)
         if body_speed < STILL_BODY_CM_S:
@@ -531,7 +533,9 @@ def _diagnose_timeout(state: FailureState) -> Cause:
     shortest = record.shortest_length_cm
     ratio = record.path_length_cm / shortest if shortest > 0 else 1.0
     speeds = np.hypot(*np.diff(state.positions_cm, axis=0).T) / state.control_dt_s
-    standing = float((speeds < STANDING_FRACTION * state.max_speed_cm_s).mean()) if len(speeds) else 0
+    standing = (
+        float((speeds < STANDING_FRACTION * state.max_speed_cm_s).mean()) if len(speeds) else 0
+    )
     left = float(np.hypot(*(state.goal_cm - state.robot_cm)))
     if ratio >= DETOUR_RATIO:
         return Cause(
