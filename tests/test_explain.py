@@ -326,3 +326,13 @@ def test_heading_uses_the_steps_before_the_impact():
     state = _state(positions, bodies=[(120.0, 85.0)], velocities=[(-5.0, 0.0)], touching_bodies=[0])
     assert diagnose(state).code == "head_on"
     assert math.isclose(float(np.hypot(*np.diff(state.positions_cm[-7:-1], axis=0)[0])), 0.8)
+
+
+def test_compare_explain_flag(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    argv = ["compare", "--env", "Static300x150-v0", "--agents", "pf,astar", "--episodes", "1"]
+    argv += ["--workers", "1", "--no-figures", "--quiet", "--explain", "--out", str(out)]
+    assert main(argv) == 0
+    assert [p.name for p in (out / "explain").glob("*.png")] == [f"pf_Static300x150-v0_{SEED}.png"]
+    data = json.loads((out / "explain" / "explain.json").read_text())
+    assert data["counts"] == {"pf": {"local_minimum": 1}}
