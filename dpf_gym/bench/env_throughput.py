@@ -8,6 +8,12 @@ machine hits the reference and the env alike; each round gives a ratio to that r
 CartPole-v1 timing. The table reports the median steps/s and the median ratio over
 ``--repeats`` rounds of ``--steps`` steps, with the ratio's range across rounds.
 
+Each id is timed twice: with its defaults, and with ``stuck_window_s=0``. The env-side
+stuck rule ends an episode whose cost-to-go has not fallen by 10 cm in 30 s, which random
+actions almost never achieve: their episodes end after 300 steps and the timing then counts
+a reset (about 10 ms on the 600x600 map, most of it the goal's cost-to-go field) every 300
+steps. The second row is the stepping rate the benchmark measured before that rule existed.
+
 Usage: ``dpf-gym bench env [--steps N] [--repeats R] [--json]``
 """
 
@@ -56,11 +62,20 @@ def measure(env_id: str, steps: int, repeats: int, seed: int = 0, **kwargs) -> f
     return statistics.median(rates)
 
 
+#: the label suffix and env options of the second timing of every id
+NO_STUCK = (" (stuck_window_s=0)", {"stuck_window_s": 0.0})
+
+
 def measure_interleaved(
-    env_ids: list[str], steps: int, repeats: int, seed: int = 0
+    env_ids: list[str], steps: int, repeats: int, seed: int = 0, also_without_stuck: bool = True
 ) -> list[dict[str, float | str]]:
-    """Interleaved rounds of CartPole-v1 and ``env_ids``: median steps/s and ratio per id."""
+    """Interleaved rounds of CartPole-v1 and ``env_ids``: median steps/s and ratio per id
+    (each id also with the stuck rule off, labelled ``ID (stuck_window_s=0)``)."""
     timers = {env_id: _Timer(env_id, steps, seed) for env_id in [REFERENCE_ID, *env_ids]}
+    if also_without_stuck:
+        suffix, options = NO_STUCK
+        for env_id in env_ids:
+            timers[env_id + suffix] = _Timer(env_id, steps, seed, **options)
     rates: dict[str, list[float]] = {env_id: [] for env_id in timers}
     for repeat in range(repeats):
         for env_id, timer in timers.items():
@@ -118,8 +133,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{1e6 / float(row['steps_per_s']):.1f}",
         )
     Console().print(table)
-    goal = next(r for r in rows if r["env_id"] == "dpf_gym/Dynamic600x600-v0")
-    print(f"goal: Dynamic600x600-v0 >= 0.40x CartPole-v1 -> {goal['ratio_cartpole']:.2f}x")
+    for label in ("dpf_gym/Dynamic600x600-v0", "dpf_gym/Dynamic600x600-v0" + NO_STUCK[0]):
+        goal = next(r for r in rows if r["env_id"] == label)
+        print(f"goal: {label} >= 0.40x CartPole-v1 -> {goal['ratio_cartpole']:.2f}x")
     return 0
 
 
