@@ -1,9 +1,12 @@
-"""Comparison sweeps: every agent on every env id over the same seeds, resumable, parallel.
+"""``dpf-gym compare``: every agent on every env id over the same seeds, resumable, parallel.
 
-A sweep is planned (:func:`make_plan`: names checked, episodes per env, the agents that can
-run on each env), then run (:func:`sweep`) into ``records.csv``, one flushed line per
-finished episode. :func:`run_compare` does the whole ``dpf-gym compare``: plan, resume or
-start ``DIR``, sweep, statistics, figures, report.
+A thin front end over the evaluation parts: :mod:`~dpf_gym.evaluation.plan` decides what
+runs (:func:`make_plan`: names checked, episodes per env, the agents that can run on each
+env), :mod:`~dpf_gym.evaluation.backends` runs it into ``records.csv`` (one flushed line per
+finished episode), :mod:`~dpf_gym.evaluation.results` keeps the folder (``config.json``,
+resume, refusal of another configuration), then :mod:`~dpf_gym.evaluation.stats`,
+:mod:`~dpf_gym.evaluation.report` and :mod:`~dpf_gym.evaluation.plots` report it.
+:func:`run_compare` does the whole ``dpf-gym compare``.
 
 Fairness: every agent of an env meets the same seeds (by default the first ones of the
 ``test`` split, :mod:`dpf_gym.seeds`), so the same start/goal jitter and the same
@@ -15,32 +18,41 @@ agent and seed.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
-import sys
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dpf_gym.evaluation.records import (
-    EpisodeRecord,
-    RecordsFileError,
-    RecordWriter,
-    read_records,
-    write_records,
+from dpf_gym.evaluation import backends
+from dpf_gym.evaluation.backends import run_job
+from dpf_gym.evaluation.errors import CompareError, SweepInterrupted
+from dpf_gym.evaluation.plan import (
+    ABLATIONS,
+    AGENT_ORDER,
+    DEFAULT_EPISODES,
+    DEFAULT_SPLIT,
+    FORMAT_VERSION,
+    PAPER_EPISODES,
+    ComparePlan,
+    Job,
+    agent_params_for,
+    make_plan,
 )
-from dpf_gym.evaluation.runner import run_episode
+from dpf_gym.evaluation.records import EpisodeRecord
+from dpf_gym.evaluation.results import CONFIG_NAME, RECORDS_NAME, jsonable, prepare_out_dir
 
 __all__ = [
+    "ABLATIONS",
     "AGENT_ORDER",
     "CONFIG_NAME",
     "CompareError",
     "ComparePlan",
     "CompareResult",
     "DEFAULT_EPISODES",
+    "DEFAULT_SPLIT",
+    "FORMAT_VERSION",
     "Job",
     "PAPER_EPISODES",
     "RECORDS_NAME",
@@ -55,401 +67,6 @@ __all__ = [
     "sweep",
 ]
 
-#: the paper's two experiments: env id -> number of runs (Table I, Table II)
-PAPER_EPISODES: dict[str, int] = {
-    "dpf_gym/Static300x150-v0": 100,
-    "dpf_gym/Dynamic600x600-v0": 50,
-}
-#: episodes per env id when neither ``--episodes`` nor the paper fixes the number
-DEFAULT_EPISODES = 50
-#: the order agents appear in tables and figures (agents not listed follow, in registry order)
-AGENT_ORDER: tuple[str, ...] = ("dpf", "astar", "dijkstra", "pf", "rl")
-#: variants the default comparison adds on envs with moving bodies: what each part of D-PF
-#: is worth, and A* given the same replanning and local layer
-ABLATIONS: tuple[str, ...] = (
-    "dpf:switching=false",
-    "dpf:safety_filter=false",
-    "dpf:replan=false",
-    "astar:replan=on_block:safety_filter=true",
-)
-#: the split compare reports on by default
-DEFAULT_SPLIT = "test"
-
-RECORDS_NAME = "records.csv"
-CONFIG_NAME = "config.json"
-#: version of the layout of config.json and records.csv
-FORMAT_VERSION = 2
-
-
-class CompareError(ValueError):
-    """A comparison that cannot start: bad names, bad numbers, a foreign results folder."""
-
-
-class SweepInterrupted(RuntimeError):
-    """The sweep was stopped (Ctrl-C) after ``done`` of ``total`` episodes were saved."""
-
-    def __init__(self, done: int, total: int, records_path: Path) -> None:
-        super().__init__(
-            f"interrupted: {done} of {total} episodes are saved in {records_path}; run the "
-            "same command again to resume"
-        )
-        self.done = done
-        self.total = total
-        self.records_path = records_path
-
-
-@dataclass(frozen=True)
-class Job:
-    """One episode of a sweep."""
-
-    env_id: str
-    agent: str
-    seed: int
-
-    @property
-    def key(self) -> tuple[str, str, int]:
-        return (self.env_id, self.agent, self.seed)
-
-
-@dataclass(frozen=True)
-class ComparePlan:
-    """What a sweep runs: env ids, agents per env, episodes per env, seeds.
-
-    ``skipped[env_id][agent]`` says why a requested agent does not run on an env (for
-    example an RL agent without a shipped policy for that id).
-    """
-
-    env_ids: tuple[str, ...]
-    agents: tuple[str, ...]
-    episodes: dict[str, int]
-    seed: int
-    agents_by_env: dict[str, tuple[str, ...]]
-    skipped: dict[str, dict[str, str]] = field(default_factory=dict)
-    split: str = DEFAULT_SPLIT
-
-    def seeds(self, env_id: str) -> list[int]:
-        """The seeds every agent meets on ``env_id``: ``episodes`` seeds of the split from
-        offset ``seed``."""
-        from dpf_gym.seeds import split_seeds
-
-        return split_seeds(self.split, self.episodes[env_id], self.seed)
-
-    @property
-    def first_seed(self) -> int:
-        """The absolute first seed (the one figures replay)."""
-        from dpf_gym.seeds import SPLITS
-
-        return SPLITS[self.split].start + self.seed
-
-    def jobs(self) -> list[Job]:
-        """Every episode, in the canonical order of ``records.csv`` (env, agent, seed)."""
-        return [
-            Job(env_id, agent, seed)
-            for env_id in self.env_ids
-            for agent in self.agents_by_env[env_id]
-            for seed in self.seeds(env_id)
-        ]
-
-    def to_json(self) -> dict[str, Any]:
-        """The run configuration stored in ``DIR/config.json`` (what a resume must match)."""
-        return {
-            "format": FORMAT_VERSION,
-            "env_ids": list(self.env_ids),
-            "agents": list(self.agents),
-            "episodes": {env_id: self.episodes[env_id] for env_id in self.env_ids},
-            "split": self.split,
-            "seed": self.seed,
-            "agents_by_env": {env_id: list(self.agents_by_env[env_id]) for env_id in self.env_ids},
-        }
-
-
-# -- names ---------------------------------------------------------------------------------
-def valid_env_ids() -> list[str]:
-    """The env ids a comparison accepts: dpf_gym's registered ids."""
-    from dpf_gym import ENV_IDS
-
-    return list(ENV_IDS)
-
-
-def resolve_env_id(name: str) -> str:
-    """``name`` as a full env id (``dpf_gym/`` may be left out); CompareError if unknown."""
-    valid = valid_env_ids()
-    for candidate in (name, f"dpf_gym/{name}"):
-        if candidate in valid:
-            return candidate
-    raise CompareError(f"unknown env id {name!r}; valid env ids: {', '.join(valid)}")
-
-
-def registered_agents() -> list[str]:
-    """The agent names of :data:`dpf_gym.agents.AGENTS`, in :data:`AGENT_ORDER`."""
-    from dpf_gym.agents import AGENTS
-
-    known = [name for name in AGENT_ORDER if name in AGENTS]
-    return known + [name for name in AGENTS if name not in known]
-
-
-def resolve_agents(names: Iterable[str] | None) -> tuple[str, ...]:
-    """The requested agent specs (all registered agents for None); CompareError if one is
-    unknown or malformed (see :func:`dpf_gym.agents.parse_agent_spec`)."""
-    from dpf_gym.agents import AgentSpecError, parse_agent_spec
-
-    valid = registered_agents()
-    if names is None:
-        if not valid:
-            raise CompareError("no agents are registered in dpf_gym.agents.AGENTS")
-        return tuple(valid)
-    requested: list[str] = []
-    for name in names:
-        name = ":".join(part.strip() for part in name.strip().split(":"))
-        if not name:
-            continue
-        base = name.split(":", 1)[0]
-        if base not in valid:
-            raise CompareError(
-                f"unknown agent {base!r}; valid agents: {', '.join(valid) or '(none registered)'}"
-            )
-        try:
-            parse_agent_spec(name)
-        except AgentSpecError as error:
-            raise CompareError(str(error)) from None
-        if name not in requested:
-            requested.append(name)
-    if not requested:
-        raise CompareError(f"no agents given; valid agents: {', '.join(valid)}")
-    return tuple(requested)
-
-
-def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
-    """Parameters an agent spec needs for an env: ``env_id`` for an agent whose ``Params``
-    has that field (a learned policy is trained per env id) and that its spec does not set,
-    none otherwise."""
-    from dpf_gym.agents import AGENTS, agent_base_name
-
-    if ":" in agent and "env_id=" in agent:
-        return {}
-    agent = agent_base_name(agent)
-    params_cls = getattr(AGENTS[agent], "Params", None)
-    if params_cls is not None and dataclasses.is_dataclass(params_cls):
-        if "env_id" in {f.name for f in dataclasses.fields(params_cls)}:
-            return {"env_id": env_id}
-    elif agent == "rl":
-        return {"env_id": env_id}
-    return {}
-
-
-def has_moving_bodies(env_id: str) -> bool:
-    """Whether an env id has moving bodies (where the ablations mean something)."""
-    import gymnasium as gym
-
-    env = gym.make(env_id)
-    try:
-        world = env.unwrapped.config.world
-        return bool(world.moving_bodies) or (world.random is not None and world.random.n_moving > 0)
-    finally:
-        env.close()
-
-
-def make_plan(
-    env_ids: Sequence[str] | None = None,
-    agents: Sequence[str] | None = None,
-    episodes: int | None = None,
-    seed: int = 0,
-    note: Callable[[str], None] | None = None,
-    split: str = DEFAULT_SPLIT,
-    ablations: bool | None = None,
-) -> ComparePlan:
-    """Check every name and number and decide what runs, before any episode runs.
-
-    Args:
-        env_ids: env ids (``dpf_gym/`` may be left out); None for the paper's two.
-        agents: agent names; None for every registered agent.
-        episodes: episodes per env id; None for the paper's numbers (100 on the static map,
-            50 on the dynamic one, :data:`DEFAULT_EPISODES` elsewhere).
-        seed: offset of the first seed within the split; env ``e`` runs the split's seeds
-            ``start + seed .. start + seed + episodes(e) - 1``.
-        note: called with a line for each agent skipped on an env, and with the warning
-            when the split is not ``test`` (default: print to stderr).
-        split: the seed split (:data:`dpf_gym.seeds.SPLITS`), ``test`` by default.
-        ablations: add :data:`ABLATIONS` on envs with moving bodies; None (default) adds
-            them when ``agents`` is None (the default run).
-
-    Raises:
-        CompareError: an unknown env id or agent (the message lists the valid names), or an
-            episode count below 1, or a seed below 0.
-    """
-    if episodes is not None and (
-        isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1
-    ):
-        raise CompareError(f"--episodes must be a whole number >= 1, got {episodes!r}")
-    if int(seed) != seed or seed < 0:
-        raise CompareError(f"--seed must be a whole number >= 0, got {seed!r}")
-    from dpf_gym.seeds import SPLITS, SplitError, split_seeds
-
-    if split not in SPLITS:
-        raise CompareError(f"unknown --split {split!r}; valid splits: {', '.join(SPLITS)}")
-    resolved_envs: list[str] = []
-    for name in env_ids if env_ids else list(PAPER_EPISODES):
-        env_id = resolve_env_id(name)
-        if env_id not in resolved_envs:
-            resolved_envs.append(env_id)
-    with_ablations = agents is None if ablations is None else bool(ablations)
-    resolved_agents = resolve_agents(agents)
-    counts = {
-        env_id: int(episodes)
-        if episodes is not None
-        else PAPER_EPISODES.get(env_id, DEFAULT_EPISODES)
-        for env_id in resolved_envs
-    }
-    if note is None:
-
-        def note(line: str) -> None:
-            print(line, file=sys.stderr)
-
-    for env_id, count in counts.items():
-        try:
-            split_seeds(split, count, int(seed))
-        except SplitError as error:
-            raise CompareError(f"{env_id}: {error}; lower --episodes or --seed") from None
-    if split != DEFAULT_SPLIT:
-        note(
-            f"warning: seeds of the {split!r} split ({SPLITS[split].purpose}); report "
-            f"numbers on the {DEFAULT_SPLIT!r} split"
-        )
-    agents_by_env: dict[str, tuple[str, ...]] = {}
-    skipped: dict[str, dict[str, str]] = {}
-    all_agents = list(resolved_agents)
-    for env_id in resolved_envs:
-        runnable = []
-        wanted = list(resolved_agents)
-        if with_ablations and has_moving_bodies(env_id):
-            wanted += [
-                a for a in ABLATIONS if a not in wanted and a.split(":")[0] in resolved_agents
-            ]
-        for agent in wanted:
-            if agent not in all_agents:
-                all_agents.append(agent)
-            reason = _cannot_run(agent, env_id)
-            if reason is None:
-                runnable.append(agent)
-            else:
-                skipped.setdefault(env_id, {})[agent] = reason
-                note(f"note: skipping agent {agent!r} on {env_id}: {reason}")
-        agents_by_env[env_id] = tuple(runnable)
-    if not any(agents_by_env.values()):
-        raise CompareError("none of the requested agents can run on the requested envs")
-    return ComparePlan(
-        env_ids=tuple(resolved_envs),
-        agents=tuple(all_agents),
-        episodes=counts,
-        seed=int(seed),
-        agents_by_env=agents_by_env,
-        skipped=skipped,
-        split=split,
-    )
-
-
-def _cannot_run(agent: str, env_id: str) -> str | None:
-    """None if ``agent`` can be built for ``env_id``; else why not.
-
-    Only an agent that takes the env id (a learned policy) may be unavailable for an env,
-    when no policy is shipped for it: it is skipped with a note. Any other agent that fails
-    to build is a bug, and the error propagates.
-    """
-    import gymnasium as gym
-
-    from dpf_gym.agents import make_agent
-
-    env = gym.make(env_id)
-    try:
-        params = agent_params_for(agent, env_id)
-        try:
-            make_agent(agent, env.observation_space, env.action_space, **params)
-        except Exception as error:  # noqa: BLE001 - a missing policy may raise anything
-            if "env_id" not in params:
-                raise
-            return f"{type(error).__name__}: {error}"
-    finally:
-        env.close()
-    return None
-
-
-# -- running ---------------------------------------------------------------------------------
-# per process: env id -> env, made once and reset with each episode's seed
-_ENVS: dict[str, Any] = {}
-# per process: (env id, agent) pairs whose code paths have run once (see _warm_up)
-_WARM: set[tuple[str, str]] = set()
-
-
-def _warm_up(env: Any, env_id: str, agent: str) -> None:
-    """One untimed reset and step of a fresh agent, the first time a process runs it.
-
-    The first call of a numba kernel in a process loads (or compiles) its machine code;
-    without this the first episode of each worker would carry that time in plan_time_s.
-    The env is reset again with the episode's seed afterwards, so records do not change.
-    """
-    from dpf_gym.agents import make_agent
-    from dpf_gym.agents.tracking import StaticMap
-    from dpf_gym.evaluation.runner import agent_reset_info
-
-    if (env_id, agent) in _WARM:
-        return
-    _WARM.add((env_id, agent))
-    instance = make_agent(
-        agent, env.observation_space, env.action_space, **agent_params_for(agent, env_id)
-    )
-    observation, info = env.reset(seed=0)
-    instance.reset(observation, agent_reset_info(info))
-    instance.predict(observation, deterministic=True)
-    # the per-map preprocessing is charged to the first real episode (plan_time_offline_s)
-    StaticMap.clear_cache()
-
-
-def run_job(job: Job) -> EpisodeRecord:
-    """Run one episode of a sweep (top-level, so worker processes can run it)."""
-    import gymnasium as gym
-
-    env = _ENVS.get(job.env_id)
-    if env is None:
-        env = _ENVS[job.env_id] = gym.make(job.env_id)
-    try:
-        _warm_up(env, job.env_id, job.agent)
-        return run_episode(
-            job.env_id,
-            job.agent,
-            job.seed,
-            agent_params=agent_params_for(job.agent, job.env_id),
-            env=env,
-        )
-    except Exception as error:
-        raise RuntimeError(
-            f"agent {job.agent!r} on {job.env_id} with seed {job.seed} failed: "
-            f"{type(error).__name__}: {error}"
-        ) from error
-
-
-def _worker_init() -> None:
-    # one math-library thread per worker process: N workers on N cores, not N x threads
-    # (set before any agent imports torch or a BLAS; a user's own setting wins)
-    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(name, "1")
-    import dpf_gym  # noqa: F401 - registers the env ids in a spawned process
-
-
-def _progress_bar(total: int, initial: int, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(
-        total=total,
-        initial=initial,
-        desc="episodes",
-        unit="ep",
-        disable=not enabled,
-        dynamic_ncols=True,
-        # a log file gets a line per update: fewer of them when stderr is not a terminal
-        mininterval=0.1 if sys.stderr.isatty() else 5.0,
-        file=sys.stderr,
-    )
-
 
 def sweep(
     jobs: Sequence[Job],
@@ -457,153 +74,23 @@ def sweep(
     workers: int = 1,
     progress: bool = True,
 ) -> list[EpisodeRecord]:
-    """Run every job not yet in ``records_path``, appending one flushed line per episode.
+    """Run a comparison's jobs on the local backend into ``records_path`` (resumable).
 
-    Finished episodes already in the file are kept and not rerun (resume), a torn last
-    line is dropped first. At the end the file is rewritten in job order, so its content
-    does not depend on ``workers``. Returns the records in job order.
-
-    With ``workers > 1`` the episodes run in spawned processes, so a script that calls
-    this must guard its entry point with ``if __name__ == "__main__":``.
-
-    Args:
-        jobs: the episodes, e.g. :meth:`ComparePlan.jobs`.
-        records_path: the ``records.csv`` to resume from and append to.
-        workers: worker processes; 1 runs in this process.
-        progress: show a progress bar on stderr.
+    :func:`dpf_gym.evaluation.backends.run_jobs` on ``workers`` local processes; with one
+    worker the episodes run here through this module's :func:`run_job`.
 
     Raises:
+        CompareError: ``workers < 1``, or the file holds episodes of another comparison.
         SweepInterrupted: on Ctrl-C; the finished episodes stay in the file.
-        RuntimeError: an episode failed (names the agent, env and seed); the finished
-            episodes stay in the file.
+        RuntimeError: an episode failed (names the agent, env and seed).
     """
-    if workers < 1:
-        raise CompareError(f"--workers must be >= 1, got {workers}")
-    records_path = Path(records_path)
-    wanted = {job.key: job for job in jobs}
-    done: dict[tuple[str, str, int], EpisodeRecord] = {}
-    for record in read_records(records_path, repair=True):
-        if record.key not in wanted:
-            raise CompareError(
-                f"{records_path} holds an episode that is not part of this comparison "
-                f"({record.agent} on {record.env_id}, seed {record.seed}); use another --out "
-                "folder or delete that file"
-            )
-        done.setdefault(record.key, record)
-    todo = [job for job in jobs if job.key not in done]
-    bar = _progress_bar(len(wanted), len(done), progress)
-    writer = RecordWriter(records_path)
-    try:
-
-        def finish(record: EpisodeRecord) -> None:
-            writer.write(record)
-            done[record.key] = record
-            bar.set_postfix_str(f"{record.agent} {record.env_id.split('/')[-1]}", refresh=False)
-            bar.update(1)
-
-        try:
-            if workers == 1 or len(todo) <= 1:
-                for job in todo:
-                    finish(run_job(job))
-            else:
-                _run_parallel(todo, workers, finish)
-        except KeyboardInterrupt:
-            raise SweepInterrupted(len(done), len(wanted), records_path) from None
-    finally:
-        writer.close()
-        bar.close()
-    records = [done[job.key] for job in jobs]
-    write_records(records_path, records)
-    return records
+    backend = backends.make_backend("local", workers, runner=_run_job_here)
+    return backends.run_jobs(jobs, records_path, backend, progress=progress)
 
 
-def _run_parallel(
-    todo: Sequence[Job], workers: int, finish: Callable[[EpisodeRecord], None]
-) -> None:
-    import multiprocessing
-
-    # spawn, not fork: no inherited locks or threads from the parent (tqdm, numba, BLAS)
-    context = multiprocessing.get_context("spawn")
-    executor = ProcessPoolExecutor(
-        max_workers=min(workers, len(todo)), mp_context=context, initializer=_worker_init
-    )
-    pending: set[Future] = set()
-    queue = list(reversed(todo))
-    try:
-        # keep a few jobs per worker in flight, so that an interrupt loses little work
-        while queue or pending:
-            while queue and len(pending) < 2 * workers:
-                pending.add(executor.submit(run_job, queue.pop()))
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in finished:
-                finish(future.result())
-    except BaseException:
-        for future in pending:
-            future.cancel()
-        executor.shutdown(wait=False, cancel_futures=True)
-        raise
-    executor.shutdown(wait=True)
-
-
-# -- the results folder -------------------------------------------------------------------------
-def prepare_out_dir(out_dir: str | os.PathLike, plan: ComparePlan) -> int:
-    """Create ``out_dir`` or check that it holds this plan's run; returns episodes done.
-
-    Writes ``config.json`` for a new folder. A folder whose ``config.json`` (or whose
-    ``records.csv`` without a ``config.json``) belongs to another configuration is refused,
-    so that a resume never mixes two comparisons.
-
-    Raises:
-        CompareError: the folder holds another comparison (the message says what differs).
-    """
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise CompareError(f"--out {out_dir} exists and is not a folder")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    config_path = out_dir / CONFIG_NAME
-    records_path = out_dir / RECORDS_NAME
-    wanted = plan.to_json()
-    if config_path.exists():
-        try:
-            stored = json.loads(config_path.read_text())
-        except (OSError, json.JSONDecodeError) as error:
-            raise CompareError(
-                f"{config_path} is unreadable ({error}); delete it or use another --out"
-            ) from None
-        differences = _config_differences(stored, wanted)
-        if differences:
-            raise CompareError(
-                f"{out_dir} holds results of another configuration ({'; '.join(differences)}); "
-                "rerun with the same options to resume it, or use another --out folder"
-            )
-    elif records_path.exists() and records_path.stat().st_size > 0:
-        raise CompareError(
-            f"{records_path} exists but {config_path} does not, so its configuration is "
-            "unknown; use another --out folder or delete that file"
-        )
-    else:
-        config_path.write_text(json.dumps(wanted, indent=2) + "\n")
-    try:
-        return len({r.key for r in read_records(records_path)})
-    except RecordsFileError as error:
-        raise CompareError(f"cannot resume: {error}") from None
-
-
-def _config_differences(stored: dict[str, Any], wanted: dict[str, Any]) -> list[str]:
-    labels = {
-        "format": "file format",
-        "env_ids": "env ids",
-        "agents": "agents",
-        "episodes": "episodes per env",
-        "split": "seed split",
-        "seed": "seed",
-        "agents_by_env": "agents that run on each env",
-    }
-    return [
-        f"{labels[key]}: stored {stored.get(key)!r}, now {wanted[key]!r}"
-        for key in wanted
-        if stored.get(key) != wanted[key]
-    ]
+def _run_job_here(job: Job) -> EpisodeRecord:
+    # looked up at call time, so that a test may wrap this module's run_job
+    return run_job(job)
 
 
 # -- the whole comparison ---------------------------------------------------------------------
@@ -618,21 +105,6 @@ class CompareResult:
     files: dict[str, Path]
     timings_s: dict[str, float]
     paired: dict[str, Any] = field(default_factory=dict)
-
-
-def _jsonable(value: Any) -> Any:
-    """JSON-safe copy: NaN and infinities become null, numpy scalars plain numbers."""
-    import math
-
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def env_facts(env_id: str, seed: int) -> dict[str, Any]:
@@ -832,7 +304,7 @@ def run_compare(
         "stats": summary,
         "paired": paired,
     }
-    files["summary"].write_text(json.dumps(_jsonable(payload), indent=2) + "\n")
+    files["summary"].write_text(json.dumps(jsonable(payload), indent=2) + "\n")
     markdown = report.render_markdown(
         plan.to_json(), summary, notes, figure_list, timings, plan.skipped, paired
     )

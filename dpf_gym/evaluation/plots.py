@@ -417,10 +417,10 @@ def plot_metric_boxes(records: Sequence[EpisodeRecord], env_id: str, path: Path)
 
     Travel time, length and smoothness use the successful episodes only (as the tables do).
     """
-    from dpf_gym.evaluation.report import _ordered
+    from dpf_gym.evaluation.plan import order_agents
 
     mine = [r for r in records if r.env_id == env_id]
-    agents = _ordered(list(dict.fromkeys(r.agent for r in mine)))
+    agents = order_agents(list(dict.fromkeys(r.agent for r in mine)))
     figure = _figure(14.0, 7.5)
     axes = figure.subplots(2, 4).ravel()
     for ax, (name, label, success_only) in zip(axes, _BOX_METRICS, strict=False):

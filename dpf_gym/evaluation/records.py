@@ -1,6 +1,7 @@
 """One record per episode: the metrics every agent is scored on (DESIGN.md, "Metrics").
 
-Records are stored one per line in ``records.csv`` (columns :data:`RECORD_FIELDS`). The file
+Records are stored one per line in ``records.csv`` (columns :data:`RECORD_FIELDS`, after the
+factor columns of a sweep when there are any: see ``extra_fields``). The file
 is written append-only, one flushed line per finished episode, so a run killed at any point
 leaves every finished episode on disk and at most one torn (unterminated) last line, which
 :func:`read_records` drops. Floats are written with ``repr``, so a record read back equals
@@ -25,8 +26,11 @@ __all__ = [
     "TIMING_FIELDS",
     "RecordsFileError",
     "RecordWriter",
+    "format_value",
     "read_records",
+    "read_rows",
     "write_records",
+    "write_rows",
 ]
 
 #: possible episode outcomes
@@ -103,20 +107,22 @@ class RecordsFileError(ValueError):
     """A records file that cannot be read back (wrong header, malformed row)."""
 
 
-def _format(value: Any) -> str:
+def format_value(value: Any) -> str:
+    """A value as records.csv writes it: floats with ``repr`` (read back exactly), the rest
+    with ``str``. Factor columns of a sweep hold their values written this way."""
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def _row_text(record: EpisodeRecord) -> str:
+def _row_text(record: EpisodeRecord, extra: tuple[str, ...] = ()) -> str:
     buffer = io.StringIO()
     csv.writer(buffer, lineterminator="\n").writerow(
-        [_format(getattr(record, name)) for name in RECORD_FIELDS]
+        [*extra, *(format_value(getattr(record, name)) for name in RECORD_FIELDS)]
     )
     return buffer.getvalue()
 
 
-def _header_text() -> str:
-    return ",".join(RECORD_FIELDS) + "\n"
+def _header_text(extra_fields: tuple[str, ...] = ()) -> str:
+    return ",".join((*extra_fields, *RECORD_FIELDS)) + "\n"
 
 
 def _parse_row(values: list[str], path: Path, line_number: int) -> EpisodeRecord:
@@ -147,7 +153,21 @@ def read_records(path: str | os.PathLike, repair: bool = False) -> list[EpisodeR
         RecordsFileError: the header is not :data:`RECORD_FIELDS`, or a complete line is
             malformed.
     """
+    return [record for _, record in read_rows(path, repair)]
+
+
+def read_rows(
+    path: str | os.PathLike, repair: bool = False, extra_fields: tuple[str, ...] = ()
+) -> list[tuple[tuple[str, ...], EpisodeRecord]]:
+    """Read a records file whose rows start with ``extra_fields`` columns (a sweep's factor
+    values): ``[(extra values as written, record)]``. See :func:`read_records`.
+
+    Raises:
+        RecordsFileError: the header is not ``extra_fields`` + :data:`RECORD_FIELDS`, or a
+            complete line is malformed.
+    """
     path = Path(path)
+    extra_fields = tuple(extra_fields)
     if not path.exists():
         return []
     data = path.read_bytes()
@@ -159,29 +179,39 @@ def read_records(path: str | os.PathLike, repair: bool = False) -> list[EpisodeR
     if not text:
         return []
     lines = text.splitlines()
-    if lines[0] != ",".join(RECORD_FIELDS):
+    header = ",".join((*extra_fields, *RECORD_FIELDS))
+    if lines[0] != header:
         raise RecordsFileError(
-            f"{path} is not a dpf_gym records file: its header is {lines[0]!r}, "
-            f"expected {','.join(RECORD_FIELDS)!r}"
+            f"{path} is not a dpf_gym records file of this run: its header is {lines[0]!r}, "
+            f"expected {header!r}"
         )
     rows = csv.reader(lines[1:])
-    return [_parse_row(values, path, number) for number, values in enumerate(rows, start=2)]
+    width = len(extra_fields)
+    out = []
+    for number, values in enumerate(rows, start=2):
+        extra = tuple(values[:width])
+        out.append((extra, _parse_row(values[width:], path, number)))
+    return out
 
 
 class RecordWriter:
     """Appends records to a CSV file, one flushed line per record (crash-safe)."""
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(self, path: str | os.PathLike, extra_fields: tuple[str, ...] = ()) -> None:
         self.path = Path(path)
+        self.extra_fields = tuple(extra_fields)
         new = not self.path.exists() or self.path.stat().st_size == 0
         self._handle: TextIO = open(self.path, "a", encoding="utf-8", newline="")
         if new:
-            self._handle.write(_header_text())
+            self._handle.write(_header_text(self.extra_fields))
             self._handle.flush()
 
-    def write(self, record: EpisodeRecord) -> None:
+    def write(self, record: EpisodeRecord, extra: tuple[str, ...] = ()) -> None:
+        """Append one row; ``extra`` holds the values of the ``extra_fields`` columns."""
+        if len(extra) != len(self.extra_fields):
+            raise ValueError(f"expected {len(self.extra_fields)} extra values, got {extra!r}")
         # one write call per line, so a kill leaves at most one unterminated line
-        self._handle.write(_row_text(record))
+        self._handle.write(_row_text(record, tuple(extra)))
         self._handle.flush()
 
     def close(self) -> None:
@@ -196,10 +226,19 @@ class RecordWriter:
 
 def write_records(path: str | os.PathLike, records: Iterable[EpisodeRecord]) -> None:
     """Write a whole records file atomically (a temporary file, then a rename)."""
+    write_rows(path, (((), record) for record in records))
+
+
+def write_rows(
+    path: str | os.PathLike,
+    rows: Iterable[tuple[tuple[str, ...], EpisodeRecord]],
+    extra_fields: tuple[str, ...] = (),
+) -> None:
+    """Write a whole records file of ``(extra values, record)`` rows atomically."""
     path = Path(path)
     temporary = path.with_name(path.name + ".tmp")
     with open(temporary, "w", encoding="utf-8", newline="") as handle:
-        handle.write(_header_text())
-        for record in records:
-            handle.write(_row_text(record))
+        handle.write(_header_text(tuple(extra_fields)))
+        for extra, record in rows:
+            handle.write(_row_text(record, tuple(extra)))
     os.replace(temporary, path)

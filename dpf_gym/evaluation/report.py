@@ -19,6 +19,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from dpf_gym.evaluation.plan import order_agents
+
 __all__ = [
     "PAPER_TABLE_I",
     "PAPER_TABLE_II",
@@ -232,17 +234,8 @@ def paired_table(paired: Mapping[str, Any], env_id: str) -> Table | None:
 
 
 def _ordered(agents: Sequence[str]) -> list[str]:
-    """Agent specs in :data:`~dpf_gym.evaluation.compare.AGENT_ORDER` of their base name,
-    each base's plain name before its variants, otherwise in the given order."""
-    from dpf_gym.evaluation.compare import AGENT_ORDER
-
-    def key(item: tuple[int, str]) -> tuple[int, bool, int]:
-        index, agent = item
-        base = agent.split(":", 1)[0]
-        rank = AGENT_ORDER.index(base) if base in AGENT_ORDER else len(AGENT_ORDER)
-        return (rank, ":" in agent, index)
-
-    return [agent for _, agent in sorted(enumerate(agents), key=key)]
+    """Agent specs in the order of the tables (:func:`~dpf_gym.evaluation.plan.order_agents`)."""
+    return order_agents(agents)
 
 
 def _rate_brackets(entry: Mapping[str, Any], outcome: str = "success") -> str:

@@ -1,0 +1,109 @@
+"""The results folder of a run: ``config.json`` (what ran), ``records.csv`` (the episodes),
+resume, and the refusal of a folder that holds another configuration.
+
+A plan (:class:`~dpf_gym.evaluation.plan.ComparePlan` or
+:class:`~dpf_gym.evaluation.plan.SweepPlan`) tells this module what it stores
+(``to_json()``), how its keys are called in a message (``config_labels()``) and the factor
+columns of its records (``extra_fields``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Protocol
+
+from dpf_gym.evaluation.errors import EvaluationError
+from dpf_gym.evaluation.records import RecordsFileError, read_rows
+
+__all__ = [
+    "CONFIG_NAME",
+    "RECORDS_NAME",
+    "StoredPlan",
+    "config_differences",
+    "jsonable",
+    "prepare_out_dir",
+]
+
+RECORDS_NAME = "records.csv"
+CONFIG_NAME = "config.json"
+
+
+class StoredPlan(Protocol):
+    """What a results folder needs of a plan."""
+
+    extra_fields: tuple[str, ...]
+
+    def to_json(self) -> dict[str, Any]: ...
+
+    def config_labels(self) -> dict[str, str]: ...
+
+
+def prepare_out_dir(out_dir: str | os.PathLike, plan: StoredPlan) -> int:
+    """Create ``out_dir`` or check that it holds this plan's run; returns episodes done.
+
+    Writes ``config.json`` for a new folder. A folder whose ``config.json`` (or whose
+    ``records.csv`` without a ``config.json``) belongs to another configuration is refused,
+    so that a resume never mixes two runs.
+
+    Raises:
+        EvaluationError: the folder holds another run (the message says what differs).
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise EvaluationError(f"--out {out_dir} exists and is not a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    config_path = out_dir / CONFIG_NAME
+    records_path = out_dir / RECORDS_NAME
+    wanted = plan.to_json()
+    if config_path.exists():
+        try:
+            stored = json.loads(config_path.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise EvaluationError(
+                f"{config_path} is unreadable ({error}); delete it or use another --out"
+            ) from None
+        differences = config_differences(stored, wanted, plan.config_labels())
+        if differences:
+            raise EvaluationError(
+                f"{out_dir} holds results of another configuration ({'; '.join(differences)}); "
+                "rerun with the same options to resume it, or use another --out folder"
+            )
+    elif records_path.exists() and records_path.stat().st_size > 0:
+        raise EvaluationError(
+            f"{records_path} exists but {config_path} does not, so its configuration is "
+            "unknown; use another --out folder or delete that file"
+        )
+    else:
+        config_path.write_text(json.dumps(wanted, indent=2) + "\n")
+    try:
+        rows = read_rows(records_path, extra_fields=tuple(plan.extra_fields))
+    except RecordsFileError as error:
+        raise EvaluationError(f"cannot resume: {error}") from None
+    return len({(extra, r.env_id, r.agent, r.seed) for extra, r in rows})
+
+
+def config_differences(
+    stored: dict[str, Any], wanted: dict[str, Any], labels: dict[str, str]
+) -> list[str]:
+    """``"label: stored X, now Y"`` for every key of ``wanted`` that ``stored`` differs on."""
+    return [
+        f"{labels.get(key, key)}: stored {stored.get(key)!r}, now {wanted[key]!r}"
+        for key in wanted
+        if stored.get(key) != wanted[key]
+    ]
+
+
+def jsonable(value: Any) -> Any:
+    """JSON-safe copy: NaN and infinities become null, numpy scalars plain numbers."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
