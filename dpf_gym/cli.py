@@ -13,7 +13,15 @@ import sys
 from collections.abc import Sequence
 
 #: Subcommands in the order ``dpf-gym --help`` lists them.
-COMMANDS: tuple[str, ...] = ("envs", "render", "compare", "train", "movingai", "bench")
+COMMANDS: tuple[str, ...] = (
+    "envs",
+    "render",
+    "compare",
+    "sweep",
+    "train",
+    "movingai",
+    "bench",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

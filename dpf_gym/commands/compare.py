@@ -14,9 +14,9 @@ Exit status: 0 done, 1 an episode failed, 2 bad options or a foreign ``--out`` f
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
+from dpf_gym.commands.options import DEFAULT_WORKERS, positive_int, seed_offset
 from dpf_gym.evaluation.compare import (
     CompareError,
     SweepInterrupted,
@@ -25,30 +25,7 @@ from dpf_gym.evaluation.compare import (
 )
 from dpf_gym.seeds import SPLITS
 
-#: parallel episode processes by default: one per core (records do not depend on it)
-_DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
-
 HELP = "compare agents on the paper's experiments (Tables I and II) and write a report"
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -69,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--episodes",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="episodes per env (default: the paper's 100 on the static map, 50 on the "
         "dynamic one, 50 elsewhere)",
@@ -83,7 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--seed",
-        type=_seed,
+        type=seed_offset,
         default=0,
         metavar="S",
         help="offset of the first seed within the split (default 0: the split's first seed)",
@@ -95,11 +72,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--workers",
-        type=_positive_int,
-        default=_DEFAULT_WORKERS,
+        type=positive_int,
+        default=DEFAULT_WORKERS,
         metavar="N",
         help=f"episodes run in parallel processes (default: the CPU count, here "
-        f"{_DEFAULT_WORKERS}, at most 8); records do not depend on it",
+        f"{DEFAULT_WORKERS}, at most 8); records do not depend on it",
     )
     parser.add_argument(
         "--out", default="results", metavar="DIR", help="results folder (default results/)"

@@ -1,21 +1,21 @@
 """Evaluation: episode runner, metric records, comparison sweeps, statistics, tables, plots.
 
 * :func:`run_episode`: one agent, one env id, one seed -> one :class:`EpisodeRecord`.
-* :func:`make_plan`, :func:`sweep`, :func:`run_compare`: every agent over the same seeds,
-  resumable and parallel (``dpf-gym compare``).
+* :func:`make_plan`, :func:`run_compare`: every agent over the same seeds, resumable and
+  parallel (``dpf-gym compare``).
+* :func:`sweep` (:func:`make_sweep_plan`, :func:`run_sweep`): every agent over a grid of
+  scenario factors, on a local pool or on Ray (``dpf-gym sweep``).
+* The parts under both: :mod:`~dpf_gym.evaluation.plan` (what runs),
+  :mod:`~dpf_gym.evaluation.backends` (how it runs), :mod:`~dpf_gym.evaluation.results`
+  (the folder), :mod:`~dpf_gym.evaluation.records`, :mod:`~dpf_gym.evaluation.stats`.
 * :func:`summarize`, :func:`describe`, :func:`bootstrap_mean_ci`: the statistics.
 * :mod:`~dpf_gym.evaluation.report`, :mod:`~dpf_gym.evaluation.plots`,
   :mod:`~dpf_gym.evaluation.animation`: tables, figures, GIF (matplotlib loads only there).
 """
 
-from dpf_gym.evaluation.compare import (
-    CompareError,
-    ComparePlan,
-    Job,
-    make_plan,
-    run_compare,
-    sweep,
-)
+from dpf_gym.evaluation.compare import run_compare
+from dpf_gym.evaluation.errors import CompareError, EvaluationError, SweepInterrupted
+from dpf_gym.evaluation.plan import ComparePlan, Job, SweepPlan, make_plan, make_sweep_plan
 from dpf_gym.evaluation.records import (
     OUTCOMES,
     RECORD_FIELDS,
@@ -26,21 +26,27 @@ from dpf_gym.evaluation.records import (
 )
 from dpf_gym.evaluation.runner import run_episode
 from dpf_gym.evaluation.stats import bootstrap_mean_ci, describe, summarize
+from dpf_gym.evaluation.sweeps import run_sweep, sweep
 
 __all__ = [
     "CompareError",
     "ComparePlan",
     "EpisodeRecord",
+    "EvaluationError",
     "Job",
     "OUTCOMES",
     "RECORD_FIELDS",
+    "SweepInterrupted",
+    "SweepPlan",
     "TIMING_FIELDS",
     "bootstrap_mean_ci",
     "describe",
     "make_plan",
+    "make_sweep_plan",
     "read_records",
     "run_compare",
     "run_episode",
+    "run_sweep",
     "summarize",
     "sweep",
     "write_records",

@@ -278,7 +278,9 @@ class RayBackend:
                     env_vars[name] = os.environ.get(name, "1")
                 ray.init(num_cpus=self.workers, runtime_env={"env_vars": env_vars}, **common)
         except (ConnectionError, RuntimeError, ValueError, TimeoutError) as error:
-            where = f"the Ray cluster at --address {self.address}" if self.address else "a local Ray"
+            where = (
+                f"the Ray cluster at --address {self.address}" if self.address else "a local Ray"
+            )
             raise EvaluationError(
                 f"cannot start or join {where}: {type(error).__name__}: {error}; check the "
                 "address (ray status on the head node prints it) or leave --address out"

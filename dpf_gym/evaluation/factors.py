@@ -236,7 +236,9 @@ def cell_env_kwargs(env_id: str, cell: Cell) -> dict[str, Any]:
     if "n_moving" in kwargs and world.random is None:
         count = kwargs.pop("n_moving")
         if isinstance(count, bool) or not isinstance(count, int) or count < 0:
-            raise FactorError(f"--factor n_moving: bad value {count!r}; expected a whole number >= 0")
+            raise FactorError(
+                f"--factor n_moving: bad value {count!r}; expected a whole number >= 0"
+            )
         if count > len(all_bodies):
             raise FactorError(
                 f"--factor n_moving={count}: {env_id} has {len(all_bodies)} moving bodies, and on "

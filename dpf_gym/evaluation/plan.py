@@ -33,6 +33,7 @@ __all__ = [
     "AGENT_ORDER",
     "DEFAULT_EPISODES",
     "DEFAULT_SPLIT",
+    "DEFAULT_SWEEP_EPISODES",
     "FORMAT_VERSION",
     "PAPER_EPISODES",
     "ComparePlan",
@@ -549,9 +550,14 @@ def make_sweep_plan(
 
 
 def _check_numbers(episodes: Any, seed: Any, split: str, what: str) -> None:
-    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
-        raise EvaluationError(f"--episodes must be a whole number >= 1 (per {what}), got {episodes!r}")
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+    def whole(value: Any, low: int) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool) and value >= low
+
+    if not whole(episodes, 1):
+        raise EvaluationError(
+            f"--episodes must be a whole number >= 1 (per {what}), got {episodes!r}"
+        )
+    if not whole(seed, 0):
         raise EvaluationError(f"--seed must be a whole number >= 0, got {seed!r}")
     from dpf_gym.seeds import SPLITS
 

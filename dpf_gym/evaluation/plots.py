@@ -34,6 +34,8 @@ __all__ = [
     "plot_potential_surface",
     "plot_snapshots",
     "plot_static_paths",
+    "plot_success_heatmap",
+    "plot_success_vs_factor",
 ]
 
 _BLUE = "#1f5fbf"
@@ -455,4 +457,123 @@ def plot_metric_boxes(records: Sequence[EpisodeRecord], env_id: str, path: Path)
         ax.set_visible(False)
     figure.suptitle(f"Metrics per agent on {env_id}")
     figure.tight_layout()
+    return _save(figure, path)
+
+
+# -- sweeps -------------------------------------------------------------------------------------
+def _pooled_success(
+    cells: Sequence[Mapping[str, Any]], agent: str, fixed: Mapping[str, Any]
+) -> tuple[int, int]:
+    """(successes, episodes) of ``agent`` over the cells whose factors match ``fixed``."""
+    successes = total = 0
+    for cell in cells:
+        if all(cell["factors"].get(name) == value for name, value in fixed.items()):
+            entry = cell["agents"].get(agent)
+            if entry:
+                successes += int(entry["counts"]["success"])
+                total += int(entry["episodes"])
+    return successes, total
+
+
+def _factor_axis(values: Sequence[Any]) -> tuple[np.ndarray, list[str] | None]:
+    """x positions: the values themselves when all are numbers, else 0, 1, ... with labels."""
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, dtype=float), None
+    return np.arange(len(values), dtype=float), [str(v) for v in values]
+
+
+def _values_of(cells: Sequence[Mapping[str, Any]], name: str) -> list[Any]:
+    return list(dict.fromkeys(cell["factors"][name] for cell in cells))
+
+
+def plot_success_vs_factor(
+    cells: Sequence[Mapping[str, Any]],
+    agents: Sequence[str],
+    factor: str,
+    series: str | None,
+    path: Path,
+) -> Path:
+    """Success rate versus ``factor``, a panel per agent, a line per value of ``series``
+    (other factors pooled), each with its Wilson 95% band."""
+    import matplotlib
+
+    from dpf_gym.evaluation.stats import wilson_interval
+
+    values = _values_of(cells, factor)
+    x, labels = _factor_axis(values)
+    lines = _values_of(cells, series) if series else [None]
+    colours = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.85, max(1, len(lines))))
+    columns = min(len(agents), 3)
+    rows = -(-len(agents) // columns)
+    figure = _figure(4.2 * columns, 3.4 * rows)
+    axes = np.atleast_1d(figure.subplots(rows, columns, squeeze=False)).ravel()
+    for ax, agent in zip(axes, agents, strict=False):
+        for colour, line in zip(colours, lines, strict=True):
+            rates, lows, highs = [], [], []
+            for value in values:
+                fixed = {factor: value} if series is None else {factor: value, series: line}
+                successes, total = _pooled_success(cells, agent, fixed)
+                low, high = wilson_interval(successes, total)
+                rates.append(successes / total if total else np.nan)
+                lows.append(low)
+                highs.append(high)
+            label = f"{series}={line}" if series else "success"
+            ax.plot(x, rates, marker="o", color=colour, label=label)
+            ax.fill_between(x, lows, highs, color=colour, alpha=0.18, linewidth=0)
+        if labels is not None:
+            ax.set_xticks(x, labels)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel(factor)
+        ax.set_ylabel("success rate")
+        ax.set_title(agent, fontsize=10)
+        ax.grid(alpha=0.3)
+        if series:
+            ax.legend(fontsize=7, loc="best")
+    for ax in axes[len(agents) :]:
+        ax.set_visible(False)
+    figure.suptitle(f"Success versus {factor} (Wilson 95% bands)")
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_success_heatmap(
+    cells: Sequence[Mapping[str, Any]],
+    agents: Sequence[str],
+    rows_factor: str,
+    columns_factor: str,
+    path: Path,
+) -> Path:
+    """A success-rate heat map per agent over two factors (others pooled), each cell
+    annotated with its rate in percent."""
+    row_values = _values_of(cells, rows_factor)
+    column_values = _values_of(cells, columns_factor)
+    columns = min(len(agents), 3)
+    rows = -(-len(agents) // columns)
+    figure = _figure(3.8 * columns + 0.8, 3.2 * rows)
+    axes = np.atleast_1d(figure.subplots(rows, columns, squeeze=False)).ravel()
+    image = None
+    for ax, agent in zip(axes, agents, strict=False):
+        grid = np.full((len(row_values), len(column_values)), np.nan)
+        for i, row_value in enumerate(row_values):
+            for j, column_value in enumerate(column_values):
+                successes, total = _pooled_success(
+                    cells, agent, {rows_factor: row_value, columns_factor: column_value}
+                )
+                if total:
+                    grid[i, j] = successes / total
+        image = ax.imshow(grid, origin="lower", vmin=0.0, vmax=1.0, cmap="RdYlGn", aspect="auto")
+        for i in range(grid.shape[0]):
+            for j in range(grid.shape[1]):
+                if np.isfinite(grid[i, j]):
+                    ax.text(j, i, f"{100 * grid[i, j]:.0f}", ha="center", va="center", fontsize=8)
+        ax.set_xticks(range(len(column_values)), [str(v) for v in column_values])
+        ax.set_yticks(range(len(row_values)), [str(v) for v in row_values])
+        ax.set_xlabel(columns_factor)
+        ax.set_ylabel(rows_factor)
+        ax.set_title(agent, fontsize=10)
+    for ax in axes[len(agents) :]:
+        ax.set_visible(False)
+    if image is not None:
+        figure.colorbar(image, ax=list(axes[: len(agents)]), label="success rate", shrink=0.9)
+    figure.suptitle(f"Success rate (%) over {rows_factor} x {columns_factor}", y=1.03)
     return _save(figure, path)
