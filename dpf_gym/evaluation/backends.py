@@ -229,6 +229,22 @@ def _check_address(address: str) -> str:
     )
 
 
+def _probe(address: str, timeout_s: float = 5.0) -> None:
+    """Fail at once when nothing listens at ``HOST:PORT`` (Ray itself retries for minutes)."""
+    import socket
+
+    host, port = address.removeprefix("ray://").rsplit(":", 1)
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            pass
+    except OSError as error:
+        raise EvaluationError(
+            f"--address {address}: no Ray cluster answers there ({error}); start one with "
+            "'ray start --head' and give the address it prints, use --address auto on a "
+            "cluster node, or leave --address out to start a local Ray"
+        ) from None
+
+
 def chunk_size(episodes: int, workers: int, most: int = 8) -> int:
     """Episodes per Ray task: about four tasks per worker, at most ``most`` episodes each,
     so a slow chunk does not leave a worker idle at the end and a task's overhead (a few
@@ -256,6 +272,8 @@ class RayBackend:
         self.workers = workers
         self.address = _check_address(address) if address is not None else None
         self.chunk = chunk
+        if self.address not in (None, "auto"):
+            _probe(self.address)
 
     def _start(self) -> bool:
         """Connect or start Ray; True if this call started it (and must stop it)."""
