@@ -42,6 +42,7 @@ __all__ = [
     "cell_env_kwargs",
     "cell_label",
     "check_cell",
+    "factor_meaning",
     "factor_names",
     "parse_factor_text",
     "resolve_factors",
@@ -67,6 +68,19 @@ def factor_names() -> list[str]:
 
     names = set(EnvConfig.override_names()) | set(DERIVED_FACTORS)
     return sorted(names)
+
+
+def factor_meaning(env_id: str, name: str) -> str:
+    """One line on what a factor varies on ``env_id`` (for reports)."""
+    if name in DERIVED_FACTORS:
+        return DERIVED_FACTORS[name]
+    from dpf_gym.config import EnvConfig
+
+    section = EnvConfig.override_names().get(name, "?")
+    if name == "n_moving" and _base_config(env_id).world.random is None:
+        count = len(_base_config(env_id).world.moving_bodies)
+        return f"the first N of the scenario's {count} moving bodies, in file order"
+    return f"env config field ({section} section)"
 
 
 @functools.lru_cache(maxsize=16)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from dpf_gym.evaluation.factors import DERIVED_FACTORS
+from dpf_gym.evaluation.factors import factor_meaning
 from dpf_gym.evaluation.plan import SweepPlan
 from dpf_gym.evaluation.report import Table, fmt, fmt_rate
 
@@ -79,7 +79,7 @@ def render_sweep_markdown(
     )
     lines.append("")
     for name, values in plan.factors:
-        meaning = DERIVED_FACTORS.get(name, "env config field")
+        meaning = factor_meaning(plan.env_id, name)
         lines.append(f"- `{name}` in {{{', '.join(str(v) for v in values)}}}: {meaning}")
     lines.append(f"- agents: {', '.join(f'`{a}`' for a in plan.agents)}")
     for agent, reason in plan.skipped.items():
