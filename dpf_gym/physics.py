@@ -10,7 +10,8 @@ Units are cm and s; origin bottom-left, x right, y up.
   thick boxes just outside the map, so the robot and the lidar meet it like any block.
 * Moving bodies are circles or axis-aligned boxes on kinematic bodies. Their motion models
   (see :class:`dpf_gym.config.MovingBodyConfig`) run in one compiled kernel per control step,
-  which checks each move against the static boxes and the map edge: a body never enters a
+  which checks each move against the static boxes and the map edge, all along the move and
+  not only where it ends (so no speed steps a body over a thin block): a body never enters a
   block or leaves the map (it reflects, or waits a step when boxed in). Moving bodies pass
   through each other.
 * The robot is a dynamic disc with infinite moment, driven holonomically: its velocity is
@@ -31,6 +32,7 @@ Units are cm and s; origin bottom-left, x right, y up.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -40,7 +42,15 @@ import pymunk
 
 from dpf_gym.geometry import box_hits_rects, circle_hits_rects, surface_distance
 
-__all__ = ["BodyArrays", "WorldLayout", "World", "MOTION_CODES", "wall_rects", "body_is_free"]
+__all__ = [
+    "BodyArrays",
+    "WorldLayout",
+    "World",
+    "MOTION_CODES",
+    "wall_rects",
+    "body_is_free",
+    "body_path_is_free",
+]
 
 #: motion model name -> code used by the compiled kernel
 MOTION_CODES = {"linear": 0, "patrol": 1, "crossing": 2, "random_walk": 3}
@@ -139,6 +149,70 @@ def body_is_free(x, y, hx, hy, circle, rects):
 
 
 @numba.njit(cache=True)
+def body_path_is_free(x0, y0, x1, y1, hx, hy, circle, rects):
+    """Whether a body moving in a straight line from ``(x0, y0)`` to ``(x1, y1)`` stays out
+    of every box all the way (not only at the ends): the swept test that keeps a fast body
+    from stepping over a thin block, or cutting a block's corner, between two checks.
+
+    A box body overlaps a box exactly when its centre is strictly inside the box grown by
+    its half extents (a slab test on the segment); a disc when the segment passes closer
+    than its radius to the box (the distance between a segment and a box that it does not
+    cross is reached at an end of the segment or at a corner of the box).
+    """
+    if not body_is_free(x1, y1, hx, hy, circle, rects):
+        return False
+    dx = x1 - x0
+    dy = y1 - y0
+    for j in range(rects.shape[0]):
+        if circle:
+            gx = 0.0
+            gy = 0.0
+        else:
+            gx = hx
+            gy = hy
+        # slab test against the box grown by (gx, gy), open interval (strict overlap)
+        t_in = 0.0
+        t_out = 1.0
+        crosses = True
+        for axis in range(2):
+            o = x0 if axis == 0 else y0
+            d = dx if axis == 0 else dy
+            lo = rects[j, 0] - gx if axis == 0 else rects[j, 1] - gy
+            hi = rects[j, 2] + gx if axis == 0 else rects[j, 3] + gy
+            if d == 0.0:
+                if not (lo < o < hi):
+                    crosses = False
+                    break
+            else:
+                ta = (lo - o) / d
+                tb = (hi - o) / d
+                if ta > tb:
+                    ta, tb = tb, ta
+                t_in = max(t_in, ta)
+                t_out = min(t_out, tb)
+                if t_in >= t_out:
+                    crosses = False
+                    break
+        if crosses:
+            return False
+        if circle:
+            r2 = hx * hx
+            if not body_is_free(x0, y0, hx, hx, True, rects[j : j + 1]):
+                return False
+            length2 = dx * dx + dy * dy
+            for corner in range(4):
+                cx = rects[j, 0] if corner % 2 == 0 else rects[j, 2]
+                cy = rects[j, 1] if corner < 2 else rects[j, 3]
+                t = 0.0 if length2 == 0.0 else ((cx - x0) * dx + (cy - y0) * dy) / length2
+                t = min(max(t, 0.0), 1.0)
+                ex = x0 + t * dx - cx
+                ey = y0 + t * dy - cy
+                if ex * ex + ey * ey < r2:
+                    return False
+    return True
+
+
+@numba.njit(cache=True)
 def _advance_bodies(
     pos,
     half,
@@ -164,8 +238,9 @@ def _advance_bodies(
     body needs updating).
 
     Free bodies (linear, random walk) try their move, then the move with x reflected, with y
-    reflected, with both; the first that keeps the body out of every box wins and sets the
-    new heading. Boxed in, the body waits. Path bodies (patrol, crossing) advance their arc
+    reflected, with both; the first that keeps the body out of every box all along the move
+    (:func:`body_path_is_free`, so no speed steps it over a thin block or through a corner)
+    wins and sets the new heading. Boxed in, the body waits. Path bodies (patrol, crossing) advance their arc
     position on a back-and-forth cycle of length 2L along their polyline.
     """
     for k in range(pos.shape[0]):
@@ -182,7 +257,9 @@ def _advance_bodies(
                 sy = -1.0 if attempt >= 2 else 1.0
                 nx = pos[k, 0] + sx * vx * dt
                 ny = pos[k, 1] + sy * vy * dt
-                if body_is_free(nx, ny, half[k, 0], half[k, 1], is_circle[k], rects):
+                if body_path_is_free(
+                    pos[k, 0], pos[k, 1], nx, ny, half[k, 0], half[k, 1], is_circle[k], rects
+                ):
                     out[k, 0] = nx
                     out[k, 1] = ny
                     if attempt > 0:
@@ -273,6 +350,28 @@ def _period_kernel(
         x = x + cmd_x * h
         y = y + cmd_y * h
     return n_changed, True, x, y
+
+
+@numba.njit(cache=True)
+def _future_kernel(
+    pos, half, is_circle, motion, speed, heading, noise, wp, wp_arc, n_wp, arc, rects, dt, track
+):  # fmt: skip
+    """Run :func:`_advance_bodies` ``track.shape[0] - 1`` times on (copies of) the bodies'
+    arrays, writing the positions after each period to ``track[1:]`` (``track[0]`` is the
+    start). ``noise[t]`` holds period ``t``'s heading changes (see :meth:`World.future_positions`).
+    The same kernel and the same float operations as :meth:`World.step`, so the same bits."""
+    n = pos.shape[0]
+    out = np.empty_like(pos)
+    vel = np.zeros_like(pos)
+    changed = np.zeros(n, dtype=np.bool_)
+    track[0] = pos
+    for t in range(track.shape[0] - 1):
+        _advance_bodies(
+            pos, half, is_circle, motion, speed, heading, noise[t], wp, wp_arc, n_wp, arc,
+            rects, dt, out, vel, changed,
+        )  # fmt: skip
+        pos, out = out, pos
+        track[t + 1] = pos
 
 
 def path_position(waypoints: np.ndarray, arc_cm: float) -> np.ndarray:
@@ -546,6 +645,42 @@ class World:
         """The robot's pymunk body, up to date with the reference state."""
         self._sync_space()
         return self._robot
+
+    # -- the privileged channel --------------------------------------------------------
+    def future_positions(self, n_steps: int) -> np.ndarray:
+        """Where every moving body will be after each of the next ``n_steps`` control
+        periods, ``(n_steps + 1, K, 2)`` (row 0: now), whatever the robot does.
+
+        Bodies are kinematic and ignore the robot, so their future depends only on their
+        state and on the world's RNG (the heading noise of random-walk bodies). Both are
+        copied: the episode's own state and RNG are untouched, and the rows are bit-identical
+        to :attr:`bodies` ``.position_cm`` after each :meth:`step`. The noise is drawn in the
+        same blocks of 256 periods as :meth:`_next_noise_row` draws them.
+        """
+        if not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise ValueError(f"n_steps={n_steps!r} must be a whole number >= 0")
+        b = self.bodies
+        k = b.count
+        track = np.zeros((int(n_steps) + 1, k, 2))
+        if k == 0:
+            return track
+        if self._has_random_walk:
+            rng = copy.deepcopy(self.rng)
+            rows = [self._noise[self._noise_index :]]
+            have = rows[0].shape[0]
+            while have < n_steps:
+                block = rng.normal(0.0, 1.0, (256, k)) * b.heading_noise_rad
+                rows.append(block)
+                have += 256
+            noise = np.ascontiguousarray(np.concatenate(rows)[: max(n_steps, 1)])
+        else:
+            noise = np.zeros((max(n_steps, 1), k))
+        _future_kernel(
+            b.position_cm.copy(), b.half_extent_cm, b.is_circle, b.motion, b.speed_cm_s,
+            b.heading_rad.copy(), noise, b.waypoints_cm, b.waypoint_arc_cm, b.n_waypoints,
+            b.arc_cm.copy(), self._blocking_rects, self.layout.control_dt_s, track,
+        )  # fmt: skip
+        return track
 
     # -- queries ----------------------------------------------------------------------
     @property

@@ -61,8 +61,8 @@ Finish = Callable[[Job, EpisodeRecord], None]
 
 
 # -- one episode, in whatever process runs it ----------------------------------------------------
-# per process: (env id, cell) -> env, made once and reset with each episode's seed
-_ENVS: dict[tuple[str, tuple], Any] = {}
+# per process: (env id, cell, privileged) -> env, made once and reset with each episode's seed
+_ENVS: dict[tuple[str, tuple, bool], Any] = {}
 #: envs kept per process (a sweep visits its cells in order, so a few suffice)
 _MAX_ENVS = 4
 # per process: (env id, agent) pairs whose code paths have run once (see _warm_up)
@@ -87,7 +87,7 @@ def _warm_up(env: Any, env_id: str, agent: str) -> None:
         agent, env.observation_space, env.action_space, **agent_params_for(agent, env_id)
     )
     observation, info = env.reset(seed=0)
-    instance.reset(observation, agent_reset_info(info))
+    instance.reset(observation, agent_reset_info(info, instance))
     instance.predict(observation, deterministic=True)
     # the per-map preprocessing is charged to the first real episode (plan_time_offline_s)
     StaticMap.clear_cache()
@@ -97,14 +97,17 @@ def _env_for(job: Job) -> Any:
     import gymnasium as gym
 
     from dpf_gym.evaluation.factors import cell_env_kwargs
+    from dpf_gym.evaluation.runner import episode_env_kwargs
 
-    key = (job.env_id, job.cell)
+    kwargs = cell_env_kwargs(job.env_id, job.cell) if job.cell else {}
+    # the privileged channel for the oracle only
+    privileged = episode_env_kwargs(job.agent)
+    key = (job.env_id, job.cell, bool(privileged))
     env = _ENVS.get(key)
     if env is None:
         while len(_ENVS) >= _MAX_ENVS:
             _ENVS.pop(next(iter(_ENVS))).close()
-        kwargs = cell_env_kwargs(job.env_id, job.cell) if job.cell else {}
-        env = _ENVS[key] = gym.make(job.env_id, **kwargs)
+        env = _ENVS[key] = gym.make(job.env_id, **kwargs, **privileged)
     return env
 
 

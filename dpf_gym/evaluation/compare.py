@@ -39,8 +39,12 @@ from dpf_gym.evaluation.plan import (
     Job,
     agent_params_for,
     make_plan,
+    registered_agents,
+    resolve_agents,
+    resolve_env_id,
+    valid_env_ids,
 )
-from dpf_gym.evaluation.records import EpisodeRecord
+from dpf_gym.evaluation.records import EpisodeRecord, write_records
 from dpf_gym.evaluation.results import CONFIG_NAME, RECORDS_NAME, jsonable, prepare_out_dir
 
 __all__ = [
@@ -62,9 +66,13 @@ __all__ = [
     "make_figures",
     "make_plan",
     "prepare_out_dir",
+    "registered_agents",
+    "resolve_agents",
+    "resolve_env_id",
     "run_compare",
     "run_job",
     "sweep",
+    "valid_env_ids",
 ]
 
 
@@ -253,7 +261,7 @@ def run_compare(
 
     from rich.console import Console
 
-    from dpf_gym.evaluation import report
+    from dpf_gym.evaluation import oracle_join, report
     from dpf_gym.evaluation.stats import paired_comparisons, summarize
 
     if workers < 1:
@@ -266,6 +274,8 @@ def run_compare(
     if done_before:
         console.print(f"resuming {out_dir}: {done_before} of {total} episodes already done")
     records = sweep(plan.jobs(), out_dir / RECORDS_NAME, workers=workers, progress=progress)
+    records = oracle_join.join_oracle(records)  # oracle_solvable, oracle_travel_time_s
+    write_records(out_dir / RECORDS_NAME, records)
     timings = {"sweep": time.perf_counter() - started}
     if done_before:
         console.print(
@@ -303,11 +313,13 @@ def run_compare(
         "figures": [name for name, _ in figure_list],
         "stats": summary,
         "paired": paired,
+        "oracle": {env_id: oracle_join.yardstick(records, env_id) for env_id in plan.env_ids},
     }
     files["summary"].write_text(json.dumps(jsonable(payload), indent=2) + "\n")
     markdown = report.render_markdown(
         plan.to_json(), summary, notes, figure_list, timings, plan.skipped, paired
     )
+    markdown += oracle_join.yardstick_markdown(records, plan.env_ids)
     if warnings:
         markdown += "\n## Warnings\n\n" + "\n".join(f"- {w}" for w in warnings) + "\n"
     files["report"].write_text(markdown)
@@ -320,7 +332,7 @@ def run_compare(
 
 def print_report(result: CompareResult, console: Any, workers: int) -> None:
     """The tables, the notes on differences and the timings, on a rich console."""
-    from dpf_gym.evaluation import report
+    from dpf_gym.evaluation import oracle_join, report
 
     summary = result.summary
     first = report.table_i(summary)
@@ -343,6 +355,9 @@ def print_report(result: CompareResult, console: Any, workers: int) -> None:
             for line in report.ablation_readings(summary, env_id):
                 console.print(f"  • {line}", highlight=False)
         table = report.paired_table(result.paired, env_id)
+        if table is not None:
+            console.print(table.to_rich())
+        table = oracle_join.yardstick_table(result.records, env_id)
         if table is not None:
             console.print(table.to_rich())
     timings = ", ".join(f"{k} {v:.1f} s" for k, v in result.timings_s.items())

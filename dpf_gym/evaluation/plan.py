@@ -39,6 +39,7 @@ __all__ = [
     "ComparePlan",
     "Job",
     "SweepPlan",
+    "agent_label",
     "agent_params_for",
     "cannot_run",
     "has_moving_bodies",
@@ -389,6 +390,17 @@ def order_agents(agents: Sequence[str]) -> list[str]:
         return (rank, ":" in agent, index)
 
     return [agent for _, agent in sorted(enumerate(agents), key=key)]
+
+
+def agent_label(agent: str) -> str:
+    """An agent spec as tables show it: privileged agents marked ``"(privileged)"``."""
+    from dpf_gym.evaluation.runner import is_privileged
+
+    try:
+        privileged = is_privileged(agent)
+    except Exception:  # noqa: BLE001 - an unregistered name in an old records file
+        privileged = False
+    return f"{agent} (privileged)" if privileged else agent
 
 
 def _note_to_stderr(line: str) -> None:

@@ -24,6 +24,7 @@ __all__ = [
     "OUTCOMES",
     "RECORD_FIELDS",
     "TIMING_FIELDS",
+    "JOINED_FIELDS",
     "RecordsFileError",
     "RecordWriter",
     "format_value",
@@ -63,6 +64,12 @@ class EpisodeRecord:
     mean_clearance_cm: float
     smoothness: float
     steps: int
+    #: on dynamic ids: whether the oracle found a safe timed path for this (env, seed), and
+    #: its travel time when it succeeded (joined from the oracle's records by
+    #: :mod:`dpf_gym.evaluation.oracle_join`; None where no oracle ran or it failed; None,
+    #: not NaN, so that equal records compare equal)
+    oracle_solvable: bool | None = None
+    oracle_travel_time_s: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -81,8 +88,13 @@ class EpisodeRecord:
         return shortest / max(self.path_length_cm, shortest) if shortest > 0 else 1.0
 
     def without_timing(self) -> dict[str, Any]:
-        """The record minus wall-clock columns: equal across runs of the same episode."""
-        return {k: v for k, v in self.as_dict().items() if k not in TIMING_FIELDS}
+        """The record minus wall-clock columns and the columns joined from the oracle's
+        record (:data:`JOINED_FIELDS`): equal across runs of the same episode."""
+        return {
+            k: v
+            for k, v in self.as_dict().items()
+            if k not in TIMING_FIELDS and (k not in JOINED_FIELDS or self.agent == "oracle")
+        }
 
 
 #: column order of records.csv
@@ -96,9 +108,31 @@ TIMING_FIELDS: tuple[str, ...] = (
     "plan_cpu_s",
 )
 
+#: columns copied from the oracle's record of the same (env, seed) after a sweep
+JOINED_FIELDS: tuple[str, ...] = ("oracle_solvable", "oracle_travel_time_s")
+
+
 # field types as written in the class (strings under ``from __future__ import annotations``)
+def _optional_bool(text: str) -> bool | None:
+    if text in ("", "None"):
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    raise ValueError(f"expected True, False or None, got {text!r}")
+
+
+def _optional_float(text: str) -> float | None:
+    return None if text in ("", "None") else float(text)
+
+
 _FIELD_TYPES = {
-    f.name: {"str": str, "int": int, "float": float}[str(f.type)]
+    f.name: {
+        "str": str,
+        "int": int,
+        "float": float,
+        "bool | None": _optional_bool,
+        "float | None": _optional_float,
+    }[str(f.type)]
     for f in dataclasses.fields(EpisodeRecord)
 }
 
@@ -129,6 +163,13 @@ def _parse_row(values: list[str], path: Path, line_number: int) -> EpisodeRecord
     if len(values) != len(RECORD_FIELDS):
         raise RecordsFileError(
             f"{path}:{line_number}: expected {len(RECORD_FIELDS)} columns, got {len(values)}"
+        )
+    # the outcome first: a row of another tool says most clearly what is wrong there
+    outcome = values[RECORD_FIELDS.index("outcome")]
+    if outcome not in OUTCOMES:
+        raise RecordsFileError(
+            f"{path}:{line_number}: unknown outcome {outcome!r}; valid outcomes: "
+            f"{', '.join(OUTCOMES)} (delete the line or use another --out folder)"
         )
     try:
         fields = {
@@ -175,7 +216,14 @@ def read_rows(
     if repair and len(complete) != len(data):
         with open(path, "r+b") as handle:
             handle.truncate(len(complete))
-    text = complete.decode("utf-8")
+    try:
+        text = complete.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line_number = complete[: error.start].count(b"\n") + 1
+        raise RecordsFileError(
+            f"{path}:{line_number}: not UTF-8 text (byte {complete[error.start]:#04x}); it is "
+            "not a dpf_gym records file: delete it or use another --out folder"
+        ) from None
     if not text:
         return []
     lines = text.splitlines()

@@ -51,10 +51,13 @@ def prepare_out_dir(out_dir: str | os.PathLike, plan: StoredPlan) -> int:
     Raises:
         EvaluationError: the folder holds another run (the message says what differs).
     """
+    from dpf_gym.outputs import OutputPathError, prepare_folder
+
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise EvaluationError(f"--out {out_dir} exists and is not a folder")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        prepare_folder(out_dir, "--out")
+    except OutputPathError as error:
+        raise EvaluationError(str(error)) from None
     config_path = out_dir / CONFIG_NAME
     records_path = out_dir / RECORDS_NAME
     wanted = plan.to_json()

@@ -27,14 +27,16 @@ from dpf_gym.evaluation.factors import Cell
 from dpf_gym.evaluation.plan import (
     DEFAULT_SPLIT,
     DEFAULT_SWEEP_EPISODES,
+    Job,
     SweepPlan,
     make_sweep_plan,
 )
-from dpf_gym.evaluation.records import EpisodeRecord
+from dpf_gym.evaluation.records import EpisodeRecord, write_rows
 from dpf_gym.evaluation.results import CONFIG_NAME, RECORDS_NAME, jsonable, prepare_out_dir
 
 __all__ = [
     "SweepResult",
+    "join_oracle_per_cell",
     "make_sweep_figures",
     "run_sweep",
     "summarize_sweep",
@@ -54,6 +56,23 @@ class SweepResult:
     timings_s: dict[str, float]
     backend: str
     workers: int
+
+
+def join_oracle_per_cell(
+    jobs: Sequence[Job], records: Sequence[EpisodeRecord]
+) -> list[EpisodeRecord]:
+    """:func:`~dpf_gym.evaluation.oracle_join.join_oracle` within each cell (an oracle's
+    record says nothing of another cell's world); records stay in job order."""
+    from dpf_gym.evaluation.oracle_join import join_oracle
+
+    by_cell: dict[Cell, list[int]] = {}
+    for index, job in enumerate(jobs):
+        by_cell.setdefault(job.cell, []).append(index)
+    joined = list(records)
+    for indices in by_cell.values():
+        for index, record in zip(indices, join_oracle([records[i] for i in indices]), strict=True):
+            joined[index] = record
+    return joined
 
 
 def summarize_sweep(
@@ -146,6 +165,12 @@ def run_sweep(
         progress=progress,
         extra_fields=plan.extra_fields,
         what="sweep",
+    )
+    records = join_oracle_per_cell(jobs, records)
+    write_rows(
+        out_dir / RECORDS_NAME,
+        ((job.extra, record) for job, record in zip(jobs, records, strict=True)),
+        plan.extra_fields,
     )
     timings = {"sweep": time.perf_counter() - started}
     cells = summarize_sweep(plan, records, seed=plan.seed)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import numbers
 import platform
 import shlex
 import shutil
@@ -227,7 +228,7 @@ class TrainResult:
 
 
 def _positive_int(name: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value <= 0:
         raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
 
 
@@ -278,7 +279,7 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
     for name in ("eval_freq", "checkpoint_freq"):
         if getattr(config, name) is not None:
             _positive_int(name, getattr(config, name))
-    if isinstance(config.seed, bool) or not isinstance(config.seed, int):
+    if isinstance(config.seed, bool) or not isinstance(config.seed, numbers.Integral):
         raise TrainConfigError(f"seed must be an integer, got {config.seed!r}")
     if not 0 <= config.seed < TRAIN_SEED_END:
         raise TrainConfigError(
@@ -287,7 +288,7 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         )
     for name in ("clearance_penalty", "clearance_margin_cm"):
         value = getattr(config, name)
-        if not isinstance(value, (int, float)) or not value >= 0:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value >= 0:
             raise TrainConfigError(f"{name} must be a number >= 0, got {value!r}")
     if config.clearance_margin_cm <= 0:
         raise TrainConfigError(
@@ -323,6 +324,13 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
     except (TypeError, ValueError) as error:
         raise TrainConfigError(f"env_kwargs {dict(config.env_kwargs)} rejected: {error}") from error
     try:
+        from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
+
+        if not isinstance(probe.unwrapped, DynamicGridEnv):
+            raise TrainConfigError(
+                f"env id {config.env_id!r} is not a dpf_gym env (it makes "
+                f"{type(probe.unwrapped).__name__}); dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+            )
         observation_space = probe.observation_space
         max_speed = float(probe.unwrapped.config.robot.max_speed_cm_s)
     finally:
@@ -396,21 +404,73 @@ def _sb3_kwargs(hyper: Mapping[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
+def _world_of(config: TrainConfig) -> dict[str, Any]:
+    """The fingerprint of the world ``config`` trains in (see :func:`world_fingerprint`)."""
+    import gymnasium as gym
+
+    from dpf_gym.rl.policy import world_fingerprint
+
+    env = gym.make(config.env_id, **dict(config.env_kwargs))
+    try:
+        _, info = env.reset(seed=EVAL_SEED_START)
+        varies = env.unwrapped.config.world.random is not None
+        return world_fingerprint(info["map_prior"], layout_varies=varies)
+    finally:
+        env.close()
+
+
+#: files whose presence means a folder holds a ``dpf-gym train`` run
+RUN_FILES: tuple[str, ...] = ("config.json", "model.zip", "final_model.zip")
+
+
+def check_out_dir(out_dir: str | Path, config: TrainConfig, overwrite: bool = False) -> Path:
+    """Create ``out_dir``, refusing one that holds an earlier run.
+
+    An earlier run is kept unless ``overwrite`` is set or ``config.init_from`` continues
+    that very run (``dpf-gym train --resume``).
+
+    Raises:
+        TrainConfigError: the folder holds a run; the message says which options proceed.
+        OutputPathError: the folder cannot be created or written.
+    """
+    from dpf_gym.outputs import prepare_folder
+
+    out_dir = Path(out_dir)
+    present = [name for name in RUN_FILES if (out_dir / name).exists()]
+    if present and not overwrite:
+        resuming = config.init_from is not None and (
+            _init_model_path(config.init_from).resolve().parent == out_dir.resolve()
+        )
+        if not resuming:
+            raise TrainConfigError(
+                f"--out {out_dir} holds an earlier run ({', '.join(present)}); pass --resume "
+                "to continue it, --overwrite to replace it, or choose another --out"
+            )
+    return prepare_folder(out_dir, "--out")
+
+
 def train(
     config: TrainConfig,
     out_dir: str | Path,
     progress_bar: bool = True,
     verbose: int = 1,
+    overwrite: bool = False,
 ) -> TrainResult:
     """Train, select, save and evaluate one policy (see the module docstring).
 
+    Args:
+        overwrite: replace a run already in ``out_dir`` (refused otherwise, unless
+            ``config.init_from`` continues that run).
+
     Raises:
-        TrainConfigError: invalid configuration (before any work starts).
+        TrainConfigError: invalid configuration, or ``out_dir`` holds a run (before any
+            work starts).
         ImportError: stable-baselines3 is not installed.
     """
     observation_space, max_speed, hyper = validate_config(config)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = check_out_dir(out_dir, config, overwrite)
+    # read before config.json is rewritten: a resumed run's own record is the earlier one
+    previous = _check_init_from(config) if config.init_from is not None else {}
 
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
@@ -448,6 +508,7 @@ def train(
         },
         "encoder": encoder_config.to_dict(),
         "observation_signature": observation_signature(observation_space),
+        "world": _world_of(config),
         "seeds": {
             "training": (
                 f"episode k of worker r resets with (seed + r + k * n_envs) mod {TRAIN_SEED_END}"
@@ -499,7 +560,6 @@ def train(
             **_sb3_kwargs(hyper),
         )
     else:
-        previous = _check_init_from(config)
         if EncoderConfig.from_dict(previous["encoder"]) != encoder_config:
             raise TrainConfigError(
                 f"init_from: encoder {previous['encoder']} differs from {encoder_config.to_dict()}"
