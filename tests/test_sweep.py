@@ -252,3 +252,62 @@ def test_ray_gives_the_records_of_the_local_pool_and_resumes_a_local_run(tmp_pat
     assert [r.without_timing() for r in resumed] == [r.without_timing() for r in local]
     assert resumed[:4] == local[:4]  # the kept rows, timings included
     assert _untimed(_rows(ray_path)) == _untimed(_rows(local_path))  # row for row
+
+
+# -- one evaluation core ---------------------------------------------------------------------------
+def _evaluation_imports() -> dict[str, set[str]]:
+    """Module -> the dpf_gym.evaluation modules it imports (at the top or inside functions)."""
+    import ast
+
+    folder = Path(dpf_gym.__file__).parent / "evaluation"
+    graph: dict[str, set[str]] = {}
+    for path in sorted(folder.glob("*.py")):
+        if path.stem == "__init__":
+            continue
+        found: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                if node.module.startswith("dpf_gym.evaluation."):
+                    found.add(node.module.split(".")[2])
+                elif node.module == "dpf_gym.evaluation":
+                    found.update(alias.name for alias in node.names)
+        graph[path.stem] = found - {path.stem}
+    return graph
+
+
+def test_evaluation_modules_import_one_way():
+    graph = _evaluation_imports()
+    assert {"plan", "backends", "results", "sweeps", "compare"} <= set(graph)
+    state: dict[str, str] = {}
+
+    def visit(module: str, trail: list[str]) -> None:
+        if state.get(module) == "done":
+            return
+        assert state.get(module) != "open", f"import cycle: {' -> '.join([*trail, module])}"
+        state[module] = "open"
+        for imported in sorted(graph.get(module, ())):
+            visit(imported, [*trail, module])
+        state[module] = "done"
+
+    for module in graph:
+        visit(module, [])
+    # the front ends are imported by no part
+    assert not any({"compare", "sweeps"} & imports for imports in graph.values())
+
+
+def test_no_evaluation_module_imports_another_ones_private_names():
+    import ast
+
+    folder = Path(dpf_gym.__file__).parent
+    offenders = []
+    users = [*(folder / "evaluation").glob("*.py"), *(folder / "commands").glob("*.py")]
+    for path in sorted(users):
+        for node in ast.walk(ast.parse(path.read_text())):
+            module = node.module or "" if isinstance(node, ast.ImportFrom) else ""
+            if module.startswith("dpf_gym.evaluation") or module.startswith("dpf_gym.commands"):
+                offenders += [
+                    f"{path.relative_to(folder)}: {node.module}.{alias.name}"
+                    for alias in node.names
+                    if alias.name.startswith("_") and alias.name != "__version__"
+                ]
+    assert not offenders, offenders
