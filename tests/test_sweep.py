@@ -311,3 +311,23 @@ def test_no_evaluation_module_imports_another_ones_private_names():
                     if alias.name.startswith("_") and alias.name != "__version__"
                 ]
     assert not offenders, offenders
+
+
+def test_the_python_function_runs_a_sweep(tmp_path):
+    from rich.console import Console
+
+    from dpf_gym.evaluation import sweep
+
+    result = sweep(
+        DYNAMIC,
+        {"n_moving": [0, 1]},
+        agents=[FAST],
+        episodes=1,
+        out_dir=tmp_path / "sweep",
+        progress=False,
+        figures=False,
+        console=Console(quiet=True),
+    )
+    assert [cell["factors"] for cell in result.cells] == [{"n_moving": 0}, {"n_moving": 1}]
+    assert [r.seed for r in result.records] == [1_500_000, 1_500_000]
+    assert result.backend == "local" and (tmp_path / "sweep" / "report.md").exists()
