@@ -72,8 +72,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{backend:5s} {total} episodes in {wall:6.1f} s: {total / wall:5.2f} ep/s")
     local = statistics.median(rates["local"])
     ray = statistics.median(rates["ray"])
+    # one ratio per round (its local and ray runs back to back): the machine's drift between
+    # rounds falls on both
+    ratios = [r / loc for r, loc in zip(rates["ray"], rates["local"], strict=True)]
     print(
         f"{total}-episode sweep, {args.workers} workers: local {local:.2f} ep/s, ray "
-        f"{ray:.2f} ep/s, ratio ray/local {ray / local:.2f} (goal >= 0.8); records identical"
+        f"{ray:.2f} ep/s (medians); ratio ray/local per round {statistics.median(ratios):.2f} "
+        f"median, {min(ratios):.2f}-{max(ratios):.2f} (goal >= 0.8); records identical"
     )
     return 0

@@ -289,15 +289,27 @@ class RayBackend:
             if self.address is not None:
                 ray.init(address=self.address, **common)
             else:
-                # workers import this dpf_gym (a source checkout or an installed one)
+                # workers import this dpf_gym (a source checkout or an installed one) and
+                # use one math thread each: Ray's processes inherit this environment (a
+                # runtime_env would do the same through Ray's agent, seconds slower)
                 package_root = str(Path(__file__).resolve().parents[2])
-                python_path = os.pathsep.join(
-                    p for p in (package_root, os.environ.get("PYTHONPATH")) if p
-                )
-                env_vars = {"PYTHONPATH": python_path}
+                wanted = {
+                    "PYTHONPATH": os.pathsep.join(
+                        p for p in (package_root, os.environ.get("PYTHONPATH")) if p
+                    )
+                }
                 for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-                    env_vars[name] = os.environ.get(name, "1")
-                ray.init(num_cpus=self.workers, runtime_env={"env_vars": env_vars}, **common)
+                    wanted[name] = os.environ.get(name, "1")
+                saved = {name: os.environ.get(name) for name in wanted}
+                os.environ.update(wanted)
+                try:
+                    ray.init(num_cpus=self.workers, **common)
+                finally:
+                    for name, value in saved.items():
+                        if value is None:
+                            os.environ.pop(name, None)
+                        else:
+                            os.environ[name] = value
         except (ConnectionError, RuntimeError, ValueError, TimeoutError) as error:
             where = (
                 f"the Ray cluster at --address {self.address}" if self.address else "a local Ray"
