@@ -14,7 +14,16 @@ import sys
 from collections.abc import Sequence
 
 #: Subcommands in the order ``dpf-gym --help`` lists them.
-COMMANDS: tuple[str, ...] = ("envs", "render", "compare", "explain", "train", "movingai", "bench")
+COMMANDS: tuple[str, ...] = (
+    "envs",
+    "render",
+    "compare",
+    "sweep",
+    "explain",
+    "train",
+    "movingai",
+    "bench",
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -20,7 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from dpf_gym.commands.compare import _positive_int, _seed
+from dpf_gym.commands.options import positive_int, seed_offset
 from dpf_gym.seeds import SPLITS
 
 HELP = "replay each failed episode, draw its moment of failure and name its cause"
@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--episodes",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help=f"episodes per env to run (default {DEFAULT_EPISODES}; not with RESULTS)",
     )
@@ -64,13 +64,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--seed",
-        type=_seed,
+        type=seed_offset,
         metavar="S",
         help="offset of the first seed within the split (default 0; not with RESULTS)",
     )
     parser.add_argument(
         "--max-per-agent",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="explain at most N failures per agent (default: all)",
     )

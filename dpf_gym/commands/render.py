@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dpf_gym.envs.rendering_io import render_episode
-    from dpf_gym.evaluation.compare import resolve_env_id
+    from dpf_gym.evaluation.plan import resolve_env_id
     from dpf_gym.outputs import prepare_parent
 
     out = Path(args.out)

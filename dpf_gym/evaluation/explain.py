@@ -281,7 +281,7 @@ def replay(
 
     motion_names = {code: name for name, code in MOTION_CODES.items()}
     if agent_params is None:
-        from dpf_gym.evaluation.compare import agent_params_for
+        from dpf_gym.evaluation.plan import agent_params_for
 
         agent_params = agent_params_for(agent, env_id)
     env = gym.make(env_id, **dict(env_kwargs or {}))
@@ -581,15 +581,15 @@ def _body_patch(state: FailureState, k: int, centre: np.ndarray, **style):
 def _draw_panel(ax, state: FailureState, cause: Cause, zoom: bool) -> None:
     from matplotlib.patches import Circle
 
-    from dpf_gym.evaluation.plots import _draw_endpoints, _draw_map, _polyline, _polylines
+    from dpf_gym.evaluation.plots import draw_endpoints, draw_map, draw_polyline, draw_polylines
 
-    _draw_map(ax, state.map_prior)
-    _polylines(
+    draw_map(ax, state.map_prior)
+    draw_polylines(
         ax, state.plan.get("candidate_paths_cm"), color="0.45", ls=":", lw=1.0, label="candidates"
     )
-    _polyline(ax, state.plan.get("planned_path_cm"), color="red", lw=1.5, label="planned path")
-    _polyline(ax, state.positions_cm, color="black", ls=":", lw=1.8, label="executed")
-    _draw_endpoints(ax, state.start_cm, state.goal_cm)
+    draw_polyline(ax, state.plan.get("planned_path_cm"), color="red", lw=1.5, label="planned path")
+    draw_polyline(ax, state.positions_cm, color="black", ls=":", lw=1.8, label="executed")
+    draw_endpoints(ax, state.start_cm, state.goal_cm)
     robot = state.robot_cm
     ax.add_patch(
         Circle(
@@ -663,11 +663,11 @@ def _draw_panel(ax, state: FailureState, cause: Cause, zoom: bool) -> None:
 
 def plot_failure(state: FailureState, cause: Cause, path: str | Path) -> Path:
     """Draw the moment of failure: the whole map and a close-up around the robot."""
-    from dpf_gym.evaluation.plots import _figure, _save
+    from dpf_gym.evaluation.plots import new_figure, save_figure
 
     prior = state.map_prior
     aspect = float(prior["height_cm"]) / float(prior["width_cm"])
-    figure = _figure(11.0, max(5.0 * min(aspect, 1.4), 3.0) + 1.4)
+    figure = new_figure(11.0, max(5.0 * min(aspect, 1.4), 3.0) + 1.4)
     full, zoom = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.0, 0.75]})
     _draw_panel(full, state, cause, zoom=False)
     _draw_panel(zoom, state, cause, zoom=True)
@@ -679,7 +679,7 @@ def plot_failure(state: FailureState, cause: Cause, path: str | Path) -> Path:
         f"{cause.line}",
         fontsize=10,
     )
-    return _save(figure, Path(path))
+    return save_figure(figure, Path(path))
 
 
 # -- many failures -------------------------------------------------------------------------------

@@ -15,23 +15,14 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+from dpf_gym.evaluation.plan import agent_label, order_agents
 from dpf_gym.evaluation.records import EpisodeRecord
+from dpf_gym.evaluation.report import Table, fmt, fmt_rate
 
 __all__ = ["ORACLE_AGENT", "agent_label", "join_oracle", "yardstick", "yardstick_markdown"]
 
 #: the agent spec whose records are the yardstick
 ORACLE_AGENT = "oracle"
-
-
-def agent_label(agent: str) -> str:
-    """An agent spec as tables show it: privileged agents marked ``"(privileged)"``."""
-    from dpf_gym.evaluation.runner import is_privileged
-
-    try:
-        privileged = is_privileged(agent)
-    except Exception:  # noqa: BLE001 - an unregistered name in an old records file
-        privileged = False
-    return f"{agent} (privileged)" if privileged else agent
 
 
 def join_oracle(records: Iterable[EpisodeRecord]) -> list[EpisodeRecord]:
@@ -90,8 +81,6 @@ def yardstick(records: Sequence[EpisodeRecord], env_id: str) -> dict[str, dict[s
 
 def yardstick_table(records: Sequence[EpisodeRecord], env_id: str):
     """The yardstick of ``env_id`` as a :class:`~dpf_gym.evaluation.report.Table`."""
-    from dpf_gym.evaluation.report import Table, _ordered, fmt, fmt_rate
-
     by_agent = yardstick(records, env_id)
     if not by_agent:
         return None
@@ -106,7 +95,7 @@ def yardstick_table(records: Sequence[EpisodeRecord], env_id: str):
             "agent's successes where the oracle succeeded (1.00 = as early as the oracle)."
         ),
     )
-    for agent in _ordered(list(by_agent)):
+    for agent in order_agents(list(by_agent)):
         entry = by_agent[agent]
         rate = (
             f"{entry['success_on_solvable']}/{entry['solvable']} {fmt_rate(entry['success_rate'])} "

@@ -34,6 +34,8 @@ __all__ = [
     "plot_potential_surface",
     "plot_snapshots",
     "plot_static_paths",
+    "plot_success_heatmap",
+    "plot_success_vs_factor",
 ]
 
 _BLUE = "#1f5fbf"
@@ -46,7 +48,7 @@ _OUTCOME_COLOURS = {
 }
 
 
-def _figure(width_in: float, height_in: float, dpi: int = 100):
+def new_figure(width_in: float, height_in: float, dpi: int = 100):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -55,7 +57,7 @@ def _figure(width_in: float, height_in: float, dpi: int = 100):
     return figure
 
 
-def _save(figure, path: Path) -> Path:
+def save_figure(figure, path: Path) -> Path:
     figure.savefig(path, bbox_inches="tight")
     return path
 
@@ -182,7 +184,7 @@ def _display_field(field: np.ndarray) -> np.ndarray:
 
 
 # -- drawing helpers -----------------------------------------------------------------------------
-def _draw_map(ax, map_prior: Mapping[str, Any], inflated: bool = True) -> None:
+def draw_map(ax, map_prior: Mapping[str, Any], inflated: bool = True) -> None:
     from matplotlib.colors import ListedColormap
 
     occupancy = np.asarray(map_prior["occupancy"], dtype=bool)
@@ -205,24 +207,24 @@ def _draw_map(ax, map_prior: Mapping[str, Any], inflated: bool = True) -> None:
     ax.set_aspect("equal")
 
 
-def _draw_endpoints(ax, start_cm, goal_cm) -> None:
+def draw_endpoints(ax, start_cm, goal_cm) -> None:
     ax.scatter([start_cm[0]], [start_cm[1]], s=70, color="orange", zorder=6, label="start")
     ax.scatter([goal_cm[0]], [goal_cm[1]], s=70, color="green", zorder=6, label="goal")
 
 
-def _polyline(ax, path, **style) -> None:
+def draw_polyline(ax, path, **style) -> None:
     if path is None or len(path) == 0:
         return
     points = np.asarray(path, dtype=float).reshape(-1, 2)
     ax.plot(points[:, 0], points[:, 1], **style)
 
 
-def _polylines(ax, paths, **style) -> None:
+def draw_polylines(ax, paths, **style) -> None:
     if not paths:
         return
     label = style.pop("label", None)
     for index, path in enumerate(paths):
-        _polyline(ax, path, label=label if index == 0 else None, **style)
+        draw_polyline(ax, path, label=label if index == 0 else None, **style)
 
 
 # -- Fig. 7 -------------------------------------------------------------------------------------
@@ -236,18 +238,18 @@ def plot_static_paths(traces: Mapping[str, EpisodeTrace], path: Path, env_id: st
     columns = 2 if panels > 1 else 1
     rows = (panels + columns - 1) // columns
     panel_width = 5.2
-    figure = _figure(panel_width * columns, rows * (panel_width * aspect + 0.7))
+    figure = new_figure(panel_width * columns, rows * (panel_width * aspect + 0.7))
     axes = figure.subplots(rows, columns, squeeze=False).ravel()
     letters = "abcdefghijklmnop"
-    _draw_map(axes[0], prior)
-    _draw_endpoints(axes[0], first.start_cm, first.goal_cm)
+    draw_map(axes[0], prior)
+    draw_endpoints(axes[0], first.start_cm, first.goal_cm)
     axes[0].set_title(f"({letters[0]}) static map, seed {first.record.seed}")
     for index, (agent, trace) in enumerate(traces.items(), start=1):
         ax = axes[index]
-        _draw_map(ax, prior)
-        _polyline(ax, trace.first_plan.get("planned_path_cm"), color="red", lw=1.4, label="planned")
-        _polyline(ax, trace.positions_cm, color="black", ls=":", lw=1.8, label="executed")
-        _draw_endpoints(ax, trace.start_cm, trace.goal_cm)
+        draw_map(ax, prior)
+        draw_polyline(ax, trace.first_plan.get("planned_path_cm"), color="red", lw=1.4, label="planned")
+        draw_polyline(ax, trace.positions_cm, color="black", ls=":", lw=1.8, label="executed")
+        draw_endpoints(ax, trace.start_cm, trace.goal_cm)
         record = trace.record
         ax.set_title(
             f"({letters[index % len(letters)]}) {agent}: {record.outcome}, "
@@ -258,7 +260,7 @@ def plot_static_paths(traces: Mapping[str, EpisodeTrace], path: Path, env_id: st
     handles, labels = axes[min(1, panels - 1)].get_legend_handles_labels()
     figure.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
     figure.suptitle(f"Executed paths on {env_id}" if env_id else "Executed paths")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 # -- Fig. 5 -------------------------------------------------------------------------------------
@@ -275,7 +277,7 @@ def plot_potential_heatmap(trace: EpisodeTrace, path: Path, step: int | None = N
     field, source = potential_field(trace.map_prior, trace.goal_cm, (centres, radii))
     prior = trace.map_prior
     width, height = float(prior["width_cm"]), float(prior["height_cm"])
-    figure = _figure(7.0, 7.0 * height / width + 0.8)
+    figure = new_figure(7.0, 7.0 * height / width + 0.8)
     ax = figure.add_subplot()
     image = ax.imshow(
         _display_field(field),
@@ -301,11 +303,11 @@ def plot_potential_heatmap(trace: EpisodeTrace, path: Path, step: int | None = N
             scale=0.25,
             width=0.006,
         )
-    _polyline(ax, trace.first_plan.get("planned_path_cm"), color="red", lw=1.2, label="planned")
-    _polyline(ax, trace.positions_cm[: step + 1], color="white", ls=":", lw=1.6, label="executed")
+    draw_polyline(ax, trace.first_plan.get("planned_path_cm"), color="red", lw=1.2, label="planned")
+    draw_polyline(ax, trace.positions_cm[: step + 1], color="white", ls=":", lw=1.6, label="executed")
     robot = trace.positions_cm[step]
     ax.scatter([robot[0]], [robot[1]], s=50, color=_BLUE, ec="white", zorder=6, label="robot")
-    _draw_endpoints(ax, trace.start_cm, trace.goal_cm)
+    draw_endpoints(ax, trace.start_cm, trace.goal_cm)
     ax.set_xlim(0, width)
     ax.set_ylim(0, height)
     ax.set_title(
@@ -315,7 +317,7 @@ def plot_potential_heatmap(trace: EpisodeTrace, path: Path, step: int | None = N
     )
     ax.legend(loc="lower right", fontsize=7)
     ax.set_xlabel(source, fontsize=7)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 # -- Fig. 4 -------------------------------------------------------------------------------------
@@ -326,7 +328,7 @@ def plot_potential_surface(
     field, source = potential_field(map_prior, goal_cm)
     shown = _display_field(field)
     width, height = float(map_prior["width_cm"]), float(map_prior["height_cm"])
-    figure = _figure(12.0, 5.0)
+    figure = new_figure(12.0, 5.0)
     ax2d = figure.add_subplot(1, 2, 1)
     image = ax2d.imshow(
         shown,
@@ -357,7 +359,7 @@ def plot_potential_surface(
     ax3d.view_init(elev=45, azim=-120)
     figure.suptitle("Potential field of the static map", fontsize=11)
     figure.text(0.5, 0.01, source, ha="center", fontsize=8)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 # -- Fig. 8 -------------------------------------------------------------------------------------
@@ -384,7 +386,7 @@ def plot_snapshots(trace: EpisodeTrace, path: Path, count: int = 4) -> Path:
     columns = 2
     rows = (len(snapshots) + 1) // 2
     height_px, width_px = snapshots[0].image.shape[:2]
-    figure = _figure(12.0, rows * 6.0 * height_px / width_px + 0.6)
+    figure = new_figure(12.0, rows * 6.0 * height_px / width_px + 0.6)
     axes = figure.subplots(rows, columns, squeeze=False).ravel()
     for ax, frame in zip(axes, snapshots, strict=False):
         ax.imshow(frame.image)
@@ -398,7 +400,7 @@ def plot_snapshots(trace: EpisodeTrace, path: Path, count: int = 4) -> Path:
         f"{record.switches} switches (magenta x), path-net grey dotted, selected path red",
         fontsize=10,
     )
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 # -- box plots ----------------------------------------------------------------------------------
@@ -417,13 +419,13 @@ def plot_metric_boxes(records: Sequence[EpisodeRecord], env_id: str, path: Path)
 
     Travel time, length and smoothness use the successful episodes only (as the tables do).
     """
-    from dpf_gym.evaluation.report import _ordered
+    from dpf_gym.evaluation.plan import order_agents
 
     mine = [r for r in records if r.env_id == env_id]
-    agents = _ordered(list(dict.fromkeys(r.agent for r in mine)))
+    agents = order_agents(list(dict.fromkeys(r.agent for r in mine)))
     # a variant's spec on one line per part, so long specs do not run into each other
     labels = [agent.replace(":", "\n") for agent in agents]
-    figure = _figure(max(14.0, 1.1 * len(agents) * 2), 8.5)
+    figure = new_figure(max(14.0, 1.1 * len(agents) * 2), 8.5)
     axes = figure.subplots(2, 4).ravel()
     for ax, (name, label, success_only) in zip(axes, _BOX_METRICS, strict=False):
         data = []
@@ -457,4 +459,123 @@ def plot_metric_boxes(records: Sequence[EpisodeRecord], env_id: str, path: Path)
         ax.set_visible(False)
     figure.suptitle(f"Metrics per agent on {env_id}")
     figure.tight_layout()
-    return _save(figure, path)
+    return save_figure(figure, path)
+
+
+# -- sweeps -------------------------------------------------------------------------------------
+def _pooled_success(
+    cells: Sequence[Mapping[str, Any]], agent: str, fixed: Mapping[str, Any]
+) -> tuple[int, int]:
+    """(successes, episodes) of ``agent`` over the cells whose factors match ``fixed``."""
+    successes = total = 0
+    for cell in cells:
+        if all(cell["factors"].get(name) == value for name, value in fixed.items()):
+            entry = cell["agents"].get(agent)
+            if entry:
+                successes += int(entry["counts"]["success"])
+                total += int(entry["episodes"])
+    return successes, total
+
+
+def _factor_axis(values: Sequence[Any]) -> tuple[np.ndarray, list[str] | None]:
+    """x positions: the values themselves when all are numbers, else 0, 1, ... with labels."""
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, dtype=float), None
+    return np.arange(len(values), dtype=float), [str(v) for v in values]
+
+
+def _values_of(cells: Sequence[Mapping[str, Any]], name: str) -> list[Any]:
+    return list(dict.fromkeys(cell["factors"][name] for cell in cells))
+
+
+def plot_success_vs_factor(
+    cells: Sequence[Mapping[str, Any]],
+    agents: Sequence[str],
+    factor: str,
+    series: str | None,
+    path: Path,
+) -> Path:
+    """Success rate versus ``factor``, a panel per agent, a line per value of ``series``
+    (other factors pooled), each with its Wilson 95% band."""
+    import matplotlib
+
+    from dpf_gym.evaluation.stats import wilson_interval
+
+    values = _values_of(cells, factor)
+    x, labels = _factor_axis(values)
+    lines = _values_of(cells, series) if series else [None]
+    colours = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.85, max(1, len(lines))))
+    columns = min(len(agents), 3)
+    rows = -(-len(agents) // columns)
+    figure = new_figure(4.2 * columns, 3.4 * rows)
+    axes = np.atleast_1d(figure.subplots(rows, columns, squeeze=False)).ravel()
+    for ax, agent in zip(axes, agents, strict=False):
+        for colour, line in zip(colours, lines, strict=True):
+            rates, lows, highs = [], [], []
+            for value in values:
+                fixed = {factor: value} if series is None else {factor: value, series: line}
+                successes, total = _pooled_success(cells, agent, fixed)
+                low, high = wilson_interval(successes, total)
+                rates.append(successes / total if total else np.nan)
+                lows.append(low)
+                highs.append(high)
+            label = f"{series}={line}" if series else "success"
+            ax.plot(x, rates, marker="o", color=colour, label=label)
+            ax.fill_between(x, lows, highs, color=colour, alpha=0.18, linewidth=0)
+        if labels is not None:
+            ax.set_xticks(x, labels)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel(factor)
+        ax.set_ylabel("success rate")
+        ax.set_title(agent, fontsize=10)
+        ax.grid(alpha=0.3)
+        if series:
+            ax.legend(fontsize=7, loc="best")
+    for ax in axes[len(agents) :]:
+        ax.set_visible(False)
+    figure.suptitle(f"Success versus {factor} (Wilson 95% bands)")
+    figure.tight_layout()
+    return save_figure(figure, path)
+
+
+def plot_success_heatmap(
+    cells: Sequence[Mapping[str, Any]],
+    agents: Sequence[str],
+    rows_factor: str,
+    columns_factor: str,
+    path: Path,
+) -> Path:
+    """A success-rate heat map per agent over two factors (others pooled), each cell
+    annotated with its rate in percent."""
+    row_values = _values_of(cells, rows_factor)
+    column_values = _values_of(cells, columns_factor)
+    columns = min(len(agents), 3)
+    rows = -(-len(agents) // columns)
+    figure = new_figure(3.8 * columns + 0.8, 3.2 * rows)
+    axes = np.atleast_1d(figure.subplots(rows, columns, squeeze=False)).ravel()
+    image = None
+    for ax, agent in zip(axes, agents, strict=False):
+        grid = np.full((len(row_values), len(column_values)), np.nan)
+        for i, row_value in enumerate(row_values):
+            for j, column_value in enumerate(column_values):
+                successes, total = _pooled_success(
+                    cells, agent, {rows_factor: row_value, columns_factor: column_value}
+                )
+                if total:
+                    grid[i, j] = successes / total
+        image = ax.imshow(grid, origin="lower", vmin=0.0, vmax=1.0, cmap="RdYlGn", aspect="auto")
+        for i in range(grid.shape[0]):
+            for j in range(grid.shape[1]):
+                if np.isfinite(grid[i, j]):
+                    ax.text(j, i, f"{100 * grid[i, j]:.0f}", ha="center", va="center", fontsize=8)
+        ax.set_xticks(range(len(column_values)), [str(v) for v in column_values])
+        ax.set_yticks(range(len(row_values)), [str(v) for v in row_values])
+        ax.set_xlabel(columns_factor)
+        ax.set_ylabel(rows_factor)
+        ax.set_title(agent, fontsize=10)
+    for ax in axes[len(agents) :]:
+        ax.set_visible(False)
+    if image is not None:
+        figure.colorbar(image, ax=list(axes[: len(agents)]), label="success rate", shrink=0.9)
+    figure.suptitle(f"Success rate (%) over {rows_factor} x {columns_factor}", y=1.03)
+    return save_figure(figure, path)
