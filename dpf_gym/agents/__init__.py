@@ -7,6 +7,11 @@ and its parameters only (never the env). Registered names:
 * ``"pf"``: plain potential field (Khatib), stalls in local minima and reports ``stuck``;
 * ``"dpf"``: Dynamic D-PF, the paper's method (candidate paths, path-net, eq. 6 selection,
   switching on perceived moving bodies);
+* ``"dstar_lite"``: D* Lite (Koenig & Likhachev 2002), perceived bodies stamped into the
+  grid and repaired incrementally;
+* ``"orca"``: global A* plus ORCA (van den Berg et al. 2011) against the perceived bodies
+  and the static blocks (needs the ``baselines`` extra: ``pip install dpf_gym[baselines]``);
+* ``"dwa"``: the Dynamic Window Approach (Fox, Burgard & Thrun 1997) on the A* cost-to-go;
 * ``"rl"``: a trained stable-baselines3 policy, when :mod:`dpf_gym.agents.rl_agent` exists.
 
 A *spec* names an agent with parameters, ``NAME`` or ``NAME:KEY=VALUE[:KEY=VALUE...]``
@@ -56,6 +61,30 @@ try:
     AGENTS["dpf"] = DynamicDPFAgent
 except ModuleNotFoundError as e:
     if e.name != "dpf_gym.agents.dpf_agent":
+        raise
+
+try:
+    from dpf_gym.agents.dstar_lite_agent import DStarLiteAgent
+
+    AGENTS["dstar_lite"] = DStarLiteAgent
+except ModuleNotFoundError as e:
+    if e.name != "dpf_gym.agents.dstar_lite_agent":
+        raise
+
+try:
+    from dpf_gym.agents.orca_agent import ORCAAgent
+
+    AGENTS["orca"] = ORCAAgent
+except ModuleNotFoundError as e:
+    if e.name != "dpf_gym.agents.orca_agent":
+        raise
+
+try:
+    from dpf_gym.agents.dwa_agent import DWAAgent
+
+    AGENTS["dwa"] = DWAAgent
+except ModuleNotFoundError as e:
+    if e.name != "dpf_gym.agents.dwa_agent":
         raise
 
 try:
