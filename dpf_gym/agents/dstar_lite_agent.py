@@ -9,9 +9,11 @@ copy of that grid as a temporary obstacle (its disc inflated by the robot radius
 ``margin_cm`` and ``body_margin_cm``, swept ``sweep_s`` along its velocity:
 :func:`dpf_gym.planning.obstacles.stamp_discs`), hands the grid and the robot's cell to the
 planner, which repairs only around the cells that changed, and when the grid changed reads
-the new path and hands it, shortcut on the stamped grid, to the shared
-:class:`~dpf_gym.agents.tracking.PathTracker`. ``nodes_expanded`` is the planner's count of
-every expansion (the first search included); ``replans`` counts the repairs after a change.
+the new path, shortcut on the stamped grid. The shared
+:class:`~dpf_gym.agents.tracking.PathTracker` switches to it when the path it follows has
+become blocked, or when the new one is shorter by more than ``switch_gain_cm``.
+``nodes_expanded`` is the planner's count of every expansion (the first search included);
+``replans`` counts the switches to a new path.
 
 Departures from the paper:
 
@@ -19,6 +21,10 @@ Departures from the paper:
   with the shared tracker (and, with ``safety_filter=True``, the shared velocity safety
   filter), so it can stand in a cell off the last path; the planner then repairs for the
   new start even without a change in the grid (see the planning module);
+* the paper's robot always moves along the current optimal path; this one commits to the
+  path it follows while that stays free (``switch_gain_cm``): with the optimum recomputed
+  every step, a body that patrols across the shortest route otherwise flips the robot
+  between two routes until the stuck rule ends the episode;
 * edge costs change only through perceived bodies (the static map is known); a body's
   stamp is a space-time approximation (its swept disc), not a time-indexed cost;
 * when a stamp covers the robot's own cell (a body closing in), the cells within
@@ -45,7 +51,7 @@ from dpf_gym.agents.tracking import PathTracker, StaticMap
 from dpf_gym.planning.dstar_lite import DStarLite
 from dpf_gym.planning.obstacles import carve_disc, stamp_discs
 from dpf_gym.planning.search import path_to_cm, shortest_path
-from dpf_gym.planning.smoothing import shortcut_path
+from dpf_gym.planning.smoothing import polyline_length, segments_free, shortcut_path
 
 __all__ = ["DStarLiteAgent", "DStarLiteParams"]
 
@@ -65,6 +71,9 @@ class DStarLiteParams(SafetyParams):
         sweep_s: how far along its velocity a body is stamped (s).
         update_interval_s: time between two stamp-and-repair updates (s); 0: every step.
         repair: ``"incremental"`` (D* Lite) or ``"scratch"`` (A* from scratch: the ablation).
+        switch_gain_cm: while the path being followed is still free on the stamped grid, a
+            new path replaces it only if it is shorter by more than this (cm; ``inf``: only
+            when the followed path becomes blocked).
 
     Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md).
     """
@@ -79,6 +88,7 @@ class DStarLiteParams(SafetyParams):
     sweep_s: float = 1.0
     update_interval_s: float = 0.0
     repair: Literal["incremental", "scratch"] = "incremental"
+    switch_gain_cm: float = 50.0
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -94,6 +104,9 @@ class DStarLiteParams(SafetyParams):
         )
         if not 0 < self.speed_fraction <= 1:
             raise ValueError(f"{owner}.speed_fraction={self.speed_fraction!r} must be in (0, 1]")
+        gain = self.switch_gain_cm
+        if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not gain >= 0:
+            raise ValueError(f"{owner}.switch_gain_cm={gain!r} must be a number >= 0 (inf allowed)")
         if not isinstance(self.smooth, bool):
             raise ValueError(f"{owner}.smooth={self.smooth!r} must be true or false")
         if self.repair not in ("incremental", "scratch"):
@@ -221,10 +234,30 @@ class DStarLiteAgent(Agent):
             self._stats["nodes_expanded"] += result.nodes_expanded
             cells, cost = result.path, result.cost
         self._grid = grid
+        if not len(cells):
+            return
+        path = self._to_cm(cells, position, grid)
+        if self._current_path_free(grid):
+            gain = self._tracker.remaining_cm - polyline_length(path)
+            if not gain > params.switch_gain_cm:
+                return  # commit to the path being followed (no flip-flopping)
+        self._set_path(path)
         self._stats["replans"] += 1
-        if len(cells):
-            self._set_path(self._to_cm(cells, position, grid))
-            self._stats["plan_cost_cm"] = cost * self._map.resolution_cm
+        self._stats["plan_cost_cm"] = cost * self._map.resolution_cm
+
+    def _current_path_free(self, grid: np.ndarray) -> bool:
+        """Whether the rest of the followed path (from the robot's projection) is free."""
+        tracker = self._tracker
+        path, cum = tracker.path_cm, tracker.cum_cm
+        if len(path) < 2:
+            return False
+        progress = tracker.progress_cm
+        here = np.array([np.interp(progress, cum, path[:, 0]), np.interp(progress, cum, path[:, 1])])
+        ahead = path[cum > progress]
+        points = np.vstack([here[None, :], ahead])
+        if len(points) < 2:
+            return True
+        return bool(segments_free(grid, points[:-1], points[1:], self._map.prior).all())
 
     def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
         params: DStarLiteParams = self.params  # type: ignore[assignment]

@@ -84,11 +84,11 @@ class DWAParams(AgentParams):
     """
 
     margin_cm: float = 2.0
-    accel_cm_s2: float = 40.0
+    accel_cm_s2: float = 80.0
     n_side: int = 11
     horizon_s: float = 2.0
     n_rollout: int = 10
-    body_margin_cm: float = 3.0
+    body_margin_cm: float = 6.0
     static_margin_cm: float = 1.0
     w_progress: float = 1.0
     w_clearance: float = 0.2

@@ -35,9 +35,20 @@ Departures from the paper, all forced by the benchmark:
 * The robot's disc is inflated by ``margin_cm`` and each body's by ``body_margin_cm``:
   ORCA is collision-free only in continuous time with exact velocities, and the tracker's
   velocity estimates and the 10 Hz control period are neither.
+* **Symmetry breaking.** Against a body coming head-on along the path, ORCA's nearest
+  permitted velocity is to back away in front of it (the half-plane's normal points back
+  along the path), so the robot retreats until the stuck rule ends the episode. RVO2's own
+  examples perturb the preferred velocity at random for this; here, deterministically,
+  when ORCA's velocity points backwards from the preferred one, ORCA is also asked with the
+  preferred velocity turned by ``sidestep_deg`` to either side, and the answer that makes
+  the most progress along the preferred direction is sent (``sidestep_deg=0``: pure ORCA).
 * A global A* path supplies the preferred velocity (the paper's agents head straight for
-  their goals); no replanning: a body that stands on the path stalls the robot, which the
-  env's stuck rule then judges.
+  their goals). With ``replan="on_block"`` (the A* agent's shared replanning,
+  :class:`~dpf_gym.agents.astar_agent.SearchAgent`) a perceived body that blocks the path
+  ahead is stamped into the grid and A* searches again, so a body that fills a corridor
+  does not stall the robot; ``replan="never"`` (the default: on the tune split replanning
+  led the robot into gaps between a body and a wall, 80% success against 100%) is ORCA on
+  the first plan alone.
 """
 
 from __future__ import annotations
@@ -48,9 +59,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dpf_gym.agents.astar_agent import _check_non_negative, _check_positive, plan_on_grid
-from dpf_gym.agents.base import Agent, AgentParams
-from dpf_gym.agents.tracking import PathTracker, StaticMap
+from dpf_gym.agents.astar_agent import (
+    SearchAgent,
+    SearchParams,
+    _check_non_negative,
+    _check_positive,
+)
+from dpf_gym.agents.base import AgentParams
 from dpf_gym.planning.rectangles import outline_segments
 
 __all__ = ["ORCAAgent", "ORCAParams", "BASELINES_HINT"]
@@ -71,49 +86,47 @@ def _navground_core() -> Any:
 
 
 @dataclass(frozen=True)
-class ORCAParams(AgentParams):
-    """Parameters of the ORCA agent.
+class ORCAParams(SearchParams):
+    """Parameters of the ORCA agent: the A* agent's (:class:`SearchParams`: plan margin,
+    tracker, ``replan`` around perceived bodies) plus ORCA's.
 
     Attributes:
-        margin_cm: extra inflation of the static map for the A* plan, and of the robot's
-            disc for ORCA, beyond the robot radius (cm).
-        lookahead_cm: tracker look-ahead (cm).
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down (cm).
-        speed_fraction: cruising speed as a fraction of the env's maximum speed.
         time_horizon_s: ORCA's horizon against the perceived bodies (s).
         static_time_horizon_s: ORCA's horizon against the static blocks (s).
         body_margin_cm: clearance added to each perceived body's radius (cm).
         neighbor_range_cm: static segments and bodies farther than this are ignored (cm).
+        sidestep_deg: when ORCA's velocity points backwards from the preferred one, also
+            try the preferred velocity turned by this angle to either side (0: off).
+
+    ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
+    shared safety filter stays off (``safety_filter`` must be false).
 
     Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md).
     """
 
-    margin_cm: float = 2.0
-    lookahead_cm: float = 12.0
-    slowdown_radius_cm: float = 15.0
-    speed_fraction: float = 1.0
     time_horizon_s: float = 4.0
     static_time_horizon_s: float = 1.0
     body_margin_cm: float = 3.0
     neighbor_range_cm: float = 150.0
+    sidestep_deg: float = 60.0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         owner = type(self).__name__
+        if self.safety_filter:
+            raise ValueError(
+                f"{owner}.safety_filter=True is not allowed: ORCA is the agent's local layer "
+                "(use astar:safety_filter=true for A* with the shared filter)"
+            )
         _check_positive(
             owner,
-            lookahead_cm=self.lookahead_cm,
             time_horizon_s=self.time_horizon_s,
             static_time_horizon_s=self.static_time_horizon_s,
             neighbor_range_cm=self.neighbor_range_cm,
         )
-        _check_non_negative(
-            owner,
-            margin_cm=self.margin_cm,
-            slowdown_radius_cm=self.slowdown_radius_cm,
-            body_margin_cm=self.body_margin_cm,
-        )
-        if not 0 < self.speed_fraction <= 1:
-            raise ValueError(f"{owner}.speed_fraction={self.speed_fraction!r} must be in (0, 1]")
+        _check_non_negative(owner, body_margin_cm=self.body_margin_cm)
+        if not (isinstance(self.sidestep_deg, (int, float)) and 0 <= self.sidestep_deg < 180):
+            raise ValueError(f"{owner}.sidestep_deg={self.sidestep_deg!r} must be in [0, 180)")
 
 
 def _segment_distances(segments: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -123,10 +136,11 @@ def _segment_distances(segments: np.ndarray, point: np.ndarray) -> np.ndarray:
     return np.hypot(*(a + t[:, None] * ab - point).T)
 
 
-class ORCAAgent(Agent):
+class ORCAAgent(SearchAgent):
     """Global A* plus navground's ORCA against perceived bodies and the static outline."""
 
     name: ClassVar[str] = "orca"
+    method: ClassVar[str] = "astar"
     Params: ClassVar[type[AgentParams]] = ORCAParams
 
     def __init__(self, observation_space: Any, action_space: Any, **params: Any) -> None:
@@ -134,40 +148,14 @@ class ORCAAgent(Agent):
         super().__init__(observation_space, action_space, **params)
 
     def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        super()._reset(observation, info)  # the A* plan, the tracker, the replanning state
         params: ORCAParams = self.params  # type: ignore[assignment]
         core = self._core
         with self.offline():
-            self._map = StaticMap(info["map_prior"], params.margin_cm)
             occupancy = np.asarray(info["map_prior"]["occupancy"], dtype=bool)
             self._segments = outline_segments(
                 occupancy, self._map.resolution_cm, self._map.origin_cm
             )
-        self._goal = np.asarray(observation["goal"], dtype=np.float64)
-        self._tracker = PathTracker(
-            lookahead_cm=params.lookahead_cm,
-            slowdown_radius_cm=params.slowdown_radius_cm,
-            speed_fraction=params.speed_fraction,
-        )
-        self._tracker.set_safety_grid(self._map.safe_free, self._map.prior)
-        start = np.asarray(observation["position"], dtype=np.float64)
-        path, cost, expanded = plan_on_grid(
-            self._map, self._map.plan_free, start, self._goal, "astar"
-        )
-        if path is None:
-            path, cost, expanded2 = plan_on_grid(
-                self._map, self._map.prior_free, start, self._goal, "astar"
-            )
-            expanded += expanded2
-        self._stats["nodes_expanded"] += expanded
-        self._stats["plan_cost_cm"] = cost
-        if path is None:
-            self._stats["stuck"] = True
-            path = start[None, :].copy()
-        self._tracker.set_path(path)
-        self._stats["planned_path_cm"] = np.asarray(path, dtype=np.float64).copy()
-        self._stats["candidate_paths_cm"] = []
-        self._stats["path_net_cm"] = []
-        self._stats["switch_points_cm"] = np.zeros((0, 2))
         speed = self.robot.max_speed_cm_s
         kinematics = core.kinematics.OmnidirectionalKinematics(speed, 2.0 * np.pi)
         behavior = core.behaviors.ORCABehavior(kinematics, self.robot.radius_cm + params.margin_cm)
@@ -180,6 +168,7 @@ class ORCAAgent(Agent):
         behavior.orientation = 0.0
         self._behavior = behavior
         self._segments_near: tuple[int, ...] = ()
+        self._sidesteps = 0
 
     def _static_obstacles(self, position: np.ndarray) -> None:
         near = np.flatnonzero(
@@ -199,6 +188,10 @@ class ORCAAgent(Agent):
         position = np.asarray(observation["position"], dtype=np.float64)
         velocity = np.asarray(observation["velocity"], dtype=np.float64)
         speed = self.robot.max_speed_cm_s
+        if self._route is not None:  # replan="on_block": the A* agent's replanning
+            self._steps_since_replan += 1
+            if self._blocked(observation):
+                self._replan(observation)
         preferred = self._tracker.command(position).astype(np.float64) * speed
         self._static_obstacles(position)
         behavior = self._behavior
@@ -218,7 +211,21 @@ class ORCAAgent(Agent):
                 )
             )
         behavior.environment_state.neighbors = neighbors
-        behavior.target = core.Target.Velocity(preferred)
-        twist = behavior.compute_cmd(self.robot.control_dt_s / 2.0)
-        command = np.asarray(twist.velocity, dtype=np.float64) / speed
-        return command.astype(np.float32)
+        chosen = self._orca(preferred)
+        if neighbors and params.sidestep_deg > 0 and float(chosen @ preferred) < 0.0:
+            # ORCA backs away from a body in its way: try the preferred velocity turned to
+            # either side and keep the result that makes the most progress along the plan
+            for sign in (-1.0, 1.0):
+                angle = np.radians(sign * params.sidestep_deg)
+                rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+                candidate = self._orca(rotation @ preferred)
+                if float(candidate @ preferred) > float(chosen @ preferred) + 1e-9:
+                    chosen = candidate
+            self._sidesteps += 1
+        return (chosen / speed).astype(np.float32)
+
+    def _orca(self, preferred: np.ndarray) -> np.ndarray:
+        """navground's ORCA velocity (cm/s) for a preferred velocity (cm/s)."""
+        self._behavior.target = self._core.Target.Velocity(preferred)
+        twist = self._behavior.compute_cmd(self.robot.control_dt_s / 2.0)
+        return np.asarray(twist.velocity, dtype=np.float64)

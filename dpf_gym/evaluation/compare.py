@@ -63,7 +63,7 @@ PAPER_EPISODES: dict[str, int] = {
 #: episodes per env id when neither ``--episodes`` nor the paper fixes the number
 DEFAULT_EPISODES = 50
 #: the order agents appear in tables and figures (agents not listed follow, in registry order)
-AGENT_ORDER: tuple[str, ...] = ("dpf", "astar", "dijkstra", "pf", "rl")
+AGENT_ORDER: tuple[str, ...] = ("dpf", "orca", "dwa", "dstar_lite", "astar", "dijkstra", "pf", "rl")
 #: variants the default comparison adds on envs with moving bodies: what each part of D-PF
 #: is worth, and A* given the same replanning and local layer
 ABLATIONS: tuple[str, ...] = (

@@ -1,0 +1,198 @@
+"""The standard dynamic-obstacle baselines: ORCA, DWA and D* Lite.
+
+What a user relies on: ORCA, DWA and D* Lite get round a body that comes head-on along the
+route, where blind A* runs into it; D* Lite returns A*'s cost on a static map, stays optimal as
+cells are blocked and freed, and expands fewer cells than A* searching from scratch at the
+same moments of the same blocked episode; a missing ``baselines`` extra says how to install
+it; bad parameters name the field; every agent replays the same episode for the same seed.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dpf_gym  # noqa: F401
+from dpf_gym.agents import AGENTS, AgentSpecError, make_agent, parse_agent_spec
+from dpf_gym.agents.tracking import StaticMap
+from dpf_gym.config import MovingBodyConfig
+from dpf_gym.evaluation import run_episode
+from dpf_gym.evaluation.compare import AGENT_ORDER
+from dpf_gym.planning.dstar_lite import DStarLite
+from dpf_gym.planning.rectangles import occupancy_rectangles, outline_segments
+from dpf_gym.planning.search import shortest_path
+
+STATIC = "dpf_gym/Static300x150-v0"
+DYNAMIC_SMALL = "dpf_gym/Dynamic300x150-v0"
+DYNAMIC_LARGE = "dpf_gym/Dynamic600x600-v0"
+BASELINES = ("orca", "dwa", "dstar_lite")
+
+#: the only body of the 600x600 map: it drives down the first leg of the route (4 cm off its
+#: centre line, well inside the 20 cm that make contact) straight at the robot, in open
+#: ground with room to pass on either side
+HEAD_ON = MovingBodyConfig(
+    motion="linear",
+    radius_cm=10.0,
+    position_cm=(203.5, 314.0),
+    speed_cm_s_range=(4.0, 4.0),
+    heading_deg_range=(240.0, 240.0),
+)
+
+#: the test_agents blocker: a slow body sweeping the corridor over the cup (the shortest
+#: route), so every planner that sees it must replan
+BLOCKER = MovingBodyConfig(
+    motion="crossing",
+    radius_cm=8.0,
+    waypoints_cm=((175.0, 124.0), (175.0, 141.0)),
+    speed_cm_s_range=(1.0, 2.0),
+)
+
+
+def _needs(name: str) -> None:
+    if name == "orca":
+        pytest.importorskip("navground.core", reason="orca needs the baselines extra")
+
+
+def _episode(env_id, spec, seed, **env_kwargs):
+    env = gym.make(env_id, **env_kwargs)
+    try:
+        return run_episode(env_id, spec, seed, env=env)
+    finally:
+        env.close()
+
+
+# --------------------------------------------------------------------------- registry
+
+
+def test_baselines_registered_and_in_default_compare():
+    for name in BASELINES:
+        assert AGENTS[name].name == name
+        assert name in AGENT_ORDER
+
+
+def test_orca_without_extra_names_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "navground", None)
+    monkeypatch.setitem(sys.modules, "navground.core", None)
+    env = gym.make(STATIC)
+    with pytest.raises(ImportError, match=r"pip install dpf_gym\[baselines\]"):
+        make_agent("orca", env.observation_space, env.action_space)
+
+
+@pytest.mark.parametrize(
+    "spec, field",
+    [
+        ("orca:time_horizon_s=0", "time_horizon_s"),
+        ("dwa:n_side=4", "n_side"),
+        ("dwa:accel_cm_s2=-1", "accel_cm_s2"),
+        ("dstar_lite:repair=sometimes", "repair"),
+        ("dstar_lite:sweep_s=-1", "sweep_s"),
+    ],
+)
+def test_bad_parameter_names_the_field(spec, field):
+    with pytest.raises(AgentSpecError, match=field):
+        parse_agent_spec(spec)
+
+
+# --------------------------------------------------------------------------- avoidance
+
+
+@pytest.mark.parametrize("name", ["orca", "dwa", "dstar_lite"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_baseline_avoids_head_on_body(name, seed):
+    _needs(name)
+    blind = _episode(DYNAMIC_LARGE, "astar", seed, moving_bodies=(HEAD_ON,))
+    record = _episode(DYNAMIC_LARGE, name, seed, moving_bodies=(HEAD_ON,))
+    assert blind.outcome == "collision"  # the scenario does test avoidance
+    assert record.outcome == "success", record
+    assert record.collisions == 0
+
+
+# --------------------------------------------------------------------------- D* Lite
+
+
+@pytest.mark.parametrize("env_id", [STATIC, DYNAMIC_LARGE])
+def test_dstar_lite_cost_equals_astar_on_static_map(env_id):
+    env = gym.make(env_id)
+    observation, info = env.reset(seed=3)
+    static_map = StaticMap(info["map_prior"], 2.0)
+    start = static_map.cell(observation["position"])
+    goal = static_map.cell(observation["goal"])
+    grid = static_map.endpoint_grid(static_map.plan_free, observation["position"], observation["goal"])
+    planner = DStarLite(grid, start, goal)
+    planner.plan()
+    cells, cost = planner.path()
+    astar = shortest_path(grid, start, goal)
+    assert cost == pytest.approx(astar.cost, rel=1e-12)
+    assert tuple(cells[0]) == start and tuple(cells[-1]) == goal
+    # the agent's first plan is that path
+    agent = make_agent("dstar_lite", env.observation_space, env.action_space)
+    agent.reset(observation, info)
+    assert agent.stats()["plan_cost_cm"] == pytest.approx(astar.cost * static_map.resolution_cm)
+
+
+def test_dstar_lite_repairs_to_the_optimum_as_cells_change():
+    rng = np.random.default_rng(0)
+    for _trial in range(20):
+        free = rng.random((30, 40)) > 0.3
+        free[0, 0] = free[-1, -1] = True
+        planner = DStarLite(free, (0, 0), (29, 39))
+        planner.plan()
+        grid, start = free.copy(), (0, 0)
+        for _step in range(8):
+            cells, _ = planner.path()
+            if len(cells) > 1:
+                start = tuple(int(v) for v in cells[1])
+            grid = np.where(rng.random(grid.shape) < 0.02, ~grid, grid)
+            grid[start] = grid[29, 39] = True
+            planner.update(start, grid)
+            expected = shortest_path(grid, start, (29, 39)).cost
+            _, cost = planner.path()
+            assert cost == pytest.approx(expected, rel=1e-12) or cost == expected == np.inf
+
+
+def test_dstar_lite_expands_fewer_than_astar_from_scratch():
+    incremental = _episode(STATIC, "dstar_lite", 0, moving_bodies=(BLOCKER,))
+    scratch = _episode(STATIC, "dstar_lite:repair=scratch", 0, moving_bodies=(BLOCKER,))
+    assert incremental.outcome == scratch.outcome == "success"
+    assert incremental.replans > 0 and scratch.replans > 0
+    assert incremental.nodes_expanded < scratch.nodes_expanded
+
+
+def test_dstar_lite_rejects_a_grid_of_another_shape():
+    planner = DStarLite(np.ones((5, 5), bool), (0, 0), (4, 4))
+    with pytest.raises(ValueError, match="shape"):
+        planner.update((0, 0), np.ones((5, 6), bool))
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def test_rectangles_cover_the_occupancy_and_outline_closes_it():
+    env = gym.make(STATIC)
+    _, info = env.reset(seed=0)
+    prior = info["map_prior"]
+    occupancy = np.asarray(prior["occupancy"], bool)
+    rects = occupancy_rectangles(occupancy, prior["resolution_cm"], prior["origin_cm"])
+    cover = np.zeros_like(occupancy)
+    for x0, y0, x1, y1 in rects.astype(int):
+        cover[y0:y1, x0:x1] = True
+    assert (cover == occupancy).all()
+    segments = outline_segments(occupancy, prior["resolution_cm"], prior["origin_cm"])
+    # every segment end is shared by another segment: closed outlines
+    ends = np.concatenate([segments[:, :2], segments[:, 2:]])
+    _, counts = np.unique(ends, axis=0, return_counts=True)
+    assert (counts % 2 == 0).all()
+
+
+# --------------------------------------------------------------------------- determinism
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_same_seed_same_record(name):
+    _needs(name)
+    first = _episode(DYNAMIC_SMALL, name, 7).without_timing()
+    second = _episode(DYNAMIC_SMALL, name, 7).without_timing()
+    assert first == second
