@@ -36,7 +36,11 @@ GRIDS: dict[str, dict[str, tuple]] = {
         "body_margin_cm": (1.0, 3.0),
     },
     "dwa": {"horizon_s": (1.5, 2.0), "body_margin_cm": (6.0, 9.0), "w_clearance": (0.2, 0.5)},
-    "dstar_lite": {"safety_filter": (True, False), "sweep_s": (0.5, 1.0)},
+    "dstar_lite": {
+        "safety_filter": (True, False),
+        "switch_gain_cm": (50.0, float("inf")),
+        "sweep_s": (1.0, 2.0),
+    },
 }
 
 
@@ -82,7 +86,11 @@ def tune(agent: str, env_id: str, episodes: int) -> list[dict]:
 def _best(rows: list[dict]) -> dict:
     return min(
         rows,
-        key=lambda r: (-r["success"], r["collision"], r["time_s"] if r["time_s"] == r["time_s"] else 1e9),
+        key=lambda r: (
+            -r["success"],
+            r["collision"],
+            r["time_s"] if r["time_s"] == r["time_s"] else 1e9,
+        ),
     )
 
 
@@ -92,16 +100,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--agents", default=",".join(GRIDS))
     args = parser.parse_args(argv)
-    print(f"# Baseline tuning on the tune split\n\n`python scripts/tune_baselines.py --env {args.env} "
-          f"--episodes {args.episodes}`: seeds `split_seeds(\"tune\", {args.episodes})` of "
-          f"`{args.env}`. Chosen: highest success, then fewest collisions, then shortest travel "
-          "time. Decision time is wall-clock per step on this machine.\n")
+    print(
+        f"# Baseline tuning on the tune split\n\n`python scripts/tune_baselines.py --env {args.env} "
+        f'--episodes {args.episodes}`: seeds `split_seeds("tune", {args.episodes})` of '
+        f"`{args.env}`. Chosen: highest success, then fewest collisions, then shortest travel "
+        "time. Decision time is wall-clock per step on this machine.\n"
+    )
     for agent in args.agents.split(","):
         started = time.perf_counter()
         rows = tune(agent, args.env, args.episodes)
         best = _best(rows)
         print(f"## {agent}\n")
-        print("| spec | success [95% CI] | collision [95% CI] | SPL | travel time (s) | decision (ms/step) |")
+        print(
+            "| spec | success [95% CI] | collision [95% CI] | SPL | travel time (s) | decision (ms/step) |"
+        )
         print("|---|---|---|---|---|---|")
         for row in rows:
             mark = " **(chosen)**" if row is best else ""
@@ -112,8 +124,11 @@ def main(argv: list[str] | None = None) -> int:
                 f"{row['collision']:.2f} [{clo:.2f}, {chi:.2f}] | {row['spl']:.3f} | "
                 f"{row['time_s']:.1f} | {row['decide_ms']:.2f} |"
             )
-        print(f"\n({len(rows)} settings x {args.episodes} episodes in "
-              f"{time.perf_counter() - started:.0f} s)\n", flush=True)
+        print(
+            f"\n({len(rows)} settings x {args.episodes} episodes in "
+            f"{time.perf_counter() - started:.0f} s)\n",
+            flush=True,
+        )
     return 0
 
 

@@ -120,7 +120,9 @@ def test_dstar_lite_cost_equals_astar_on_static_map(env_id):
     static_map = StaticMap(info["map_prior"], 2.0)
     start = static_map.cell(observation["position"])
     goal = static_map.cell(observation["goal"])
-    grid = static_map.endpoint_grid(static_map.plan_free, observation["position"], observation["goal"])
+    grid = static_map.endpoint_grid(
+        static_map.plan_free, observation["position"], observation["goal"]
+    )
     planner = DStarLite(grid, start, goal)
     planner.plan()
     cells, cost = planner.path()
@@ -154,11 +156,20 @@ def test_dstar_lite_repairs_to_the_optimum_as_cells_change():
 
 
 def test_dstar_lite_expands_fewer_than_astar_from_scratch():
-    incremental = _episode(STATIC, "dstar_lite", 0, moving_bodies=(BLOCKER,))
-    scratch = _episode(STATIC, "dstar_lite:repair=scratch", 0, moving_bodies=(BLOCKER,))
+    # the same stamps at the same moments, answered by repair or by A* from scratch
+    incremental = _episode(DYNAMIC_LARGE, "dstar_lite", 0, moving_bodies=(HEAD_ON,))
+    scratch = _episode(DYNAMIC_LARGE, "dstar_lite:repair=scratch", 0, moving_bodies=(HEAD_ON,))
     assert incremental.outcome == scratch.outcome == "success"
     assert incremental.replans > 0 and scratch.replans > 0
     assert incremental.nodes_expanded < scratch.nodes_expanded
+
+
+def test_dstar_lite_commits_to_a_free_path_past_a_patrolling_body():
+    # a slow body sweeping the corridor of the shortest route: re-choosing the optimum
+    # every step would flip the robot between routes; committing gets it through
+    record = _episode(STATIC, "dstar_lite", 0, moving_bodies=(BLOCKER,))
+    assert record.outcome == "success"
+    assert record.collisions == 0
 
 
 def test_dstar_lite_rejects_a_grid_of_another_shape():

@@ -252,7 +252,9 @@ class DStarLiteAgent(Agent):
         if len(path) < 2:
             return False
         progress = tracker.progress_cm
-        here = np.array([np.interp(progress, cum, path[:, 0]), np.interp(progress, cum, path[:, 1])])
+        here = np.array(
+            [np.interp(progress, cum, path[:, 0]), np.interp(progress, cum, path[:, 1])]
+        )
         ahead = path[cum > progress]
         points = np.vstack([here[None, :], ahead])
         if len(points) < 2:

@@ -124,7 +124,9 @@ class DWAParams(AgentParams):
                 "current velocity, is then a sample)"
             )
         if self.w_progress + self.w_clearance + self.w_speed <= 0:
-            raise ValueError(f"{owner}: at least one of w_progress, w_clearance, w_speed must be > 0")
+            raise ValueError(
+                f"{owner}: at least one of w_progress, w_clearance, w_speed must be > 0"
+            )
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -228,7 +230,9 @@ def dwa_velocity(
                 ok = speed <= math.sqrt(2.0 * brake * max(travelled, 0.0))
             if not ok:
                 # latest violation first; among equals the smallest intrusion
-                if t_violation > fallback_t or (t_violation == fallback_t and worst > fallback_worst):
+                if t_violation > fallback_t or (
+                    t_violation == fallback_t and worst > fallback_worst
+                ):
                     fallback_t = t_violation
                     fallback_worst = worst
                     fallback_vx = vx

@@ -217,7 +217,9 @@ class ORCAAgent(SearchAgent):
             # either side and keep the result that makes the most progress along the plan
             for sign in (-1.0, 1.0):
                 angle = np.radians(sign * params.sidestep_deg)
-                rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+                rotation = np.array(
+                    [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
+                )
                 candidate = self._orca(rotation @ preferred)
                 if float(candidate @ preferred) > float(chosen @ preferred) + 1e-9:
                     chosen = candidate

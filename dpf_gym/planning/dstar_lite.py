@@ -225,7 +225,18 @@ def _compute(state, g, rhs, hk1, hk2, hnode, hpos, meta, goal, start, km, width)
             _update_vertex(u, state, g, rhs, hk1, hk2, hnode, hpos, meta, goal, start, km, width)
             for k in range(8):
                 _update_vertex(
-                    u + offsets[k], state, g, rhs, hk1, hk2, hnode, hpos, meta, goal, start, km,
+                    u + offsets[k],
+                    state,
+                    g,
+                    rhs,
+                    hk1,
+                    hk2,
+                    hnode,
+                    hpos,
+                    meta,
+                    goal,
+                    start,
+                    km,
                     width,
                 )
     return expanded
@@ -361,7 +372,9 @@ class DStarLite:
         if free is not None:
             new = _as_free(free)
             if new.shape != self.shape:
-                raise ValueError(f"free must have the planner's shape {self.shape}, got {new.shape}")
+                raise ValueError(
+                    f"free must have the planner's shape {self.shape}, got {new.shape}"
+                )
         else:
             new = self._free
         start_rc = _as_cell("start", start, new)
