@@ -91,7 +91,7 @@ class DWAParams(AgentParams):
     body_margin_cm: float = 6.0
     static_margin_cm: float = 1.0
     w_progress: float = 1.0
-    w_clearance: float = 0.2
+    w_clearance: float = 0.5
     w_speed: float = 0.1
     clearance_cap_cm: float = 30.0
     off_plan_penalty_cm: float = 50.0

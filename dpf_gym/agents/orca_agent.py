@@ -104,9 +104,9 @@ class ORCAParams(SearchParams):
     Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md).
     """
 
-    time_horizon_s: float = 4.0
+    time_horizon_s: float = 8.0
     static_time_horizon_s: float = 1.0
-    body_margin_cm: float = 3.0
+    body_margin_cm: float = 1.0
     neighbor_range_cm: float = 150.0
     sidestep_deg: float = 60.0
 
