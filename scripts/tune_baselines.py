@@ -38,8 +38,7 @@ GRIDS: dict[str, dict[str, tuple]] = {
     "dwa": {"horizon_s": (1.5, 2.0), "body_margin_cm": (6.0, 9.0), "w_clearance": (0.2, 0.5)},
     "dstar_lite": {
         "safety_filter": (True, False),
-        "switch_gain_cm": (50.0, float("inf")),
-        "sweep_s": (1.0, 2.0),
+        "switch_gain_cm": (0.0, 20.0, float("inf")),
     },
 }
 

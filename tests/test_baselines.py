@@ -166,8 +166,8 @@ def test_dstar_lite_expands_fewer_than_astar_from_scratch():
 
 def test_dstar_lite_commits_to_a_free_path_past_a_patrolling_body():
     # a slow body sweeping the corridor of the shortest route: re-choosing the optimum
-    # every step would flip the robot between routes; committing gets it through
-    record = _episode(STATIC, "dstar_lite", 0, moving_bodies=(BLOCKER,))
+    # every step flips the robot between routes; committing to a free path gets it through
+    record = _episode(STATIC, "dstar_lite:switch_gain_cm=inf", 0, moving_bodies=(BLOCKER,))
     assert record.outcome == "success"
     assert record.collisions == 0
 

@@ -21,10 +21,13 @@ Departures from the paper:
   with the shared tracker (and, with ``safety_filter=True``, the shared velocity safety
   filter), so it can stand in a cell off the last path; the planner then repairs for the
   new start even without a change in the grid (see the planning module);
-* the paper's robot always moves along the current optimal path; this one commits to the
-  path it follows while that stays free (``switch_gain_cm``): with the optimum recomputed
-  every step, a body that patrols across the shortest route otherwise flips the robot
-  between two routes until the stuck rule ends the episode;
+* the paper's robot always moves along the current optimal path; this one keeps the path
+  it follows while that stays free unless the new one is shorter by more than
+  ``switch_gain_cm``. The default 0 is nearly the paper's rule and won on the tune split
+  (90% success against 70% for ``inf``); ``switch_gain_cm=inf`` (switch only when the
+  followed path is blocked) is what gets the robot past a body that patrols across the
+  corridor of the shortest route, where re-choosing the optimum every step flips it
+  between two routes until the stuck rule ends the episode (tests/test_baselines.py);
 * edge costs change only through perceived bodies (the static map is known); a body's
   stamp is a space-time approximation (its swept disc), not a time-indexed cost;
 * when a stamp covers the robot's own cell (a body closing in), the cells within
@@ -88,7 +91,7 @@ class DStarLiteParams(SafetyParams):
     sweep_s: float = 1.0
     update_interval_s: float = 0.0
     repair: Literal["incremental", "scratch"] = "incremental"
-    switch_gain_cm: float = 50.0
+    switch_gain_cm: float = 0.0
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
