@@ -29,6 +29,9 @@ the agent takes the maximum of
   at ``clearance_cap_cm`` and divided by it;
 * ``speed``: ``|v|`` over the maximum speed.
 
+``nodes_expanded`` counts the cells the two cost-to-go fields close at reset (each a full
+Dijkstra over the map); the window search expands no nodes.
+
 If no velocity is admissible, the one whose first violation comes latest is taken (among
 equals, the one that intrudes least into the margins). The
 whole window is scored in one numba kernel (no per-sample Python).
