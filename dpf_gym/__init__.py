@@ -28,7 +28,7 @@ SCENARIO_ENV_ID = "dpf_gym/Scenario-v0"
 
 def _register_envs() -> None:
     """Register every id once; importing the package again is a no-op."""
-    from gymnasium.envs.registration import register, registry
+    from gymnasium.envs.registration import WrapperSpec, register, registry
 
     from dpf_gym.maps.presets import MAX_EPISODE_STEPS
 
@@ -40,6 +40,10 @@ def _register_envs() -> None:
             entry_point="dpf_gym.envs.dynamic_grid_env:DynamicGridEnv",
             kwargs={"preset": preset},
             max_episode_steps=MAX_EPISODE_STEPS[preset],
+            # outside TimeLimit: stepping a finished episode raises until reset()
+            additional_wrappers=(
+                WrapperSpec("EpisodeGuard", "dpf_gym.envs.guard:EpisodeGuard", {}),
+            ),
         )
     if SCENARIO_ENV_ID not in registry:
         # the file's max_episode_steps is applied by the entry point (a TimeLimit inside)

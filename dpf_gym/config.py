@@ -14,9 +14,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+import numpy as np
 
 __all__ = [
     "Rect",
@@ -31,6 +34,12 @@ __all__ = [
     "EnvConfig",
     "MOTION_MODELS",
     "CROSSING_PHASES",
+    "CONTACT_SLOP_CM",
+    "CONTACT_BIAS",
+    "MAX_OVERLAP_FRACTION",
+    "robot_contact_overlap_cm",
+    "max_safe_speed_cm_s",
+    "check_physics_step",
 ]
 
 #: ``(xmin_cm, ymin_cm, xmax_cm, ymax_cm)``
@@ -40,12 +49,33 @@ MOTION_MODELS: tuple[str, ...] = ("linear", "patrol", "crossing", "random_walk")
 CROSSING_PHASES: tuple[str, ...] = ("shortest_path", "random")
 
 
+def _is_real(value: Any) -> bool:
+    """A real number: Python or numpy ints and floats; booleans are not numbers here."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_int(value: Any) -> bool:
+    """A whole number: Python or numpy integers, not booleans."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars (and tuples of them) as the Python numbers the dataclasses hold."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, tuple):
+        return tuple(_plain(v) for v in value)
+    return value
+
+
 def _fail(owner: str, name: str, value: Any, allowed: str) -> None:
     raise ValueError(f"{owner}.{name}={value!r} is invalid: {allowed}")
 
 
 def _finite(owner: str, name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value):
+    if isinstance(value, (bool, np.bool_)):
+        _fail(owner, name, value, "must be a number, not a boolean")
+    if not _is_real(value) or not math.isfinite(value):
         _fail(owner, name, value, "must be a finite number")
 
 
@@ -62,14 +92,14 @@ def _non_negative(owner: str, name: str, value: float) -> None:
 
 
 def _range_pair(owner: str, name: str, pair: Sequence[float], low: float = 0.0) -> None:
-    if len(pair) != 2 or not all(isinstance(v, (int, float)) for v in pair):
+    if len(pair) != 2 or not all(_is_real(v) for v in pair):
         _fail(owner, name, pair, "must be a pair (low, high) of numbers")
     if not (low <= pair[0] <= pair[1]) or not all(math.isfinite(v) for v in pair):
         _fail(owner, name, pair, f"must satisfy {low} <= low <= high (finite)")
 
 
 def _point(owner: str, name: str, xy: Sequence[float]) -> None:
-    if len(xy) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in xy):
+    if len(xy) != 2 or not all(_is_real(v) and math.isfinite(v) for v in xy):
         _fail(owner, name, xy, "must be a pair (x_cm, y_cm) of finite numbers")
 
 
@@ -84,9 +114,7 @@ class StaticBlock:
         if not self.rects_cm:
             _fail("StaticBlock", "rects_cm", self.rects_cm, "needs at least one rectangle")
         for rect in self.rects_cm:
-            if len(rect) != 4 or not all(
-                isinstance(v, (int, float)) and math.isfinite(v) for v in rect
-            ):
+            if len(rect) != 4 or not all(_is_real(v) and math.isfinite(v) for v in rect):
                 _fail("StaticBlock", "rects_cm", rect, "each rect is (xmin, ymin, xmax, ymax)")
             if not (rect[0] < rect[2] and rect[1] < rect[3]):
                 _fail("StaticBlock", "rects_cm", rect, "each rect needs xmin < xmax, ymin < ymax")
@@ -197,16 +225,16 @@ class RandomWorldConfig:
         _finite(owner, "static_density", self.static_density)
         if not 0.0 <= self.static_density <= 0.5:
             _fail(owner, "static_density", self.static_density, "must be in [0, 0.5]")
-        if not isinstance(self.n_blocks_max, int) or self.n_blocks_max < 0:
+        if not _is_int(self.n_blocks_max) or self.n_blocks_max < 0:
             _fail(owner, "n_blocks_max", self.n_blocks_max, "must be an int >= 0")
         _range_pair(owner, "block_size_cm_range", self.block_size_cm_range, low=1.0)
-        if not isinstance(self.n_moving, int) or not 0 <= self.n_moving <= 32:
+        if not _is_int(self.n_moving) or not 0 <= self.n_moving <= 32:
             _fail(owner, "n_moving", self.n_moving, "must be an int in [0, 32]")
         _range_pair(owner, "moving_speed_cm_s_range", self.moving_speed_cm_s_range)
         _range_pair(owner, "moving_radius_cm_range", self.moving_radius_cm_range, low=1.0)
         _non_negative(owner, "min_start_goal_distance_cm", self.min_start_goal_distance_cm)
         _positive(owner, "cell_cm", self.cell_cm)
-        if not isinstance(self.max_attempts, int) or self.max_attempts < 1:
+        if not _is_int(self.max_attempts) or self.max_attempts < 1:
             _fail(owner, "max_attempts", self.max_attempts, "must be an int >= 1")
         if self.ros_map is not None and self.movingai_map is not None:
             _fail(owner, "ros_map", self.ros_map, "cannot be combined with movingai_map")
@@ -284,10 +312,10 @@ class SensorConfig:
 
     def __post_init__(self) -> None:
         owner = "SensorConfig"
-        if not isinstance(self.n_beams, int) or not 1 <= self.n_beams <= 4096:
+        if not _is_int(self.n_beams) or not 1 <= self.n_beams <= 4096:
             _fail(owner, "n_beams", self.n_beams, "must be an int in [1, 4096]")
         _positive(owner, "lidar_range_cm", self.lidar_range_cm)
-        if not isinstance(self.max_tracked, int) or not 0 <= self.max_tracked <= 64:
+        if not _is_int(self.max_tracked) or not 0 <= self.max_tracked <= 64:
             _fail(owner, "max_tracked", self.max_tracked, "must be an int in [0, 64]")
         _positive(owner, "tracking_range_cm", self.tracking_range_cm)
 
@@ -327,6 +355,11 @@ class EpisodeConfig:
     the current one, is compared, so a detour that first climbs the cost-to-go counts as
     not progressing only for as long as it stays above the best point. ``stuck_window_s=0``
     turns the rule off.
+
+    Privileged channel (for oracles only, off by default): ``privileged_info=True`` adds
+    ``info["future_bodies"]`` at reset, every moving body's shape, size and position at every
+    control period up to ``privileged_horizon_steps`` (None: the id's ``max_episode_steps``).
+    The evaluation runner turns it on only for agents that declare ``privileged = True``.
     """
 
     control_dt_s: float = 0.1
@@ -339,13 +372,22 @@ class EpisodeConfig:
     on_collision: Literal["terminate", "continue"] = "terminate"
     stuck_window_s: float = 30.0
     stuck_progress_cm: float = 10.0
+    privileged_info: bool = False
+    privileged_horizon_steps: int | None = None
 
     def __post_init__(self) -> None:
         owner = "EpisodeConfig"
+        if not isinstance(self.privileged_info, bool):
+            _fail(owner, "privileged_info", self.privileged_info, "must be a bool")
+        horizon = self.privileged_horizon_steps
+        if horizon is not None and (
+            isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= 10**6
+        ):
+            _fail(owner, "privileged_horizon_steps", horizon, "must be None or an int in [1, 1e6]")
         _positive(owner, "control_dt_s", self.control_dt_s)
         if self.control_dt_s > 2.0:
             _fail(owner, "control_dt_s", self.control_dt_s, "must be <= 2.0 s")
-        if not isinstance(self.physics_substeps, int) or not 1 <= self.physics_substeps <= 100:
+        if not _is_int(self.physics_substeps) or not 1 <= self.physics_substeps <= 100:
             _fail(owner, "physics_substeps", self.physics_substeps, "must be an int in [1, 100]")
         if not isinstance(self.skip_contact_free_physics, bool):
             _fail(
@@ -359,6 +401,102 @@ class EpisodeConfig:
             _fail(owner, "on_collision", self.on_collision, "must be 'terminate' or 'continue'")
         _non_negative(owner, "stuck_window_s", self.stuck_window_s)
         _non_negative(owner, "stuck_progress_cm", self.stuck_progress_cm)
+
+
+#: pymunk's contact defaults, which the world keeps (``pymunk.Space().collision_slop``, the
+#: overlap a contact leaves alone, and ``.collision_bias``, the fraction of the rest left
+#: uncorrected after 1 s: ``(1 - 0.1) ** 60``); a test checks them against pymunk
+CONTACT_SLOP_CM = 0.1
+CONTACT_BIAS = (1.0 - 0.1) ** 60
+#: the deepest a robot may sink into a wall, a block or the map edge, as a fraction of its
+#: radius: the safety factor of the physics bound (see :func:`check_physics_step`)
+MAX_OVERLAP_FRACTION = 0.5
+
+
+def robot_contact_overlap_cm(
+    max_speed_cm_s: float, control_dt_s: float, physics_substeps: int
+) -> float:
+    """How deep the robot sinks into a wall when driven straight into it at full speed.
+
+    The env sets the robot's velocity to the command at every substep, so each substep moves
+    it ``v * h`` (``h = control_dt_s / physics_substeps``) further in, and pymunk's contact
+    pushes it back only by the fraction ``1 - CONTACT_BIAS ** h`` of the overlap beyond
+    ``CONTACT_SLOP_CM``. The overlap grows until the two balance, at
+    ``CONTACT_SLOP_CM + v * h / (1 - CONTACT_BIAS ** h)``: never less than one substep's
+    displacement, and about ``v / 6.3`` cm however many substeps (the contact's relaxation
+    time, not the substep, sets it). ``python -m dpf_gym.bench.tunnelling`` measures it; the
+    formula matches the deepest overlap measured there to 0.01 cm.
+    """
+    h = control_dt_s / physics_substeps
+    return CONTACT_SLOP_CM + max_speed_cm_s * h / (1.0 - CONTACT_BIAS**h)
+
+
+def max_safe_speed_cm_s(
+    robot_radius_cm: float, control_dt_s: float, physics_substeps: int
+) -> float:
+    """The highest ``max_speed_cm_s`` that :func:`check_physics_step` accepts (0 if none)."""
+    allowed = MAX_OVERLAP_FRACTION * robot_radius_cm - CONTACT_SLOP_CM
+    per_speed = robot_contact_overlap_cm(1.0, control_dt_s, physics_substeps) - CONTACT_SLOP_CM
+    return max(allowed / per_speed, 0.0)
+
+
+def check_physics_step(robot: RobotConfig, episode: EpisodeConfig) -> None:
+    """Refuse a robot so fast that the physics would let it into a wall, a block or beyond
+    the map edge.
+
+    The bound: the robot's overlap with anything it is driven into
+    (:func:`robot_contact_overlap_cm`) must stay within ``MAX_OVERLAP_FRACTION`` (half) of
+    its radius, so its centre stays at least half a radius outside every block and inside
+    the map at the end of every substep. Past a whole radius the centre enters the block,
+    and the contact then pushes it out of the far side of a thin block or the edge: measured
+    (``python -m dpf_gym.bench.tunnelling``) from 20 cm/s for a 2 cm robot and 50-100 cm/s for
+    a 10 cm one at the default 0.1 s x 2 substeps. The factor 2 is the safety margin. Since
+    the overlap is at least one substep's displacement, a robot inside the bound never steps
+    over a block either, however thin: the block size does not enter the bound, so nothing
+    is left to check when a random, MovingAI or ROS map is drawn at reset.
+
+    Refused rather than derived: more substeps barely help (they lower the overlap from
+    ``0.21 v`` to at most ``0.16 v`` at the default period, measured), so no substep count
+    can save most configurations past the bound; a config inside the bound keeps its
+    substeps exactly (the presets' episodes stay bit-identical). The default robot (10 cm,
+    8 cm/s, 0.1 s x 2 substeps) sinks at most 1.6 cm and may go up to 26.6 cm/s.
+
+    Moving bodies need no bound: they are kinematic, and each move is checked all along its
+    segment (:func:`dpf_gym.physics.body_path_is_free`), so their speed ranges may be
+    anything. A moving body that pushes the robot against a block can still squeeze it in
+    (a kinematic body has infinite mass); with ``on_collision="terminate"`` (the default)
+    the episode ends at the first contact.
+
+    Raises:
+        ValueError: past the bound; the message gives the overlap, the highest speed and the
+            smallest radius allowed, and the options to change.
+    """
+    radius = robot.robot_radius_cm
+    speed = robot.max_speed_cm_s
+    dt, substeps = episode.control_dt_s, episode.physics_substeps
+    overlap = robot_contact_overlap_cm(speed, dt, substeps)
+    if overlap <= MAX_OVERLAP_FRACTION * radius:
+        return
+    fastest = max_safe_speed_cm_s(radius, dt, substeps)
+    ceiling = max_safe_speed_cm_s(radius, dt, 10**6)
+    smallest = math.ceil(overlap / MAX_OVERLAP_FRACTION * 100) / 100
+    if fastest <= 0.0:
+        raise ValueError(
+            f"robot_radius_cm={radius:g} is too small for the physics: pymunk's contact leaves "
+            f"{CONTACT_SLOP_CM:g} cm of overlap alone, more than half its radius, at any "
+            f"max_speed_cm_s; raise robot_radius_cm to >= {smallest:g} (for "
+            f"max_speed_cm_s={speed:g} at control_dt_s={dt:g}, physics_substeps={substeps})"
+        )
+    raise ValueError(
+        f"max_speed_cm_s={speed:g} is too fast for robot_radius_cm={radius:g} at "
+        f"control_dt_s={dt:g} with physics_substeps={substeps}: the contact would let the "
+        f"robot sink {overlap:.2f} cm into a wall or block (more than half its radius; past "
+        f"that it can pass through thin blocks and the map edge). Lower max_speed_cm_s to "
+        f"<= {math.floor(fastest * 100) / 100:g}, or raise robot_radius_cm to >= "
+        f"{smallest:g}; raising physics_substeps "
+        f"or lowering control_dt_s helps only a little (never past "
+        f"{math.floor(ceiling * 100) / 100:g} cm/s for this radius)"
+    )
 
 
 #: the sub-configs of EnvConfig, in the order their fields are searched
@@ -380,6 +518,9 @@ class EnvConfig:
     sensors: SensorConfig = field(default_factory=SensorConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+
+    def __post_init__(self) -> None:
+        check_physics_step(self.robot, self.episode)
 
     @staticmethod
     def override_names() -> dict[str, str]:
@@ -412,6 +553,7 @@ class EnvConfig:
         for key, value in overrides.items():
             if isinstance(value, list):
                 value = _to_tuple(value)
+            value = _plain(value)
             grouped.setdefault(names[key], {})[key] = value
         updated: dict[str, Any] = {}
         for section, _cls in _SECTIONS:

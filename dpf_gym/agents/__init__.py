@@ -12,6 +12,9 @@ and its parameters only (never the env). Registered names:
 * ``"orca"``: global A* plus ORCA (van den Berg et al. 2011) against the perceived bodies
   and the static blocks (needs the ``baselines`` extra: ``pip install dpf_gym[baselines]``);
 * ``"dwa"``: the Dynamic Window Approach (Fox, Burgard & Thrun 1997) on the A* cost-to-go;
+* ``"dpf_plus"``: the improved variant (every departure a named parameter, measured on the
+  tune split);
+* ``"oracle"``: SIPP on the bodies' true future (privileged: the yardstick, not a competitor);
 * ``"rl"``: a trained stable-baselines3 policy, when :mod:`dpf_gym.agents.rl_agent` exists.
 
 A *spec* names an agent with parameters, ``NAME`` or ``NAME:KEY=VALUE[:KEY=VALUE...]``
@@ -56,9 +59,10 @@ except ModuleNotFoundError as e:
         raise
 
 try:
-    from dpf_gym.agents.dpf_agent import DynamicDPFAgent
+    from dpf_gym.agents.dpf_agent import DynamicDPFAgent, DynamicDPFPlusAgent
 
     AGENTS["dpf"] = DynamicDPFAgent
+    AGENTS["dpf_plus"] = DynamicDPFPlusAgent
 except ModuleNotFoundError as e:
     if e.name != "dpf_gym.agents.dpf_agent":
         raise
@@ -85,6 +89,14 @@ try:
     AGENTS["dwa"] = DWAAgent
 except ModuleNotFoundError as e:
     if e.name != "dpf_gym.agents.dwa_agent":
+        raise
+
+try:
+    from dpf_gym.agents.oracle_agent import OracleAgent
+
+    AGENTS["oracle"] = OracleAgent
+except ModuleNotFoundError as e:
+    if e.name != "dpf_gym.agents.oracle_agent":
         raise
 
 try:

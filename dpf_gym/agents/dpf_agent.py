@@ -25,7 +25,8 @@ shared tracker's look-ahead point on the path attracts (``k_attr_per_cm``), near
 closest approach) repel, and the robot moves along the normalised total force. Because the
 attraction point slides along a global path, the local field cannot settle in a local
 minimum (the plain potential field's failure). A velocity safety filter then checks the
-command against the perceived bodies under constant velocity for ``safety_horizon_s``
+command against the perceived bodies under constant velocity for ``safety_horizon_cm``
+of travel at full speed
 and against the static blocks; when it would lead to contact it picks the closest safe
 direction and speed from a fixed fan (or the one that postpones contact longest). The filter
 is the shared local layer of every planner (:mod:`dpf_gym.agents.safety`), on by default
@@ -60,7 +61,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from numba import njit
@@ -125,6 +126,9 @@ class DPFParams(SafetyParams):
             (False for its ablation).
         safety_filter: the shared velocity safety filter (on here; see
             :class:`~dpf_gym.agents.safety.SafetyParams` for its horizon and margin).
+        local_controller: ``"potential_field"`` (the paper's execution: attraction to the
+            look-ahead point plus repulsion) or ``"tracker"`` (the shared pure-pursuit
+            tracker that A* uses, without forces).
         command_smoothing: weight of the previous command in a first-order filter of the
             local controller's output (0 = off). Near a block's corner the repulsion's
             direction turns within a cell or two and the raw command zig-zags; the filter
@@ -164,6 +168,7 @@ class DPFParams(SafetyParams):
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
+    local_controller: Literal["potential_field", "tracker"] = "potential_field"
 
     def candidate_kwargs(self) -> dict[str, float]:
         """The :func:`~dpf_gym.planning.candidate_paths` options these parameters set."""
@@ -186,6 +191,11 @@ class DPFParams(SafetyParams):
     def __post_init__(self) -> None:
         owner = type(self).__name__
         check_safety_params(self)
+        if self.local_controller not in ("potential_field", "tracker"):
+            raise ValueError(
+                f"{owner}.local_controller={self.local_controller!r} must be "
+                "'potential_field' (the paper's) or 'tracker' (the shared pure pursuit)"
+            )
         for name in ("switching", "replan"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{owner}.{name}={getattr(self, name)!r} must be true or false")
@@ -351,7 +361,11 @@ class DynamicDPFAgent(Agent):
             )
         self._safety = (
             VelocitySafetyFilter(
-                static_map.safe_free, static_map.prior, self.robot.radius_cm, params
+                static_map.safe_free,
+                static_map.prior,
+                self.robot.radius_cm,
+                params,
+                self.robot.max_speed_cm_s,
             )
             if params.safety_filter
             else None
@@ -484,6 +498,8 @@ class DynamicDPFAgent(Agent):
                 self._on_block(observation)
             else:
                 self._blocked_steps = 0
+        if params.local_controller == "tracker":
+            return self._tracker_command(observation, px, py)
         cx, cy = tracker.carrot_cm
         field = self._map.field
         velocity = observation["velocity"]
@@ -530,6 +546,23 @@ class DynamicDPFAgent(Agent):
         self._last_command = (want_x, want_y)
         scale = 1.0 / max_speed
         return np.array([want_x * scale, want_y * scale], dtype=np.float32)
+
+    def _tracker_command(self, observation: dict[str, np.ndarray], px: float, py: float):
+        """``local_controller="tracker"``: the shared pure-pursuit tracker on the selected
+        route (re-projected, since a switch may just have replaced it), then the safety
+        filter; no potential-field forces, so no zig-zag near block corners."""
+        tracker = self._tracker
+        cx, cy = tracker.update(observation["position"])
+        dx, dy = cx - px, cy - py
+        norm = math.hypot(dx, dy)
+        if norm < 1e-9:
+            return np.zeros(2, dtype=np.float32)
+        max_speed = self.robot.max_speed_cm_s
+        speed = tracker.speed() * max_speed
+        want_x, want_y = dx / norm * speed, dy / norm * speed
+        if self._safety is not None and observation["obstacles_mask"].any():
+            want_x, want_y = self._safety.filter(observation, want_x, want_y)
+        return np.array([want_x / max_speed, want_y / max_speed], dtype=np.float32)
 
     def _blocked(
         self, observation: dict[str, np.ndarray], route: _Route, progress_cm: float
@@ -692,3 +725,33 @@ class DynamicDPFAgent(Agent):
         self._blocked_steps = 0
         if path is not None:
             self._set_route(_Route(path, self._potential, self._map, -1))
+
+
+@dataclass(frozen=True)
+class DPFPlusParams(DPFParams):
+    """:class:`DPFParams` with the improved variant's defaults (see :class:`DynamicDPFPlusAgent`)."""
+
+    local_controller: Literal["potential_field", "tracker"] = "tracker"
+
+
+class DynamicDPFPlusAgent(DynamicDPFAgent):
+    """``dpf_plus``: Dynamic D-PF with the changes that measured better on the tune split.
+
+    Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
+    so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
+    (``dpf_plus:local_controller=potential_field`` is ``dpf``). Departures, each measured
+    with ``scripts/tune_dpf_plus.py`` on the first 50 ``tune`` seeds:
+
+    1. ``local_controller="tracker"``: the selected route is executed by the shared
+       pure-pursuit tracker (then the shared safety filter) instead of the paper's
+       potential-field controller. Dynamic600x600: success 45/50 against 43/50, smoothness
+       4.8 against 6.1 rad/m, length 875 against 886 cm; Dynamic300x150: 48/50 either way,
+       smoothness 3.3 against 10.5 rad/m, length 330 against 340 cm.
+
+    Tried and not taken (same seeds): ``replan=false`` (600x600: 45/50, fewer collisions
+    but more stuck episodes, smoothness 5.7) and ``switching=false, replan=false``
+    (600x600: 45/50 with 827 cm, but 300x150: 47/50 and 13 rad/m).
+    """
+
+    name: ClassVar[str] = "dpf_plus"
+    Params: ClassVar[type[AgentParams]] = DPFPlusParams

@@ -64,12 +64,15 @@ TypeError listing the valid ones.
 
 ## Version History
 
-* v0: initial release.
+* v0: initial release; the privileged channel (``privileged_info``, off by default)
+  added later, changing nothing of an episode without it.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -78,7 +81,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dpf_gym.config import EnvConfig, MovingBodyConfig
-from dpf_gym.grid import cells_to_cm, cm_to_cell, make_map_prior
+from dpf_gym.grid import cells_to_cm, check_grid_size, cm_to_cell, make_map_prior
 from dpf_gym.maps.presets import preset as get_preset
 from dpf_gym.maps.random_world import crossing_segment, generate_random_layout
 from dpf_gym.physics import (
@@ -86,7 +89,7 @@ from dpf_gym.physics import (
     BodyArrays,
     World,
     WorldLayout,
-    body_is_free,
+    body_path_is_free,
     path_position,
     wall_rects,
 )
@@ -94,7 +97,25 @@ from dpf_gym.planning import distance_field, path_from_field, polyline_length, s
 from dpf_gym.rendering import OVERLAY_KEYS
 from dpf_gym.sensors import beam_angles, beam_directions, sense_kernel
 
-__all__ = ["DynamicGridEnv"]
+__all__ = ["DynamicGridEnv", "display_available"]
+
+#: matplotlib backends that never open a window
+_NON_INTERACTIVE_BACKENDS = frozenset({"agg", "pdf", "pgf", "ps", "svg", "cairo", "template"})
+
+
+def display_available() -> bool:
+    """Whether ``render_mode="human"`` can open a window here.
+
+    False on Linux/BSD without ``DISPLAY`` or ``WAYLAND_DISPLAY``, and wherever ``MPLBACKEND``
+    names a backend that draws into files only (``agg``, ``pdf``, ...).
+    """
+    backend = os.environ.get("MPLBACKEND", "").strip().lower()
+    if backend in _NON_INTERACTIVE_BACKENDS or backend.startswith("module://"):
+        return False
+    if sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
 
 _VELOCITY_BOUND_CM_S = 200.0
 
@@ -186,6 +207,15 @@ class DynamicGridEnv(gym.Env):
         self.config: EnvConfig = base.with_overrides(overrides)
         self.preset = preset
         self.render_mode = render_mode
+        # human mode without a display: say so once, then draw nothing and never sleep
+        self._no_window = render_mode == "human" and not display_available()
+        if self._no_window:
+            gym.logger.warn(
+                'render_mode="human" needs a display, and none is available here (no DISPLAY '
+                "or WAYLAND_DISPLAY, or a file-only MPLBACKEND): nothing will be shown. Use "
+                'render_mode="rgb_array" and save the frames env.render() returns.'
+            )
+        self._episode_over = False
         cfg = self.config
         self._max_speed = cfg.robot.max_speed_cm_s
         self._max_tracked = cfg.sensors.max_tracked
@@ -202,6 +232,8 @@ class DynamicGridEnv(gym.Env):
         self._prior_cache: dict[tuple, dict[str, Any]] = {}
         self._fixed_bodies_checked = False
 
+        world_width, world_height = self._world_size()
+        check_grid_size(world_width, world_height, cfg.episode.resolution_cm, self._size_source())
         if cfg.world.random is None:
             # Fail at construction, not at the first reset, for impossible geometry.
             prior = self._map_prior(
@@ -249,6 +281,13 @@ class DynamicGridEnv(gym.Env):
                 rows, cols = free.shape
                 return cols * cell_cm, rows * cell_cm
         return world.width_cm, world.height_cm
+
+    def _size_source(self) -> str:
+        """What sets the world's size, for a size error."""
+        random = self.config.world.random
+        if random is not None and random.movingai_map is not None:
+            return f"the MovingAI map {random.movingai_map} at cell_cm={random.cell_cm:g}"
+        return "width_cm/height_cm"
 
     def _map_prior(self, rects: tuple, width: float, height: float) -> dict[str, Any]:
         key = (rects, width, height)
@@ -302,20 +341,23 @@ class DynamicGridEnv(gym.Env):
         )
         for index, body in enumerate(bodies):
             hx, hy = body.half_extent_cm
+            circle = body.shape == "circle"
             if body.motion in ("linear", "random_walk"):
-                points = np.array([body.position_cm], dtype=np.float64)
+                segments = [(body.position_cm, body.position_cm)]
             else:
-                wp = np.array(body.waypoints_cm, dtype=np.float64)
-                pieces = []
-                for a, b in zip(wp[:-1], wp[1:]):
-                    n = max(int(np.hypot(*(b - a))), 1) + 1
-                    pieces.append(a + np.linspace(0, 1, n)[:, None] * (b - a))
-                points = np.concatenate(pieces)
-            for x, y in points:
-                if not body_is_free(x, y, hx, hy, body.shape == "circle", layout_rects):
+                # each leg checked all along (a swept test), so a thin block between two
+                # sample points cannot hide
+                segments = list(zip(body.waypoints_cm[:-1], body.waypoints_cm[1:]))
+            for (ax, ay), (bx, by) in segments:
+                if not body_path_is_free(
+                    float(ax), float(ay), float(bx), float(by), hx, hy, circle, layout_rects
+                ):
+                    where = f"({ax:.1f}, {ay:.1f})" + (
+                        "" if (ax, ay) == (bx, by) else f"-({bx:.1f}, {by:.1f})"
+                    )
                     raise ValueError(
                         f"moving body {index} ({body.motion}, {body.shape}) overlaps a static "
-                        f"block or the map edge at ({x:.1f}, {y:.1f}) cm; move its "
+                        f"block or the map edge at {where} cm; move its "
                         "position_cm/waypoints_cm into free space"
                     )
 
@@ -384,6 +426,7 @@ class DynamicGridEnv(gym.Env):
                 self._auto_crossing(shortest_cm, blocking, world_cfg.random, rng),
             )
         bodies = self._sample_bodies(body_configs, shortest_cm, rng)
+        self._keep_bodies_off(bodies, body_configs, start, goal)
         layout = WorldLayout(
             width_cm=float(width),
             height_cm=float(height),
@@ -409,7 +452,7 @@ class DynamicGridEnv(gym.Env):
         self._trajectory = [(float(start[0]), float(start[1]))]
         self._steps = 0
         self._outcome = "running"
-        self._done = False
+        self._episode_over = False
         self._metric_state = np.zeros(_N_METRICS)
         self._metric_state[_MIN_CLEARANCE] = math.inf
         self._bind_observe_arrays()
@@ -429,14 +472,47 @@ class DynamicGridEnv(gym.Env):
             "goal_cm": goal.copy(),
             "metrics": self._metrics(),
         }
+        if cfg.episode.privileged_info:
+            info["future_bodies"] = self._future_bodies()
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _future_bodies(self) -> dict[str, Any]:
+        """``info["future_bodies"]`` (the privileged channel; see the module docstring)."""
+        horizon = self.config.episode.privileged_horizon_steps
+        if horizon is None and self.spec is not None:
+            # Gymnasium strips max_episode_steps from the unwrapped env's spec: read the
+            # registered id's TimeLimit instead
+            from gymnasium.envs.registration import registry
+
+            registered = registry.get(self.spec.id)
+            horizon = registered.max_episode_steps if registered is not None else None
+        if horizon is None:
+            raise ValueError(
+                "privileged_info=True needs the episode's horizon, and this env has no "
+                "max_episode_steps in its spec: pass privileged_horizon_steps=N as well"
+            )
+        bodies = self._world.bodies
+        return {
+            "position_cm": self._world.future_positions(int(horizon)),
+            "shape": ["circle" if c else "box" for c in bodies.is_circle.tolist()],
+            "is_circle": bodies.is_circle.copy(),
+            "half_extent_cm": bodies.half_extent_cm.copy(),
+            "radius_cm": bodies.bounding_radius_cm.copy(),
+            "control_dt_s": float(self._control_dt),
+            "horizon_steps": int(horizon),
+        }
 
     def step(self, action):
         world = self._world
         if world is None:
             raise RuntimeError("call reset() before step()")
+        if self._episode_over:
+            raise RuntimeError(
+                f"the episode is over (outcome {self._outcome!r}: terminated); call reset() "
+                "before step() again"
+            )
         if type(action) is np.ndarray and action.shape == (2,):
             ax, ay = action.tolist()  # the common case, without numpy scalars
         elif np.shape(action) != (2,):
@@ -492,7 +568,9 @@ class DynamicGridEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         reward = float(progress + goal_term + collision_term + time_term)  # = sum(terms)
-        return obs, reward, reached or collided, stuck, info
+        terminated = reached or collided
+        self._episode_over = terminated or stuck
+        return obs, reward, terminated, stuck, info
 
     def robot_facts(self) -> dict[str, float]:
         """What the robot knows about itself (``info["robot"]`` at reset): its maximum speed
@@ -580,6 +658,55 @@ class DynamicGridEnv(gym.Env):
             bodies.position_cm[k] = path_position(wp, arc0)
         return bodies
 
+    def _keep_bodies_off(
+        self,
+        bodies: BodyArrays,
+        configs: tuple[MovingBodyConfig, ...],
+        start: np.ndarray,
+        goal: np.ndarray,
+    ) -> None:
+        """No body may start on the robot (at ``start``) or on the goal.
+
+        A body on a path (patrol, crossing) moves on along it, deterministically (no draw),
+        to the first point clear of both; a free body there, or a path with no such point,
+        is an error naming the options to change. Worlds where no body starts on them (every
+        preset's reset) are left exactly as drawn.
+        """
+        robot_radius = self.config.robot.robot_radius_cm
+        radii = bodies.bounding_radius_cm
+        points = np.array([start, goal], dtype=np.float64)
+
+        def clear(xy: np.ndarray, k: int) -> bool:
+            return bool((np.hypot(*(points - xy).T) > robot_radius + radii[k]).all())
+
+        for k, config in enumerate(configs):
+            if clear(bodies.position_cm[k], k):
+                continue
+            if config.motion in ("patrol", "crossing"):
+                n = int(bodies.n_waypoints[k])
+                waypoints = bodies.waypoints_cm[k, :n]
+                total = float(bodies.waypoint_arc_cm[k, n - 1])
+                for shift in np.arange(1.0, 2.0 * total, 1.0):
+                    arc = float((bodies.arc_cm[k] + shift) % (2.0 * total))
+                    xy = path_position(waypoints, arc)
+                    if clear(np.asarray(xy), k):
+                        bodies.arc_cm[k] = arc
+                        bodies.position_cm[k] = xy
+                        break
+                else:
+                    raise ValueError(
+                        f"moving body {k} ({config.motion}) covers the robot's start or the goal "
+                        "all along its waypoints_cm; move its waypoints, shrink it, or move "
+                        "start_cm/goal_cm (Random-v0: lower n_moving or raise width_cm/height_cm)"
+                    )
+                continue
+            raise ValueError(
+                f"moving body {k} ({config.motion}, radius {radii[k]:g} cm) starts on the robot "
+                f"at {_xy(start)} or the goal at {_xy(goal)}; move "
+                "its position_cm or start_cm/goal_cm (Random-v0: lower n_moving or "
+                "moving_radius_cm_range, or raise width_cm/height_cm)"
+            )
+
     def _auto_crossing(self, shortest_cm, blocking, options, rng) -> MovingBodyConfig:
         """A crossing body across the shortest path of a generated world.
 
@@ -599,6 +726,12 @@ class DynamicGridEnv(gym.Env):
                     speed_cm_s_range=options.moving_speed_cm_s_range,
                 )
         middle = shortest_cm[len(shortest_cm) // 2]
+        ends = shortest_cm[[0, -1]]
+        reach = self.config.robot.robot_radius_cm + radius
+        if (np.hypot(*(ends - middle).T) <= reach).any():
+            # a short path: the point of it farthest from both ends, so it starts on neither
+            gap = np.min(np.hypot(*(shortest_cm[:, None, :] - ends[None]).transpose(2, 0, 1)), 1)
+            middle = shortest_cm[int(np.argmax(gap))]
         return MovingBodyConfig(
             motion="linear",
             radius_cm=radius,
@@ -705,6 +838,8 @@ class DynamicGridEnv(gym.Env):
             return None
         if self._world is None:
             raise RuntimeError("call reset() before render()")
+        if self._no_window:
+            return None  # warned at construction; drawing nowhere and sleeping would waste time
         if self._renderer is None:
             from dpf_gym.rendering import WorldRenderer
 
@@ -780,6 +915,10 @@ def _any_angle_length(
         return 0.0
     path = np.vstack([start, path[1:-1], goal]) if len(path) >= 2 else np.vstack([start, goal])
     return polyline_length(shortcut_path(path, free, prior))
+
+
+def _xy(point: np.ndarray) -> str:
+    return f"({float(point[0]):.1f}, {float(point[1]):.1f}) cm"
 
 
 @numba.njit(cache=True)

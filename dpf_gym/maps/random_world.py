@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,29 +70,82 @@ def grid_to_rects(blocked: np.ndarray, cell_cm: float) -> tuple[Rect, ...]:
     return tuple(sorted(rects))
 
 
-@functools.lru_cache(maxsize=8)
 def movingai_world_rects(path: str, cell_cm: float) -> tuple[np.ndarray, tuple[Rect, ...]]:
     """Read a MovingAI map as a world: ``(free grid with row 0 at the bottom, rectangles)``.
 
     The file's first map line is the top of the world (MovingAI's y grows downwards).
     ``path`` may also name a bundled map (``"den312d"``, see :mod:`dpf_gym.maps.bundled`).
-    Cached: every reset of a MovingAI world reuses one read (the grid is read-only).
+    Cached: every reset of a MovingAI world reuses one read (the grid is read-only), keyed
+    by the resolved path, size and modification time, so an edited file is read again.
     """
     from dpf_gym.maps.bundled import resolve_movingai_map
+
+    resolved = resolve_movingai_map(path)
+    return _movingai_world_rects(_file_key(resolved), str(resolved), cell_cm)
+
+
+def _file_key(*paths) -> tuple:
+    """What identifies the content of files for a cache: resolved path, size and
+    modification time of each (a file that cannot be read keys as missing, so that its
+    loader reports it)."""
+    key = []
+    for path in paths:
+        try:
+            stat = os.stat(path)
+            key.append((os.path.realpath(path), stat.st_size, stat.st_mtime_ns))
+        except OSError:
+            key.append((str(path), -1, -1))
+    return tuple(key)
+
+
+@functools.lru_cache(maxsize=8)
+def _movingai_world_rects(
+    key: tuple, path: str, cell_cm: float
+) -> tuple[np.ndarray, tuple[Rect, ...]]:
+    del key  # only part of the cache key
     from dpf_gym.maps.movingai import load_map
 
-    free_top_first = load_map(resolve_movingai_map(path))
+    free_top_first = load_map(path)
     free = np.ascontiguousarray(free_top_first[::-1])
     free.flags.writeable = False
     return free, grid_to_rects(~free, cell_cm)
 
 
-@functools.lru_cache(maxsize=8)
+movingai_world_rects.cache_info = _movingai_world_rects.cache_info  # type: ignore[attr-defined]
+movingai_world_rects.cache_clear = _movingai_world_rects.cache_clear  # type: ignore[attr-defined]
+
+
 def ros_world_rects(
     path: str, grid_resolution_cm: float
 ) -> tuple[np.ndarray, tuple[Rect, ...], float]:
     """Read a ROS ``map_server`` map as a world: ``(free grid, row 0 at the bottom,
-    rectangles, cm per cell)``. Cached like :func:`movingai_world_rects`."""
+    rectangles, cm per cell)``. Cached like :func:`movingai_world_rects`, keyed by the
+    YAML's and its image's path, size and modification time."""
+    image = _ros_image_path(path)
+    paths = (path,) if image is None else (path, image)
+    return _ros_world_rects(_file_key(*paths), str(path), grid_resolution_cm)
+
+
+def _ros_image_path(path: str) -> str | None:
+    """The image a ROS map YAML names (None when it cannot be read: the loader reports it)."""
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = yaml.safe_load(handle)
+        image = data["image"]
+    except Exception:  # noqa: BLE001 - load_ros_map gives the real error
+        return None
+    if not isinstance(image, str):
+        return None
+    return image if os.path.isabs(image) else os.path.join(os.path.dirname(path), image)
+
+
+@functools.lru_cache(maxsize=8)
+def _ros_world_rects(
+    key: tuple, path: str, grid_resolution_cm: float
+) -> tuple[np.ndarray, tuple[Rect, ...], float]:
+    del key  # only part of the cache key
     from dpf_gym.maps.ros_map import load_ros_map
 
     ros = load_ros_map(path, grid_resolution_cm=grid_resolution_cm)
@@ -144,6 +198,7 @@ def generate_random_layout(
         fixed_free, fixed_rects, cell_cm = fixed
         height_cm = fixed_free.shape[0] * cell_cm
         width_cm = fixed_free.shape[1] * cell_cm
+    no_free = crowded = 0  # failed attempts, by reason (for the error message)
     for _ in range(options.max_attempts):
         rects = (
             list(fixed_rects)
@@ -155,6 +210,7 @@ def generate_random_layout(
         free = ~inflate(occupancy, robot_radius_cm + 2.0, resolution_cm)
         labels, n_labels = ndimage.label(free)
         if n_labels == 0:
+            no_free += 1
             continue
         sizes = np.bincount(labels.ravel())
         sizes[0] = 0
@@ -167,6 +223,9 @@ def generate_random_layout(
         far = np.flatnonzero(distance >= min(options.min_start_goal_distance_cm, distance.max()))
         goal = points[far[rng.integers(len(far))]]
         bodies = _random_bodies(options, points, start, goal, robot_radius_cm, rng)
+        if bodies is None:
+            crowded += 1
+            continue
         return RandomLayout(
             width_cm=float(width_cm),
             height_cm=float(height_cm),
@@ -175,6 +234,19 @@ def generate_random_layout(
             goal_cm=(float(goal[0]), float(goal[1])),
             bodies=bodies,
             n_crossing=1 if options.n_moving > 0 else 0,
+        )
+    if no_free == options.max_attempts:
+        raise ValueError(
+            f"the {width_cm:g}x{height_cm:g} cm world has no free cell for the robot's "
+            f"{robot_radius_cm:g} cm disc (plus a 2 cm margin) in {options.max_attempts} "
+            "attempts; raise width_cm/height_cm, or lower robot_radius_cm or static_density"
+        )
+    if crowded:
+        raise ValueError(
+            f"could not place {options.n_moving - 1} free moving bodies off the robot's start "
+            f"and goal in {crowded} of {options.max_attempts} attempts ({width_cm:g}x"
+            f"{height_cm:g} cm world); lower n_moving (now {options.n_moving}) or "
+            "moving_radius_cm_range, or raise width_cm/height_cm"
         )
     raise ValueError(
         f"could not draw a solvable random layout in {options.max_attempts} attempts "
@@ -189,13 +261,22 @@ def _random_bodies(
     goal: np.ndarray,
     robot_radius_cm: float,
     rng: np.random.Generator,
-) -> tuple[MovingBodyConfig, ...]:
-    """Free-moving bodies at free points away from start and goal (one slot is the crossing)."""
+) -> tuple[MovingBodyConfig, ...] | None:
+    """Free-moving bodies at free points away from start and goal (one slot is the crossing);
+    None where no free point keeps a body off the robot at start and goal."""
     bodies = []
     keep_away_cm = 4.0 * robot_radius_cm + options.moving_radius_cm_range[1]
     away = (np.hypot(*(free_points - start).T) > keep_away_cm) & (
         np.hypot(*(free_points - goal).T) > keep_away_cm
     )
+    if not away.any() and options.n_moving > 1:
+        # a small world: settle for bodies that merely do not touch the robot at start or goal
+        touching_cm = robot_radius_cm + min(options.moving_radius_cm_range[1], robot_radius_cm + 2)
+        away = (np.hypot(*(free_points - start).T) > touching_cm + 1.0) & (
+            np.hypot(*(free_points - goal).T) > touching_cm + 1.0
+        )
+        if not away.any():
+            return None  # no room: the caller draws another layout
     candidates = free_points[away] if away.any() else free_points
     low, high = options.moving_speed_cm_s_range
     for index in range(max(options.n_moving - 1, 0)):
