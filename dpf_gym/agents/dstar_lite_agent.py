@@ -127,7 +127,13 @@ class DStarLiteAgent(Agent):
         with self.offline():
             self._map = StaticMap(info["map_prior"], params.margin_cm)
         self._safety = (
-            VelocitySafetyFilter(self._map.safe_free, self._map.prior, self.robot.radius_cm, params)
+            VelocitySafetyFilter(
+                self._map.safe_free,
+                self._map.prior,
+                self.robot.radius_cm,
+                params,
+                self.robot.max_speed_cm_s,
+            )
             if params.safety_filter
             else None
         )
