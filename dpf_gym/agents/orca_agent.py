@@ -1,0 +1,233 @@
+"""ORCA agent: global A* plan, ORCA velocities against perceived bodies and static blocks.
+
+J. van den Berg, S. J. Guy, M. Lin and D. Manocha, "Reciprocal n-Body Collision Avoidance",
+Robotics Research (ISRR 2009), Springer STAR 70, 2011, pp. 3-19.
+
+Planning is the A* agent's (:func:`~dpf_gym.agents.astar_agent.plan_on_grid` on the static
+map inflated by the robot radius plus ``margin_cm``, shortcut). Each control step the shared
+:class:`~dpf_gym.agents.tracking.PathTracker` gives the preferred velocity (toward its
+look-ahead point, ramping down at the goal), and ORCA turns it into the velocity nearest to
+it that keeps the robot off
+
+* every perceived body for ``time_horizon_s`` (constant velocity: the tracker's estimate);
+* the static blocks for ``static_time_horizon_s``: the outline of the occupancy grid of the
+  map prior (:func:`dpf_gym.planning.rectangles.outline_segments`, the map's edge
+  included), as RVO2 line obstacles; only segments within ``neighbor_range_cm``.
+
+The implementation is not ours: navground's ``ORCABehavior`` (``pip install
+dpf_gym[baselines]``, i.e. ``navground``), which wraps the authors' RVO2 library and is
+usable on its own, one call per step with the neighbours and segments as plain data. It was
+chosen over ``pyrvo`` (RVO2 bindings) because it needs no simulator to be stepped (pyrvo's
+simulator moves every agent and its ``clear_agents()`` leaves stale agents in the k-d tree,
+so it needs a pool of parked agents), and it depends only on numpy and PyYAML where pyrvo
+pulls in the ``ir-sim`` simulator with shapely, imageio and loguru.
+
+Departures from the paper, all forced by the benchmark:
+
+* **The bodies do not reciprocate.** They are kinematic and ignore the robot, so the robot
+  takes all of the avoidance (the paper's responsibility 1 instead of 1/2). RVO2 hard-codes
+  1/2: the ORCA half-plane of a neighbour passes through ``v_A + u / 2``. Reporting the body's
+  velocity as ``2 v_B - v_A`` with half the time horizon and half the step gives exactly the
+  half-plane through ``v_A + u`` for the true velocities and the full horizon (the velocity
+  obstacle scales: ``2 w`` lies in ``VO_tau`` iff ``w`` lies in ``VO_2tau``, and
+  ``u(2 w; VO_tau) = 2 u(w; VO_2tau)``; the same holds for the overlap case with the step).
+  So the library's horizon is ``time_horizon_s / 2`` and its step ``control_dt / 2``.
+* The robot's disc is inflated by ``margin_cm`` and each body's by ``body_margin_cm``:
+  ORCA is collision-free only in continuous time with exact velocities, and the tracker's
+  velocity estimates and the 10 Hz control period are neither.
+* **Symmetry breaking.** Against a body coming head-on along the path, ORCA's nearest
+  permitted velocity is to back away in front of it (the half-plane's normal points back
+  along the path), so the robot retreats until the stuck rule ends the episode. RVO2's own
+  examples perturb the preferred velocity at random for this; here, deterministically,
+  when ORCA's velocity points backwards from the preferred one, ORCA is also asked with the
+  preferred velocity turned by ``sidestep_deg`` to either side, and the answer that makes
+  the most progress along the preferred direction is sent (``sidestep_deg=0``: pure ORCA).
+* A global A* path supplies the preferred velocity (the paper's agents head straight for
+  their goals). With ``replan="on_block"`` (the A* agent's shared replanning,
+  :class:`~dpf_gym.agents.astar_agent.SearchAgent`) a perceived body that blocks the path
+  ahead is stamped into the grid and A* searches again, so a body that fills a corridor
+  does not stall the robot; ``replan="never"`` (the default: on the tune split replanning
+  led the robot into gaps between a body and a wall, 80% success against 100%) is ORCA on
+  the first plan alone.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from dpf_gym.agents.astar_agent import (
+    SearchAgent,
+    SearchParams,
+    _check_non_negative,
+    _check_positive,
+)
+from dpf_gym.agents.base import AgentParams
+from dpf_gym.planning.rectangles import outline_segments
+
+__all__ = ["ORCAAgent", "ORCAParams", "BASELINES_HINT"]
+
+#: how to install what the agent needs
+BASELINES_HINT = "pip install dpf_gym[baselines]  (or: pip install navground)"
+
+
+def _navground_core() -> Any:
+    """``navground.core``, or ImportError naming the extra."""
+    try:
+        return importlib.import_module("navground.core")
+    except ImportError as error:
+        raise ImportError(
+            f"the 'orca' agent needs navground's ORCA behaviour, which is not installed "
+            f"({error}); install the baselines extra: {BASELINES_HINT}"
+        ) from error
+
+
+@dataclass(frozen=True)
+class ORCAParams(SearchParams):
+    """Parameters of the ORCA agent: the A* agent's (:class:`SearchParams`: plan margin,
+    tracker, ``replan`` around perceived bodies) plus ORCA's.
+
+    Attributes:
+        time_horizon_s: ORCA's horizon against the perceived bodies (s).
+        static_time_horizon_s: ORCA's horizon against the static blocks (s).
+        body_margin_cm: clearance added to each perceived body's radius (cm).
+        neighbor_range_cm: static segments and bodies farther than this are ignored (cm).
+        sidestep_deg: when ORCA's velocity points backwards from the preferred one, also
+            try the preferred velocity turned by this angle to either side (0: off).
+
+    ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
+    shared safety filter stays off (``safety_filter`` must be false).
+
+    Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md).
+    """
+
+    time_horizon_s: float = 8.0
+    static_time_horizon_s: float = 1.0
+    body_margin_cm: float = 1.0
+    neighbor_range_cm: float = 150.0
+    sidestep_deg: float = 60.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        owner = type(self).__name__
+        if self.safety_filter:
+            raise ValueError(
+                f"{owner}.safety_filter=True is not allowed: ORCA is the agent's local layer "
+                "(use astar:safety_filter=true for A* with the shared filter)"
+            )
+        _check_positive(
+            owner,
+            time_horizon_s=self.time_horizon_s,
+            static_time_horizon_s=self.static_time_horizon_s,
+            neighbor_range_cm=self.neighbor_range_cm,
+        )
+        _check_non_negative(owner, body_margin_cm=self.body_margin_cm)
+        if not (isinstance(self.sidestep_deg, (int, float)) and 0 <= self.sidestep_deg < 180):
+            raise ValueError(f"{owner}.sidestep_deg={self.sidestep_deg!r} must be in [0, 180)")
+
+
+def _segment_distances(segments: np.ndarray, point: np.ndarray) -> np.ndarray:
+    a = segments[:, :2]
+    ab = segments[:, 2:] - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
+    return np.hypot(*(a + t[:, None] * ab - point).T)
+
+
+class ORCAAgent(SearchAgent):
+    """Global A* plus navground's ORCA against perceived bodies and the static outline."""
+
+    name: ClassVar[str] = "orca"
+    method: ClassVar[str] = "astar"
+    Params: ClassVar[type[AgentParams]] = ORCAParams
+
+    def __init__(self, observation_space: Any, action_space: Any, **params: Any) -> None:
+        self._core = _navground_core()
+        super().__init__(observation_space, action_space, **params)
+
+    def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        super()._reset(observation, info)  # the A* plan, the tracker, the replanning state
+        params: ORCAParams = self.params  # type: ignore[assignment]
+        core = self._core
+        with self.offline():
+            occupancy = np.asarray(info["map_prior"]["occupancy"], dtype=bool)
+            self._segments = outline_segments(
+                occupancy, self._map.resolution_cm, self._map.origin_cm
+            )
+        speed = self.robot.max_speed_cm_s
+        kinematics = core.kinematics.OmnidirectionalKinematics(speed, 2.0 * np.pi)
+        behavior = core.behaviors.ORCABehavior(kinematics, self.robot.radius_cm + params.margin_cm)
+        behavior.optimal_speed = speed
+        behavior.horizon = params.neighbor_range_cm
+        behavior.max_number_of_neighbors = len(observation["obstacles_mask"]) + 1
+        # half horizon: the non-reciprocating transform of the module docstring
+        behavior.time_horizon = params.time_horizon_s / 2.0
+        behavior.static_time_horizon = params.static_time_horizon_s
+        behavior.orientation = 0.0
+        self._behavior = behavior
+        self._segments_near: tuple[int, ...] = ()
+        self._sidesteps = 0
+
+    def _static_obstacles(self, position: np.ndarray) -> None:
+        near = np.flatnonzero(
+            _segment_distances(self._segments, position) < self.params.neighbor_range_cm
+        )
+        key = tuple(near.tolist())
+        if key != self._segments_near:  # rebuild the list only when it changes
+            core = self._core
+            self._behavior.environment_state.line_obstacles = [
+                core.LineSegment(self._segments[i, :2], self._segments[i, 2:]) for i in near
+            ]
+            self._segments_near = key
+
+    def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
+        params: ORCAParams = self.params  # type: ignore[assignment]
+        core = self._core
+        position = np.asarray(observation["position"], dtype=np.float64)
+        velocity = np.asarray(observation["velocity"], dtype=np.float64)
+        speed = self.robot.max_speed_cm_s
+        if self._route is not None:  # replan="on_block": the A* agent's replanning
+            self._steps_since_replan += 1
+            if self._blocked(observation):
+                self._replan(observation)
+        preferred = self._tracker.command(position).astype(np.float64) * speed
+        self._static_obstacles(position)
+        behavior = self._behavior
+        behavior.position = position
+        behavior.velocity = velocity
+        behavior.orientation = 0.0
+        mask = observation["obstacles_mask"] > 0.5
+        neighbors = []
+        for k in np.flatnonzero(mask):
+            body_velocity = np.asarray(observation["obstacles_vel"][k], dtype=np.float64)
+            neighbors.append(
+                core.Neighbor(
+                    position + observation["obstacles_rel_pos"][k],
+                    float(observation["obstacles_radius"][k]) + params.body_margin_cm,
+                    2.0 * body_velocity - velocity,
+                    int(k) + 1,
+                )
+            )
+        behavior.environment_state.neighbors = neighbors
+        chosen = self._orca(preferred)
+        if neighbors and params.sidestep_deg > 0 and float(chosen @ preferred) < 0.0:
+            # ORCA backs away from a body in its way: try the preferred velocity turned to
+            # either side and keep the result that makes the most progress along the plan
+            for sign in (-1.0, 1.0):
+                angle = np.radians(sign * params.sidestep_deg)
+                rotation = np.array(
+                    [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
+                )
+                candidate = self._orca(rotation @ preferred)
+                if float(candidate @ preferred) > float(chosen @ preferred) + 1e-9:
+                    chosen = candidate
+            self._sidesteps += 1
+        return (chosen / speed).astype(np.float32)
+
+    def _orca(self, preferred: np.ndarray) -> np.ndarray:
+        """navground's ORCA velocity (cm/s) for a preferred velocity (cm/s)."""
+        self._behavior.target = self._core.Target.Velocity(preferred)
+        twist = self._behavior.compute_cmd(self.robot.control_dt_s / 2.0)
+        return np.asarray(twist.velocity, dtype=np.float64)
