@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
 import warnings
 
 import gymnasium as gym
@@ -12,6 +14,7 @@ import numpy as np
 import pytest
 
 import dpf_gym  # noqa: F401
+from dpf_gym.cli import main
 
 ZERO = np.zeros(2, dtype=np.float32)
 
@@ -386,3 +389,84 @@ def test_an_edited_movingai_map_is_read_again(tmp_path) -> None:
     second = gym.make("dpf_gym/Random-v0", movingai_map=str(path), cell_cm=20.0, n_moving=0)
     _, info = second.reset(seed=0)
     assert info["map_prior"]["occupancy"].any()
+
+
+# -- item 8: processes and workers ------------------------------------------------------------
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(line) for line in out.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().split()[2] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False
+
+
+def test_sigterm_ends_every_worker_and_the_run_resumes(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "results"
+    args = [sys.executable, "-m", "dpf_gym.cli", "compare", "--env", "Dynamic600x600-v0"]
+    args += ["--agents", "astar", "--episodes", "30", "--workers", "2", "--out", str(out)]
+    args += ["--quiet", "--no-figures"]
+    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    records = out / "records.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if records.exists() and len(records.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.2)
+    workers = [c for c in _children(process.pid) if _alive(c)]
+    assert workers, "the compare never started its workers"
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    assert "run the same command again to resume" in err
+    time.sleep(1.0)
+    assert not [w for w in workers if _alive(w)], "worker processes outlived the run"
+    kept = len(records.read_text().splitlines()) - 1
+    assert 2 <= kept < 30
+    finished = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert finished.returncode == 0, finished.stderr
+    assert len(records.read_text().splitlines()) - 1 == 30
+
+
+def test_workers_above_the_cpu_count_are_capped_with_a_warning(capsys):
+    import os
+
+    from dpf_gym.evaluation.backends import make_backend
+
+    cpus = os.cpu_count() or 1
+    backend = make_backend("local", cpus + 6)
+    assert backend.workers == cpus
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"--workers {cpus + 6}" in err
+
+
+def test_resume_does_not_care_about_the_order_of_agents(tmp_path, capsys):
+    out = tmp_path / "results"
+    base = ["compare", "--env", "Static300x150-v0", "--episodes", "2", "--out", str(out)]
+    base += ["--quiet", "--no-figures"]
+    assert main([*base, "--agents", "astar,dijkstra"]) == 0
+    capsys.readouterr()
+    assert main([*base, "--agents", "dijkstra,astar"]) == 0
+    assert "4 of 4 episodes already done" in capsys.readouterr().out
+
+
+def test_a_results_folder_without_episodes_can_be_reused_with_other_arguments(tmp_path):
+    import json
+
+    from dpf_gym.evaluation.compare import make_plan, prepare_out_dir
+
+    out = tmp_path / "results"
+    first = make_plan(["Static300x150-v0"], ["astar"], 3, note=lambda line: None)
+    assert prepare_out_dir(out, first) == 0  # config.json written, no episode run
+    second = make_plan(["Static300x150-v0"], ["dijkstra"], 5, note=lambda line: None)
+    assert prepare_out_dir(out, second) == 0
+    assert json.loads((out / "config.json").read_text())["agents"] == ["dijkstra"]

@@ -20,10 +20,13 @@ Backends (:func:`make_backend`):
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -211,6 +214,10 @@ class LocalBackend:
         except BaseException:
             for future in pending:
                 future.cancel()
+            # an interrupted run must not leave workers playing their episodes on: end them
+            # (ProcessPoolExecutor has no public way to, hence its _processes)
+            for process in list(getattr(executor, "_processes", {}).values()):
+                process.terminate()
             executor.shutdown(wait=False, cancel_futures=True)
             raise
         executor.shutdown(wait=True)
@@ -380,6 +387,14 @@ def make_backend(
     """
     if isinstance(workers, bool) or int(workers) != workers or workers < 1:
         raise EvaluationError(f"--workers must be >= 1, got {workers}")
+    cpus = os.cpu_count() or 1
+    if name == "local" and workers > cpus:
+        # more processes than cores only makes every episode slower (records are the same)
+        print(
+            f"warning: --workers {workers} is more than the {cpus} CPUs here; using {cpus}",
+            file=sys.stderr,
+        )
+        workers = cpus
     if name not in BACKENDS:
         raise EvaluationError(f"unknown --backend {name!r}; valid backends: {', '.join(BACKENDS)}")
     if name == "local":
@@ -404,6 +419,25 @@ def _progress_bar(total: int, initial: int, enabled: bool):
         mininterval=0.1 if sys.stderr.isatty() else 5.0,
         file=sys.stderr,
     )
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """``kill -TERM`` during a run behaves like Ctrl-C: the workers are ended and the
+    finished episodes stay in ``records.csv`` (resumable). Only in the main thread, where
+    Python allows signal handlers; the previous handler is restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):  # noqa: ARG001 - the signal handler's signature
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def run_jobs(
@@ -467,7 +501,8 @@ def run_jobs(
             bar.update(1)
 
         try:
-            backend.run(todo, finish)
+            with _sigterm_as_interrupt():
+                backend.run(todo, finish)
         except KeyboardInterrupt:
             raise SweepInterrupted(len(done), len(wanted), records_path) from None
     finally:

@@ -247,7 +247,9 @@ def plot_static_paths(traces: Mapping[str, EpisodeTrace], path: Path, env_id: st
     for index, (agent, trace) in enumerate(traces.items(), start=1):
         ax = axes[index]
         draw_map(ax, prior)
-        draw_polyline(ax, trace.first_plan.get("planned_path_cm"), color="red", lw=1.4, label="planned")
+        draw_polyline(
+            ax, trace.first_plan.get("planned_path_cm"), color="red", lw=1.4, label="planned"
+        )
         draw_polyline(ax, trace.positions_cm, color="black", ls=":", lw=1.8, label="executed")
         draw_endpoints(ax, trace.start_cm, trace.goal_cm)
         record = trace.record
@@ -304,7 +306,9 @@ def plot_potential_heatmap(trace: EpisodeTrace, path: Path, step: int | None = N
             width=0.006,
         )
     draw_polyline(ax, trace.first_plan.get("planned_path_cm"), color="red", lw=1.2, label="planned")
-    draw_polyline(ax, trace.positions_cm[: step + 1], color="white", ls=":", lw=1.6, label="executed")
+    draw_polyline(
+        ax, trace.positions_cm[: step + 1], color="white", ls=":", lw=1.6, label="executed"
+    )
     robot = trace.positions_cm[step]
     ax.scatter([robot[0]], [robot[1]], s=50, color=_BLUE, ec="white", zorder=6, label="robot")
     draw_endpoints(ax, trace.start_cm, trace.goal_cm)

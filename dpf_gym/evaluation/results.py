@@ -69,6 +69,10 @@ def prepare_out_dir(out_dir: str | os.PathLike, plan: StoredPlan) -> int:
                 f"{config_path} is unreadable ({error}); delete it or use another --out"
             ) from None
         differences = config_differences(stored, wanted, plan.config_labels())
+        if differences and not _holds_episodes(records_path, plan):
+            # nothing was run under the stored configuration: nothing to lose by reusing it
+            config_path.write_text(json.dumps(wanted, indent=2) + "\n")
+            differences = []
         if differences:
             raise EvaluationError(
                 f"{out_dir} holds results of another configuration ({'; '.join(differences)}); "
@@ -88,14 +92,39 @@ def prepare_out_dir(out_dir: str | os.PathLike, plan: StoredPlan) -> int:
     return len({(extra, r.env_id, r.agent, r.seed) for extra, r in rows})
 
 
+def _holds_episodes(records_path: Path, plan: StoredPlan) -> bool:
+    """Whether ``records_path`` holds at least one finished episode (an unreadable file
+    counts as holding some, so that it is never silently replaced)."""
+    if not records_path.exists() or records_path.stat().st_size == 0:
+        return False
+    try:
+        return bool(read_rows(records_path, extra_fields=tuple(plan.extra_fields)))
+    except RecordsFileError:
+        return True
+
+
+#: configuration keys whose order carries no meaning (a resume with ``--agents b,a`` is the
+#: run started with ``--agents a,b``)
+_UNORDERED_KEYS = ("agents", "agents_by_env")
+
+
+def _canonical(key: str, value: Any) -> Any:
+    if key not in _UNORDERED_KEYS:
+        return value
+    if isinstance(value, dict):
+        return {k: sorted(v) if isinstance(v, list) else v for k, v in value.items()}
+    return sorted(value) if isinstance(value, list) else value
+
+
 def config_differences(
     stored: dict[str, Any], wanted: dict[str, Any], labels: dict[str, str]
 ) -> list[str]:
-    """``"label: stored X, now Y"`` for every key of ``wanted`` that ``stored`` differs on."""
+    """``"label: stored X, now Y"`` for every key of ``wanted`` that ``stored`` differs on
+    (the order of the agents is not a difference)."""
     return [
         f"{labels.get(key, key)}: stored {stored.get(key)!r}, now {wanted[key]!r}"
         for key in wanted
-        if stored.get(key) != wanted[key]
+        if _canonical(key, stored.get(key)) != _canonical(key, wanted[key])
     ]
 
 
