@@ -34,7 +34,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from dpf_gym.agents.base import Agent, AgentParams
-from dpf_gym.agents.safety import SafetyParams, VelocitySafetyFilter, check_safety_params
+from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
 from dpf_gym.planning.obstacles import first_conflict, stamp_discs
 from dpf_gym.planning.search import path_to_cm, shortest_path
@@ -151,17 +151,7 @@ class SearchAgent(Agent):
         params: SearchParams = self.params  # type: ignore[assignment]
         with self.offline():
             self._map = StaticMap(info["map_prior"], params.margin_cm)
-        self._safety = (
-            VelocitySafetyFilter(
-                self._map.safe_free,
-                self._map.prior,
-                self.robot.radius_cm,
-                params,
-                self.robot.max_speed_cm_s,
-            )
-            if params.safety_filter
-            else None
-        )
+        self._safety = make_safety_filter(self._map, self.robot, params)
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         self._tracker = PathTracker(
             lookahead_cm=params.lookahead_cm,
@@ -201,12 +191,8 @@ class SearchAgent(Agent):
             if self._blocked(observation):
                 self._replan(observation)
         command = self._tracker.command(position)
-        if self._safety is not None and observation["obstacles_mask"].any():
-            speed = self.robot.max_speed_cm_s
-            vx, vy = self._safety.filter(
-                observation, float(command[0]) * speed, float(command[1]) * speed
-            )
-            command = np.array([vx / speed, vy / speed], dtype=np.float32)
+        if self._safety is not None:
+            command = self._safety.filter_command(observation, command)
         return command
 
     # -- replanning around perceived bodies ------------------------------------------------

@@ -70,8 +70,8 @@ from dpf_gym.agents.astar_agent import _check_non_negative, _check_positive, pla
 from dpf_gym.agents.base import Agent, AgentParams
 from dpf_gym.agents.safety import (
     SafetyParams,
-    VelocitySafetyFilter,
     check_safety_params,
+    make_safety_filter,
     safe_velocity,
 )
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
@@ -359,17 +359,7 @@ class DynamicDPFAgent(Agent):
             self._potential = static_map.static_potential(
                 params.k_rep_cm2, params.static_d0_cm, params.rho_min_cm
             )
-        self._safety = (
-            VelocitySafetyFilter(
-                static_map.safe_free,
-                static_map.prior,
-                self.robot.radius_cm,
-                params,
-                self.robot.max_speed_cm_s,
-            )
-            if params.safety_filter
-            else None
-        )
+        self._safety = make_safety_filter(static_map, self.robot, params)
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         start = np.asarray(observation["position"], dtype=np.float64)
         self._tracker = PathTracker(

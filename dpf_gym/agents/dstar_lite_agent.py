@@ -49,7 +49,7 @@ import numpy as np
 
 from dpf_gym.agents.astar_agent import _check_non_negative, _check_positive
 from dpf_gym.agents.base import Agent, AgentParams
-from dpf_gym.agents.safety import SafetyParams, VelocitySafetyFilter, check_safety_params
+from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
 from dpf_gym.agents.tracking import PathTracker, StaticMap
 from dpf_gym.planning.dstar_lite import DStarLite
 from dpf_gym.planning.obstacles import carve_disc, stamp_discs
@@ -126,17 +126,7 @@ class DStarLiteAgent(Agent):
         params: DStarLiteParams = self.params  # type: ignore[assignment]
         with self.offline():
             self._map = StaticMap(info["map_prior"], params.margin_cm)
-        self._safety = (
-            VelocitySafetyFilter(
-                self._map.safe_free,
-                self._map.prior,
-                self.robot.radius_cm,
-                params,
-                self.robot.max_speed_cm_s,
-            )
-            if params.safety_filter
-            else None
-        )
+        self._safety = make_safety_filter(self._map, self.robot, params)
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         start = np.asarray(observation["position"], dtype=np.float64)
         self._tracker = PathTracker(
@@ -278,10 +268,6 @@ class DStarLiteAgent(Agent):
             self._update(observation)
         position = observation["position"]
         command = self._tracker.command(position)
-        if self._safety is not None and observation["obstacles_mask"].any():
-            speed = self.robot.max_speed_cm_s
-            vx, vy = self._safety.filter(
-                observation, float(command[0]) * speed, float(command[1]) * speed
-            )
-            command = np.array([vx / speed, vy / speed], dtype=np.float32)
+        if self._safety is not None:
+            command = self._safety.filter_command(observation, command)
         return command

@@ -46,7 +46,7 @@ from numba import njit
 
 from dpf_gym.agents.astar_agent import _check_non_negative, _check_positive
 from dpf_gym.agents.base import Agent, AgentParams
-from dpf_gym.agents.safety import SafetyParams, VelocitySafetyFilter, check_safety_params
+from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
 from dpf_gym.agents.tracking import StaticMap
 from dpf_gym.planning.fields import moving_repulsion, static_repulsion
 
@@ -153,17 +153,7 @@ class PotentialFieldAgent(Agent):
         params: PotentialFieldParams = self.params  # type: ignore[assignment]
         with self.offline():
             self._map = StaticMap(info["map_prior"], 0.0)
-        self._safety = (
-            VelocitySafetyFilter(
-                self._map.safe_free,
-                self._map.prior,
-                self.robot.radius_cm,
-                params,
-                self.robot.max_speed_cm_s,
-            )
-            if params.safety_filter
-            else None
-        )
+        self._safety = make_safety_filter(self._map, self.robot, params)
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         self._window = max(int(round(params.stuck_window_s / self.robot.control_dt_s)), 1)
         # best distance to the goal at each of the last window + 1 steps
@@ -208,12 +198,10 @@ class PotentialFieldAgent(Agent):
             return np.zeros(2, dtype=np.float32)
         ramp = distance / params.slowdown_radius_cm if params.slowdown_radius_cm > 0 else 1.0
         speed = params.speed_fraction * min(max(ramp, 0.3), 1.0)
-        command_x, command_y = fx / norm * speed, fy / norm * speed
-        if self._safety is not None and observation["obstacles_mask"].any():
-            max_speed = self.robot.max_speed_cm_s
-            vx, vy = self._safety.filter(observation, command_x * max_speed, command_y * max_speed)
-            command_x, command_y = vx / max_speed, vy / max_speed
-        return np.array([command_x, command_y], dtype=np.float32)
+        command = np.array([fx / norm * speed, fy / norm * speed], dtype=np.float32)
+        if self._safety is not None:
+            command = self._safety.filter_command(observation, command)
+        return command
 
     def _update_stuck(self, distance: float, params: PotentialFieldParams) -> None:
         self._best = min(self._best, distance)

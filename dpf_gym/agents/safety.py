@@ -27,7 +27,13 @@ from numba import njit
 from dpf_gym.agents.base import AgentParams
 from dpf_gym.planning.smoothing import _segment_free_cells
 
-__all__ = ["SafetyParams", "VelocitySafetyFilter", "check_safety_params", "safe_velocity"]
+__all__ = [
+    "SafetyParams",
+    "VelocitySafetyFilter",
+    "check_safety_params",
+    "make_safety_filter",
+    "safe_velocity",
+]
 
 
 @dataclass(frozen=True)
@@ -223,7 +229,8 @@ class VelocitySafetyFilter:
         self.origin = (float(origin[0]), float(origin[1]))
         self.resolution = float(map_prior["resolution_cm"])
         self.robot_radius_cm = float(robot_radius_cm)
-        self.horizon_s = float(params.safety_horizon_cm) / float(max_speed_cm_s)
+        self.max_speed_cm_s = float(max_speed_cm_s)
+        self.horizon_s = float(params.safety_horizon_cm) / self.max_speed_cm_s
         self.margin_cm = float(params.safety_margin_cm)
         self.static_horizon_s = float(static_horizon_s)
         #: steps on which the wanted velocity was unsafe and the filter changed it
@@ -258,3 +265,25 @@ class VelocitySafetyFilter:
         )
         self.interventions += int(unsafe)
         return vx, vy
+
+    def filter_command(self, observation: dict[str, np.ndarray], command: np.ndarray) -> np.ndarray:
+        """:meth:`filter` for a normalised command (the env's action): scaled by the robot's
+        maximum speed, filtered, scaled back."""
+        if not observation["obstacles_mask"].any():
+            return command
+        speed = self.max_speed_cm_s
+        vx, vy = self.filter(observation, float(command[0]) * speed, float(command[1]) * speed)
+        return np.array([vx / speed, vy / speed], dtype=np.float32)
+
+
+def make_safety_filter(
+    static_map: Any, robot: Any, params: SafetyParams
+) -> VelocitySafetyFilter | None:
+    """The filter an agent with these parameters uses (None when ``safety_filter`` is off):
+    on the map's ``safe_free`` grid (a :class:`~dpf_gym.agents.tracking.StaticMap`), for the
+    robot of ``info["robot"]`` (:class:`~dpf_gym.agents.base.RobotFacts`)."""
+    if not params.safety_filter:
+        return None
+    return VelocitySafetyFilter(
+        static_map.safe_free, static_map.prior, robot.radius_cm, params, robot.max_speed_cm_s
+    )
