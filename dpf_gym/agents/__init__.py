@@ -32,6 +32,13 @@ from gymnasium import spaces
 
 from dpf_gym.agents.astar_agent import AStarAgent, DijkstraAgent
 from dpf_gym.agents.base import STAT_KEYS, Agent, AgentParams
+from dpf_gym.agents.dpf_agent import DynamicDPFAgent, DynamicDPFPlusAgent
+from dpf_gym.agents.dstar_lite_agent import DStarLiteAgent
+from dpf_gym.agents.dwa_agent import DWAAgent
+from dpf_gym.agents.oracle_agent import OracleAgent
+from dpf_gym.agents.orca_agent import ORCAAgent
+from dpf_gym.agents.pf_agent import PotentialFieldAgent
+from dpf_gym.agents.rl_agent import RLAgent
 
 __all__ = [
     "AGENTS",
@@ -44,68 +51,20 @@ __all__ = [
     "parse_agent_spec",
 ]
 
-#: agent name -> class
+#: agent name -> class (every agent module ships with the package; an optional library, such
+#: as navground for ``orca`` or torch for ``rl``, is imported only when an agent is built)
 AGENTS: dict[str, type[Agent]] = {
     "astar": AStarAgent,
     "dijkstra": DijkstraAgent,
+    "pf": PotentialFieldAgent,
+    "dpf": DynamicDPFAgent,
+    "dpf_plus": DynamicDPFPlusAgent,
+    "dstar_lite": DStarLiteAgent,
+    "orca": ORCAAgent,
+    "dwa": DWAAgent,
+    "oracle": OracleAgent,
+    "rl": RLAgent,
 }
-
-try:
-    from dpf_gym.agents.pf_agent import PotentialFieldAgent
-
-    AGENTS["pf"] = PotentialFieldAgent
-except ModuleNotFoundError as e:
-    if e.name != "dpf_gym.agents.pf_agent":
-        raise
-
-try:
-    from dpf_gym.agents.dpf_agent import DynamicDPFAgent, DynamicDPFPlusAgent
-
-    AGENTS["dpf"] = DynamicDPFAgent
-    AGENTS["dpf_plus"] = DynamicDPFPlusAgent
-except ModuleNotFoundError as e:
-    if e.name != "dpf_gym.agents.dpf_agent":
-        raise
-
-try:
-    from dpf_gym.agents.dstar_lite_agent import DStarLiteAgent
-
-    AGENTS["dstar_lite"] = DStarLiteAgent
-except ModuleNotFoundError as e:
-    if e.name != "dpf_gym.agents.dstar_lite_agent":
-        raise
-
-try:
-    from dpf_gym.agents.orca_agent import ORCAAgent
-
-    AGENTS["orca"] = ORCAAgent
-except ModuleNotFoundError as e:
-    if e.name != "dpf_gym.agents.orca_agent":
-        raise
-
-try:
-    from dpf_gym.agents.dwa_agent import DWAAgent
-
-    AGENTS["dwa"] = DWAAgent
-except ModuleNotFoundError as e:
-    if e.name != "dpf_gym.agents.dwa_agent":
-        raise
-
-try:
-    from dpf_gym.agents.oracle_agent import OracleAgent
-
-    AGENTS["oracle"] = OracleAgent
-except ModuleNotFoundError as e:
-    if e.name != "dpf_gym.agents.oracle_agent":
-        raise
-
-try:
-    from dpf_gym.agents.rl_agent import RLAgent
-
-    AGENTS["rl"] = RLAgent
-except ModuleNotFoundError as e:
-    if e.name != "dpf_gym.agents.rl_agent":
-        raise
 
 
 class AgentSpecError(ValueError):
