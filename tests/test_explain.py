@@ -336,3 +336,9 @@ def test_compare_explain_flag(tmp_path, capsys):
     assert [p.name for p in (out / "explain").glob("*.png")] == [f"pf_Static300x150-v0_{SEED}.png"]
     data = json.loads((out / "explain" / "explain.json").read_text())
     assert data["counts"] == {"pf": {"local_minimum": 1}}
+    # the causes per agent join report.md, with a link to the pictures
+    report = (out / "report.md").read_text()
+    assert "## Failures explained" in report
+    assert "](explain/explain.md)" in report
+    section = report.split("## Failures explained", 1)[1]
+    assert "| pf | 1 |" in section and "astar" not in section.split("Every failure")[0]

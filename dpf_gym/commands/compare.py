@@ -126,7 +126,13 @@ def run(args: argparse.Namespace) -> int:
         )
         return 1
     if args.explain:
-        from dpf_gym.commands.explain import main_from_results
+        from pathlib import Path
 
-        return main_from_results(args.out)
+        from dpf_gym.commands.explain import main_from_results
+        from dpf_gym.evaluation.explain import append_summary_to_report
+
+        status = main_from_results(args.out)
+        if status == 0:  # the causes per agent join the report
+            append_summary_to_report(Path(args.out) / "report.md", Path(args.out) / "explain")
+        return status
     return 0

@@ -873,3 +873,32 @@ def explain_states(
     explanations = [_explain_state(states[r.key], out, True) for r in failed]
     write_summary(explanations, out, dict(Counter(r.agent for r in records)))
     return explanations
+
+
+def append_summary_to_report(report_path: str | Path, explain_dir: str | Path) -> None:
+    """Append the causes per agent (from ``explain_dir/explain.json``) to a compare
+    ``report.md``, with a link to the full ``explain.md``: what ``compare --explain`` does."""
+    report_path, explain_dir = Path(report_path), Path(explain_dir)
+    data = json.loads((explain_dir / "explain.json").read_text(encoding="utf-8"))
+    relative = explain_dir.name if explain_dir.parent == report_path.parent else str(explain_dir)
+    lines = ["", "## Failures explained", ""]
+    counts = data.get("counts", {})
+    if not counts:
+        lines.append("No failed episode.")
+    else:
+        lines += ["| agent | failures | cause | count |", "|---|---:|---|---:|"]
+        for agent, by_cause in counts.items():
+            total = sum(by_cause.values())
+            for index, (code, n) in enumerate(by_cause.items()):
+                label = CAUSES[code][1] if code in CAUSES else code
+                lines.append(
+                    f"| {agent if index == 0 else ''} | {total if index == 0 else ''} | "
+                    f"{label} | {n} |"
+                )
+    lines += [
+        "",
+        f"Every failure, with its picture: [{relative}/explain.md]({relative}/explain.md)",
+        "",
+    ]
+    with open(report_path, "a", encoding="utf-8") as handle:
+        handle.write("\n".join(lines))
