@@ -35,7 +35,7 @@ from dpf_gym.agents import make_agent
 from dpf_gym.agents.tracking import StaticMap
 from dpf_gym.planning import build_path_net, candidate_paths, distance_field
 
-PLANNERS = ("astar", "dijkstra", "pf", "dpf")
+PLANNERS = ("astar", "dijkstra", "pf", "dpf", "dpf_plus", "orca", "dwa", "dstar_lite")
 ENVS = ("dpf_gym/Static300x150-v0", "dpf_gym/Dynamic600x600-v0")
 PLAN_ENV = "dpf_gym/Dynamic600x600-v0"
 
