@@ -207,3 +207,16 @@ def test_same_seed_same_record(name):
     first = _episode(DYNAMIC_SMALL, name, 7).without_timing()
     second = _episode(DYNAMIC_SMALL, name, 7).without_timing()
     assert first == second
+
+
+def test_compare_skips_orca_with_a_note_naming_the_extra_when_navground_is_missing(monkeypatch):
+    import sys
+
+    from dpf_gym.evaluation.compare import make_plan
+
+    monkeypatch.setitem(sys.modules, "navground", None)
+    monkeypatch.setitem(sys.modules, "navground.core", None)
+    notes: list[str] = []
+    plan = make_plan(["Static300x150-v0"], ["astar", "orca"], 1, note=notes.append)
+    assert plan.agents_by_env["dpf_gym/Static300x150-v0"] == ("astar",)
+    assert any("'orca'" in n and "dpf_gym[baselines]" in n for n in notes), notes

@@ -368,9 +368,10 @@ def make_plan(
 def cannot_run(agent: str, env_id: str) -> str | None:
     """None if ``agent`` can be built for ``env_id``; else why not.
 
-    Only an agent that takes the env id (a learned policy) may be unavailable for an env,
-    when no policy is shipped for it: it is skipped with a note. Any other agent that fails
-    to build is a bug, and the error propagates.
+    An agent whose optional library is missing (an ImportError naming its extra, e.g.
+    ``orca`` without ``dpf_gym[baselines]``) is skipped with that note, and so is an agent
+    that takes the env id (a learned policy) when no policy is shipped for the env. Any
+    other agent that fails to build is a bug, and the error propagates.
     """
     import gymnasium as gym
 
@@ -381,6 +382,8 @@ def cannot_run(agent: str, env_id: str) -> str | None:
         params = agent_params_for(agent, env_id)
         try:
             make_agent(agent, env.observation_space, env.action_space, **params)
+        except ImportError as error:  # an optional extra is not installed
+            return str(error)
         except Exception as error:  # noqa: BLE001 - a missing policy may raise anything
             if "env_id" not in params:
                 raise
