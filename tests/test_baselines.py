@@ -81,6 +81,16 @@ def test_orca_without_extra_names_it(monkeypatch):
         make_agent("orca", env.observation_space, env.action_space)
 
 
+def test_dpf_with_the_orca_layer_without_extra_names_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "navground", None)
+    monkeypatch.setitem(sys.modules, "navground.core", None)
+    env = gym.make(STATIC)
+    for spec in ("dpf_plus", "dpf:local_controller=orca"):
+        with pytest.raises(ImportError, match=r"pip install dpf_gym\[baselines\]"):
+            make_agent(spec, env.observation_space, env.action_space)
+    make_agent("dpf_plus:local_controller=tracker", env.observation_space, env.action_space)
+
+
 @pytest.mark.parametrize(
     "spec, field",
     [
@@ -99,10 +109,10 @@ def test_bad_parameter_names_the_field(spec, field):
 # --------------------------------------------------------------------------- avoidance
 
 
-@pytest.mark.parametrize("name", ["orca", "dwa", "dstar_lite"])
+@pytest.mark.parametrize("name", ["orca", "dwa", "dstar_lite", "dpf_plus"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_baseline_avoids_head_on_body(name, seed):
-    _needs(name)
+    _needs("orca" if name == "dpf_plus" else name)
     blind = _episode(DYNAMIC_LARGE, "astar", seed, moving_bodies=(HEAD_ON,))
     record = _episode(DYNAMIC_LARGE, name, seed, moving_bodies=(HEAD_ON,))
     assert blind.outcome == "collision"  # the scenario does test avoidance

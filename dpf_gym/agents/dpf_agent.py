@@ -127,8 +127,10 @@ class DPFParams(SafetyParams):
         safety_filter: the shared velocity safety filter (on here; see
             :class:`~dpf_gym.agents.safety.SafetyParams` for its horizon and margin).
         local_controller: ``"potential_field"`` (the paper's execution: attraction to the
-            look-ahead point plus repulsion) or ``"tracker"`` (the shared pure-pursuit
-            tracker that A* uses, without forces).
+            look-ahead point plus repulsion), ``"tracker"`` (the shared pure-pursuit
+            tracker that A* uses, without forces) or ``"orca"`` (the tracker's command as the
+            preferred velocity of the ``orca`` agent's ORCA layer, with that agent's tuned
+            defaults, instead of the safety filter; needs ``dpf_gym[baselines]``).
         command_smoothing: weight of the previous command in a first-order filter of the
             local controller's output (0 = off). Near a block's corner the repulsion's
             direction turns within a cell or two and the raw command zig-zags; the filter
@@ -168,7 +170,7 @@ class DPFParams(SafetyParams):
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
-    local_controller: Literal["potential_field", "tracker"] = "potential_field"
+    local_controller: Literal["potential_field", "tracker", "orca"] = "potential_field"
 
     def candidate_kwargs(self) -> dict[str, float]:
         """The :func:`~dpf_gym.planning.candidate_paths` options these parameters set."""
@@ -191,10 +193,11 @@ class DPFParams(SafetyParams):
     def __post_init__(self) -> None:
         owner = type(self).__name__
         check_safety_params(self)
-        if self.local_controller not in ("potential_field", "tracker"):
+        if self.local_controller not in ("potential_field", "tracker", "orca"):
             raise ValueError(
                 f"{owner}.local_controller={self.local_controller!r} must be "
-                "'potential_field' (the paper's) or 'tracker' (the shared pure pursuit)"
+                "'potential_field' (the paper's), 'tracker' (the shared pure pursuit) or "
+                "'orca' (the tracker's command through the orca agent's ORCA layer)"
             )
         for name in ("switching", "replan"):
             if not isinstance(getattr(self, name), bool):
@@ -351,6 +354,13 @@ class DynamicDPFAgent(Agent):
     name: ClassVar[str] = "dpf"
     Params: ClassVar[type[AgentParams]] = DPFParams
 
+    def __init__(self, observation_space: Any, action_space: Any, **params: Any) -> None:
+        super().__init__(observation_space, action_space, **params)
+        if self.params.local_controller == "orca":  # fail now, naming the extra
+            from dpf_gym.agents.orca_agent import navground_core
+
+            navground_core()
+
     # -- reset: path generation, path-net, selection ---------------------------------------
     def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         params: DPFParams = self.params  # type: ignore[assignment]
@@ -360,6 +370,14 @@ class DynamicDPFAgent(Agent):
                 params.k_rep_cm2, params.static_d0_cm, params.rho_min_cm
             )
         self._safety = make_safety_filter(static_map, self.robot, params)
+        self._orca = None
+        if params.local_controller == "orca":
+            from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
+
+            with self.offline():
+                self._orca = ORCALocalLayer(
+                    info["map_prior"], self.robot, ORCAParams(), len(observation["obstacles_mask"])
+                )
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         start = np.asarray(observation["position"], dtype=np.float64)
         self._tracker = PathTracker(
@@ -488,7 +506,7 @@ class DynamicDPFAgent(Agent):
                 self._on_block(observation)
             else:
                 self._blocked_steps = 0
-        if params.local_controller == "tracker":
+        if params.local_controller != "potential_field":
             return self._tracker_command(observation, px, py)
         cx, cy = tracker.carrot_cm
         field = self._map.field
@@ -550,7 +568,10 @@ class DynamicDPFAgent(Agent):
         max_speed = self.robot.max_speed_cm_s
         speed = tracker.speed() * max_speed
         want_x, want_y = dx / norm * speed, dy / norm * speed
-        if self._safety is not None and observation["obstacles_mask"].any():
+        if self._orca is not None:
+            out = self._orca.command(observation, np.array([want_x, want_y]))
+            want_x, want_y = float(out[0]), float(out[1])
+        elif self._safety is not None and observation["obstacles_mask"].any():
             want_x, want_y = self._safety.filter(observation, want_x, want_y)
         return np.array([want_x / max_speed, want_y / max_speed], dtype=np.float32)
 
@@ -721,7 +742,8 @@ class DynamicDPFAgent(Agent):
 class DPFPlusParams(DPFParams):
     """:class:`DPFParams` with the improved variant's defaults (see :class:`DynamicDPFPlusAgent`)."""
 
-    local_controller: Literal["potential_field", "tracker"] = "tracker"
+    local_controller: Literal["potential_field", "tracker", "orca"] = "orca"
+    replan: bool = False
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -729,18 +751,24 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
 
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
-    (``dpf_plus:local_controller=potential_field`` is ``dpf``). Departures, each measured
-    with ``scripts/tune_dpf_plus.py`` on the first 50 ``tune`` seeds:
+    (``dpf_plus:local_controller=potential_field:replan=true`` is ``dpf``). Departures, each
+    measured with ``scripts/tune_dpf_plus.py`` on the first 50 ``tune`` seeds
+    (docs/tuning_dpf_plus.md):
 
-    1. ``local_controller="tracker"``: the selected route is executed by the shared
-       pure-pursuit tracker (then the shared safety filter) instead of the paper's
-       potential-field controller. Dynamic600x600: success 45/50 against 43/50, smoothness
-       4.8 against 6.1 rad/m, length 875 against 886 cm; Dynamic300x150: 48/50 either way,
-       smoothness 3.3 against 10.5 rad/m, length 330 against 340 cm.
+    1. ``local_controller="orca"``: the selected route is executed by the shared
+       pure-pursuit tracker, whose command goes through the ``orca`` agent's ORCA layer
+       (navground, with that agent's tune-split defaults) instead of the paper's
+       potential-field controller and the safety filter. Needs ``dpf_gym[baselines]``.
+    2. ``replan=false``: no replanning around the perceived bodies; with ORCA as the local
+       layer, replanned detours cost collisions (600x600: 38/50 with replanning, 47/50
+       without).
 
-    Tried and not taken (same seeds): ``replan=false`` (600x600: 45/50, fewer collisions
-    but more stuck episodes, smoothness 5.7) and ``switching=false, replan=false``
-    (600x600: 45/50 with 827 cm, but 300x150: 47/50 and 13 rad/m).
+    Dynamic600x600, against ``dpf``: 47/50 against 43/50, smoothness 1.5 against 6.1
+    rad/m, length 853 against 886 cm. Dynamic300x150: 48/50 either way, smoothness 2.4
+    against 10.5, length 328 against 340 cm.
+
+    Tried and not taken (same seeds): the tracker without ORCA (600x600: 45/50, smoothness
+    4.8), ORCA with replanning (38/50), a tighter stretch bound (no change).
     """
 
     name: ClassVar[str] = "dpf_plus"

@@ -74,7 +74,7 @@ __all__ = ["ORCAAgent", "ORCAParams", "BASELINES_HINT"]
 BASELINES_HINT = "pip install dpf_gym[baselines]  (or: pip install navground)"
 
 
-def _navground_core() -> Any:
+def navground_core() -> Any:
     """``navground.core``, or ImportError naming the extra."""
     try:
         return importlib.import_module("navground.core")
@@ -136,39 +136,43 @@ def _segment_distances(segments: np.ndarray, point: np.ndarray) -> np.ndarray:
     return np.hypot(*(a + t[:, None] * ab - point).T)
 
 
-class ORCAAgent(SearchAgent):
-    """Global A* plus navground's ORCA against perceived bodies and the static outline."""
+class ORCALocalLayer:
+    """navground's ORCA as a local layer: a preferred velocity in, a collision-avoiding one
+    out, against the perceived bodies (non-reciprocating, see the module docstring) and the
+    outline of the prior's blocks. The ``orca`` agent uses it on A*'s plan; D-PF uses it with
+    ``local_controller="orca"`` (``dpf_plus``).
 
-    name: ClassVar[str] = "orca"
-    method: ClassVar[str] = "astar"
-    Params: ClassVar[type[AgentParams]] = ORCAParams
+    Args:
+        map_prior: ``info["map_prior"]`` (its occupancy gives the static line obstacles).
+        robot: ``info["robot"]`` as :class:`~dpf_gym.agents.base.RobotFacts`.
+        params: the ORCA fields of :class:`ORCAParams` (``margin_cm`` inflates the robot).
+        n_tracked: rows of the observation's tracked-body arrays.
+    """
 
-    def __init__(self, observation_space: Any, action_space: Any, **params: Any) -> None:
-        self._core = _navground_core()
-        super().__init__(observation_space, action_space, **params)
-
-    def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
-        super()._reset(observation, info)  # the A* plan, the tracker, the replanning state
-        params: ORCAParams = self.params  # type: ignore[assignment]
-        core = self._core
-        with self.offline():
-            occupancy = np.asarray(info["map_prior"]["occupancy"], dtype=bool)
-            self._segments = outline_segments(
-                occupancy, self._map.resolution_cm, self._map.origin_cm
-            )
-        speed = self.robot.max_speed_cm_s
+    def __init__(self, map_prior: dict[str, Any], robot: Any, params: ORCAParams, n_tracked: int):
+        core = self._core = navground_core()
+        occupancy = np.asarray(map_prior["occupancy"], dtype=bool)
+        self._segments = outline_segments(
+            occupancy,
+            float(map_prior["resolution_cm"]),
+            np.asarray(map_prior["origin_cm"], dtype=np.float64),
+        )
+        self.params = params
+        self.robot = robot
+        speed = robot.max_speed_cm_s
         kinematics = core.kinematics.OmnidirectionalKinematics(speed, 2.0 * np.pi)
-        behavior = core.behaviors.ORCABehavior(kinematics, self.robot.radius_cm + params.margin_cm)
+        behavior = core.behaviors.ORCABehavior(kinematics, robot.radius_cm + params.margin_cm)
         behavior.optimal_speed = speed
         behavior.horizon = params.neighbor_range_cm
-        behavior.max_number_of_neighbors = len(observation["obstacles_mask"]) + 1
+        behavior.max_number_of_neighbors = n_tracked + 1
         # half horizon: the non-reciprocating transform of the module docstring
         behavior.time_horizon = params.time_horizon_s / 2.0
         behavior.static_time_horizon = params.static_time_horizon_s
         behavior.orientation = 0.0
         self._behavior = behavior
         self._segments_near: tuple[int, ...] = ()
-        self._sidesteps = 0
+        #: steps on which ORCA backed away and a sidestep was tried
+        self.sidesteps = 0
 
     def _static_obstacles(self, position: np.ndarray) -> None:
         near = np.flatnonzero(
@@ -182,17 +186,12 @@ class ORCAAgent(SearchAgent):
             ]
             self._segments_near = key
 
-    def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
-        params: ORCAParams = self.params  # type: ignore[assignment]
+    def command(self, observation: dict[str, np.ndarray], preferred: np.ndarray) -> np.ndarray:
+        """The ORCA velocity (cm/s) for a preferred velocity (cm/s)."""
+        params = self.params
         core = self._core
         position = np.asarray(observation["position"], dtype=np.float64)
         velocity = np.asarray(observation["velocity"], dtype=np.float64)
-        speed = self.robot.max_speed_cm_s
-        if self._route is not None:  # replan="on_block": the A* agent's replanning
-            self._steps_since_replan += 1
-            if self._blocked(observation):
-                self._replan(observation)
-        preferred = self._tracker.command(position).astype(np.float64) * speed
         self._static_obstacles(position)
         behavior = self._behavior
         behavior.position = position
@@ -223,11 +222,40 @@ class ORCAAgent(SearchAgent):
                 candidate = self._orca(rotation @ preferred)
                 if float(candidate @ preferred) > float(chosen @ preferred) + 1e-9:
                     chosen = candidate
-            self._sidesteps += 1
-        return (chosen / speed).astype(np.float32)
+            self.sidesteps += 1
+        return chosen
 
     def _orca(self, preferred: np.ndarray) -> np.ndarray:
         """navground's ORCA velocity (cm/s) for a preferred velocity (cm/s)."""
         self._behavior.target = self._core.Target.Velocity(preferred)
         twist = self._behavior.compute_cmd(self.robot.control_dt_s / 2.0)
         return np.asarray(twist.velocity, dtype=np.float64)
+
+
+class ORCAAgent(SearchAgent):
+    """Global A* plus navground's ORCA against perceived bodies and the static outline."""
+
+    name: ClassVar[str] = "orca"
+    method: ClassVar[str] = "astar"
+    Params: ClassVar[type[AgentParams]] = ORCAParams
+
+    def __init__(self, observation_space: Any, action_space: Any, **params: Any) -> None:
+        navground_core()  # fail at construction, naming the extra
+        super().__init__(observation_space, action_space, **params)
+
+    def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        super()._reset(observation, info)  # the A* plan, the tracker, the replanning state
+        with self.offline():
+            self._layer = ORCALocalLayer(
+                info["map_prior"], self.robot, self.params, len(observation["obstacles_mask"])
+            )
+
+    def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
+        position = np.asarray(observation["position"], dtype=np.float64)
+        speed = self.robot.max_speed_cm_s
+        if self._route is not None:  # replan="on_block": the A* agent's replanning
+            self._steps_since_replan += 1
+            if self._blocked(observation):
+                self._replan(observation)
+        preferred = self._tracker.command(position).astype(np.float64) * speed
+        return (self._layer.command(observation, preferred) / speed).astype(np.float32)
