@@ -2,8 +2,11 @@
 
 Grid search and distance fields (:mod:`~dpf_gym.planning.search`), potential fields
 (:mod:`~dpf_gym.planning.fields`), perceived bodies against paths and grids
-(:mod:`~dpf_gym.planning.obstacles`), smoothing (:mod:`~dpf_gym.planning.smoothing`) and
-candidate paths with the path-net (:mod:`~dpf_gym.planning.alternatives`).
+(:mod:`~dpf_gym.planning.obstacles`), smoothing (:mod:`~dpf_gym.planning.smoothing`),
+candidate paths with the path-net (:mod:`~dpf_gym.planning.alternatives`), incremental
+search (:mod:`~dpf_gym.planning.dstar_lite`), safe interval path planning on the bodies'
+known future (:mod:`~dpf_gym.planning.sipp`, the oracle's), and rectangles and outlines of
+an occupancy grid (:mod:`~dpf_gym.planning.rectangles`).
 """
 
 from __future__ import annotations
