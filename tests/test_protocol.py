@@ -457,3 +457,20 @@ def test_paired_comparison_counts_discordant_seeds_and_differences_on_common_suc
     travel = result["differences"]["travel_time_s"]
     assert travel["n"] == 3 and travel["mean"] == pytest.approx(2.0)
     assert travel["ci_low"] == travel["ci_high"] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize(
+    "option, value",
+    [("stuck_window_s", -1.0), ("stuck_progress_cm", float("nan")), ("crossing_phase", "early")],
+)
+def test_bad_protocol_options_name_the_field(option, value):
+    with pytest.raises(ValueError, match=option):
+        gym.make(DYNAMIC_SMALL, **{option: value})
+
+
+def test_bad_local_controller_names_the_choices():
+    env = gym.make(DYNAMIC_SMALL)
+    with pytest.raises(ValueError, match="local_controller"):
+        make_agent("dpf", env.observation_space, env.action_space, local_controller="pid")
+    with pytest.raises(AgentSpecError, match="switching"):
+        parse_agent_spec("dpf:switching=maybe")
