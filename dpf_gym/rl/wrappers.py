@@ -28,6 +28,37 @@ run's ``config.json`` (so inference uses the training scales, not the new env's)
 (k = ``max_tracked``.) ``EncoderConfig.version`` selects the layout: 1 (the default, and what a
 configuration without ``version`` means) is the table without the closest-approach rows; 2
 appends them. The vector is clipped to [-:data:`FEATURE_BOUND`, +FEATURE_BOUND].
+
+### Version 3: map-general, robot-centred
+
+Versions 1 and 2 scale the absolute position by the map size, so a policy learns one map by
+heart. Version 3 has no absolute position and no map-size scale: everything is relative to
+the robot, and the static map enters as a local patch of the map prior. The robot frame is
+robot-centred and axis-aligned with the world: the robot is a holonomic disc with no heading,
+and its action is a world-frame velocity, so a rotated frame would have to rotate the action
+back and would make the patch an interpolated (not sliced) resample; a translation-only frame
+keeps the observation and the action in the same axes. The encoder is stateful per episode:
+:meth:`ObservationEncoder.reset` takes the env's reset ``info`` (``map_prior`` and ``robot``,
+nothing else: the fairness boundary) and must be called before the first ``encode``
+(:class:`FlatObservation` and the RL agent do it at every reset).
+
+| slice | size | encoding |
+|---|---|---|
+| goal direction | 2 | unit vector from robot to goal (zero at the goal) |
+| goal distance | 1 | ``|goal - position| / distance_scale_cm`` (a fixed constant, not the map size) |
+| velocity | 2 | ``velocity / max_speed``, ``max_speed`` = this episode's ``info["robot"]["max_speed_cm_s"]`` |
+| robot facts | 3 | ``info["robot"]``: ``max_speed_cm_s / velocity_scale_cm_s``, ``radius_cm / robot_radius_scale_cm``, ``control_dt_s / control_dt_scale_s`` (1, 1, 1 for the training robot) |
+| lidar | n_beams | ``range / lidar_range_cm`` |
+| obstacles, relative position | 2 k | ``rel_pos / obstacle_range_cm``, zero in padding rows |
+| obstacles, relative velocity | 2 k | ``(velocity - robot velocity) / max_speed``, zero in padding rows |
+| obstacles, radius | k | ``radius / obstacle_range_cm``, zero in padding rows |
+| obstacles, mask | k | 1 for a tracked body, 0 for padding |
+| local map | P x P | the static occupancy of the map prior on a coarse grid of ``patch_resolution_cm`` cells (a coarse cell is 1 if any map cell in it is occupied; outside the map reads 1), the P x P cells around the robot's coarse cell: patch row ``i``, column ``j`` is coarse cell ``(r + i - P/2, c + j - P/2)`` where ``(r, c)`` holds the robot; rows run along +y, columns along +x, flattened row-major |
+
+(P = ``patch_cells``, default 32 cells of 4 cm: 128 cm across, inside the lidar range.) The
+coarse grid is pooled once per reset (``np.maximum.reduceat``) and padded by P/2 blocked
+cells, so each step takes the patch with one numpy slice. The policy is an MLP on the flat
+vector, as for versions 1 and 2.
 No frame stacking: the observation already carries the robot's and every tracked body's
 velocity, which is what a stack of frames would let the policy infer.
 
@@ -66,6 +97,7 @@ __all__ = [
     "FlatObservation",
     "ObservationEncoder",
     "TrainingSeeds",
+    "WorldCycle",
     "observation_signature",
 ]
 
@@ -79,9 +111,18 @@ REPORT_SEED_START = SPLITS["test"].start
 FEATURE_BOUND = 5.0
 
 #: encoder layouts (:attr:`EncoderConfig.version`)
-ENCODER_VERSIONS = (1, 2)
+ENCODER_VERSIONS = (1, 2, 3)
 #: version 2: default horizon (s) capping the time to closest approach
 DEFAULT_CPA_HORIZON_S = 20.0
+
+#: the fields version 3 adds (versions 1 and 2 write none of them)
+_V3_FIELDS = (
+    "distance_scale_cm",
+    "robot_radius_scale_cm",
+    "control_dt_scale_s",
+    "patch_cells",
+    "patch_resolution_cm",
+)
 
 #: the keys of the dpf_gym observation Dict, in encoding order
 OBSERVATION_KEYS = (
@@ -130,6 +171,11 @@ class EncoderConfig:
         version: encoding layout: 1 (default; older configurations have no ``version``
             field and mean 1) or 2 (adds the closest-approach features per tracked body).
         cpa_horizon_s: version 2: horizon that caps the time to closest approach.
+        distance_scale_cm: version 3: scale of the goal distance.
+        robot_radius_scale_cm: version 3: reference robot radius (the training robot's).
+        control_dt_scale_s: version 3: reference control period (the training robot's).
+        patch_cells: version 3: side of the local map patch in cells (even, >= 2).
+        patch_resolution_cm: version 3: cell size of the local map patch.
     """
 
     map_width_cm: float
@@ -141,6 +187,11 @@ class EncoderConfig:
     max_tracked: int
     version: int = 1
     cpa_horizon_s: float = DEFAULT_CPA_HORIZON_S
+    distance_scale_cm: float = 200.0
+    robot_radius_scale_cm: float = 10.0
+    control_dt_scale_s: float = 0.1
+    patch_cells: int = 32
+    patch_resolution_cm: float = 4.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -164,12 +215,29 @@ class EncoderConfig:
         value = self.cpa_horizon_s
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise ValueError(f"EncoderConfig.cpa_horizon_s={value!r}: must be a finite number > 0")
+        for name in (
+            "distance_scale_cm",
+            "robot_radius_scale_cm",
+            "control_dt_scale_s",
+            "patch_resolution_cm",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"EncoderConfig.{name}={value!r}: must be a finite number > 0")
+        value = self.patch_cells
+        if not (isinstance(value, int) and value >= 2 and value % 2 == 0):
+            raise ValueError(f"EncoderConfig.patch_cells={value!r}: must be an even integer >= 2")
 
     @classmethod
     def from_space(
-        cls, observation_space: spaces.Dict, velocity_scale_cm_s: float = 8.0, version: int = 1
+        cls,
+        observation_space: spaces.Dict,
+        velocity_scale_cm_s: float = 8.0,
+        version: int = 1,
+        robot: Mapping[str, float] | None = None,
     ) -> EncoderConfig:
-        """Scales read from an env's observation space (map size, lidar range, sizes)."""
+        """Scales read from an env's observation space (map size, lidar range, sizes) and,
+        for version 3, the reference robot from its reset ``info["robot"]``."""
         signature = observation_signature(observation_space)
         position_high = np.asarray(observation_space["position"].high, dtype=np.float64)
         lidar_range = float(np.max(observation_space["lidar"].high))
@@ -182,11 +250,22 @@ class EncoderConfig:
             n_beams=int(signature["lidar"][0]),
             max_tracked=int(signature["obstacles_mask"][0]),
             version=int(version),
+            **(
+                {
+                    "robot_radius_scale_cm": float(robot["radius_cm"]),
+                    "control_dt_scale_s": float(robot["control_dt_s"]),
+                }
+                if robot is not None and int(version) >= 3
+                else {}
+            ),
         )
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a dict; a version-1 encoder writes exactly the pre-version fields."""
         data = dataclasses.asdict(self)
+        if self.version < 3:
+            for name in _V3_FIELDS:
+                del data[name]
         if self.version == 1:
             del data["version"], data["cpa_horizon_s"]
         return data
@@ -205,14 +284,74 @@ class ObservationEncoder:
 
     def __init__(self, config: EncoderConfig) -> None:
         self.config = config
-        self.size = 9 + config.n_beams + 6 * config.max_tracked
-        if config.version >= 2:
+        if config.version >= 3:
+            self.size = 8 + config.n_beams + 6 * config.max_tracked + config.patch_cells**2
+        else:
+            self.size = 9 + config.n_beams + 6 * config.max_tracked
+        if config.version == 2:
             self.size += 6 * config.max_tracked
         self.observation_space = spaces.Box(
             -FEATURE_BOUND, FEATURE_BOUND, (self.size,), dtype=np.float32
         )
         self._map_size = np.array([config.map_width_cm, config.map_height_cm], np.float64)
         self._distance_scale = float(max(config.map_width_cm, config.map_height_cm))
+        # version 3, set by reset(): the padded coarse grid, its origin and the robot
+        self._coarse: np.ndarray | None = None
+        self._origin = np.zeros(2)
+        self._max_speed = float(config.velocity_scale_cm_s)
+        self._robot_features = np.ones(3)
+
+    def reset(self, info: Mapping[str, Any]) -> None:
+        """Start an episode from the env's reset ``info`` (``map_prior`` and ``robot``).
+
+        Versions 1 and 2 need nothing (a no-op). Version 3 pools the map prior into its coarse
+        grid and reads the robot facts.
+
+        Raises:
+            ValueError: version 3 and ``info`` lacks ``map_prior`` or ``robot``.
+        """
+        cfg = self.config
+        if cfg.version < 3:
+            return
+        missing = [key for key in ("map_prior", "robot") if key not in info]
+        if missing:
+            raise ValueError(
+                f"encoder version 3 needs the env's reset info with 'map_prior' and 'robot'; "
+                f"it lacks {missing}"
+            )
+        prior, robot = info["map_prior"], info["robot"]
+        self._coarse = coarse_occupancy(
+            prior["occupancy"],
+            float(prior["resolution_cm"]),
+            float(cfg.patch_resolution_cm),
+            pad=cfg.patch_cells // 2,
+        )
+        self._origin = np.asarray(prior.get("origin_cm", (0.0, 0.0)), dtype=np.float64)
+        self._max_speed = float(robot["max_speed_cm_s"])
+        self._robot_features = np.array(
+            [
+                self._max_speed / cfg.velocity_scale_cm_s,
+                float(robot["radius_cm"]) / cfg.robot_radius_scale_cm,
+                float(robot["control_dt_s"]) / cfg.control_dt_scale_s,
+            ]
+        )
+
+    def local_patch(self, position: np.ndarray) -> np.ndarray:
+        """Version 3: the ``(P, P)`` local map around ``position`` (cm), a view of the coarse
+        grid (see the module docstring for the indexing)."""
+        if self._coarse is None:
+            raise RuntimeError(
+                "encoder version 3 has no map prior: call encoder.reset(info) with the env's "
+                "reset info before encoding (FlatObservation and the RL agent do it at reset)"
+            )
+        p = self.config.patch_cells
+        cell = np.floor(
+            (np.asarray(position, dtype=np.float64) - self._origin) / self.config.patch_resolution_cm
+        ).astype(np.int64)
+        n_rows, n_cols = self._coarse.shape
+        row = int(np.clip(cell[1], 0, n_rows - p))  # padded grid: row r of the map is r + P/2
+        col = int(np.clip(cell[0], 0, n_cols - p))
+        return self._coarse[row : row + p, col : col + p]
 
     def check_space(self, observation_space: spaces.Space) -> None:
         """Raise ValueError if ``observation_space`` does not have the shapes encoded here."""
@@ -239,6 +378,8 @@ class ObservationEncoder:
     def encode(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         """Encode one observation (a dpf_gym Dict observation) into the flat vector."""
         cfg = self.config
+        if cfg.version >= 3:
+            return self._encode_v3(observation)
         position = np.asarray(observation["position"], dtype=np.float64)
         goal = np.asarray(observation["goal"], dtype=np.float64)
         to_goal = goal - position
@@ -264,6 +405,35 @@ class ObservationEncoder:
         ]
         if cfg.version >= 2:
             parts.append(self.closest_approach(observation, direction))
+        vector = np.concatenate([np.ravel(part) for part in parts])
+        return np.clip(vector, -FEATURE_BOUND, FEATURE_BOUND).astype(np.float32)
+
+    def _encode_v3(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        cfg = self.config
+        patch = self.local_patch(observation["position"])  # raises before reset()
+        position = np.asarray(observation["position"], dtype=np.float64)
+        to_goal = np.asarray(observation["goal"], dtype=np.float64) - position
+        goal_distance = float(math.hypot(to_goal[0], to_goal[1]))
+        direction = to_goal / goal_distance if goal_distance > 1e-9 else np.zeros(2)
+        velocity = np.asarray(observation["velocity"], dtype=np.float64)
+        mask = np.asarray(observation["obstacles_mask"], dtype=np.float64)
+        rows = mask[:, None]
+        relative_velocity = np.asarray(observation["obstacles_vel"], np.float64) - velocity
+        parts = [
+            direction,
+            [goal_distance / cfg.distance_scale_cm],
+            velocity / self._max_speed,
+            self._robot_features,
+            np.asarray(observation["lidar"], dtype=np.float64) / cfg.lidar_range_cm,
+            (np.asarray(observation["obstacles_rel_pos"], dtype=np.float64) * rows).ravel()
+            / cfg.obstacle_range_cm,
+            (relative_velocity * rows).ravel() / self._max_speed,
+            np.asarray(observation["obstacles_radius"], dtype=np.float64)
+            * mask
+            / cfg.obstacle_range_cm,
+            mask,
+            patch.ravel(),
+        ]
         vector = np.concatenate([np.ravel(part) for part in parts])
         return np.clip(vector, -FEATURE_BOUND, FEATURE_BOUND).astype(np.float32)
 
@@ -312,14 +482,46 @@ class ObservationEncoder:
         return features.ravel()
 
 
+def coarse_occupancy(
+    occupancy: np.ndarray, resolution_cm: float, coarse_resolution_cm: float, pad: int
+) -> np.ndarray:
+    """The occupancy grid (rows along +y) pooled onto cells of ``coarse_resolution_cm``: a
+    coarse cell is 1 if any map cell whose lower-left corner lies in it is occupied (nearest
+    map cell when the map is coarser), padded by ``pad`` blocked cells on every side.
+    float32, no per-cell Python loop (``np.maximum.reduceat`` per axis)."""
+    grid = np.asarray(occupancy, dtype=np.uint8)
+    n_rows, n_cols = grid.shape
+    height, width = n_rows * resolution_cm, n_cols * resolution_cm
+    coarse_rows = max(int(math.ceil(height / coarse_resolution_cm - 1e-9)), 1)
+    coarse_cols = max(int(math.ceil(width / coarse_resolution_cm - 1e-9)), 1)
+    ratio = coarse_resolution_cm / resolution_cm
+    row_starts = np.minimum(
+        np.floor(np.arange(coarse_rows) * ratio + 1e-9).astype(np.int64), n_rows - 1
+    )
+    col_starts = np.minimum(
+        np.floor(np.arange(coarse_cols) * ratio + 1e-9).astype(np.int64), n_cols - 1
+    )
+    pooled = np.maximum.reduceat(np.maximum.reduceat(grid, row_starts, axis=0), col_starts, axis=1)
+    return np.pad(pooled.astype(np.float32), pad, constant_values=1.0)
+
+
 class FlatObservation(gym.ObservationWrapper):
-    """Gymnasium wrapper applying :class:`ObservationEncoder` to every observation."""
+    """Gymnasium wrapper applying :class:`ObservationEncoder` to every observation.
+
+    At every reset it hands the reset ``info`` to :meth:`ObservationEncoder.reset` (version 3
+    reads ``map_prior`` and ``robot`` from it) before encoding the first observation.
+    """
 
     def __init__(self, env: gym.Env, encoder: ObservationEncoder) -> None:
         super().__init__(env)
         encoder.check_space(env.observation_space)
         self.encoder = encoder
         self.observation_space = encoder.observation_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        observation, info = self.env.reset(seed=seed, options=options)
+        self.encoder.reset(info)
+        return self.observation(observation), info
 
     def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         return self.encoder.encode(observation)
@@ -394,16 +596,63 @@ class ClearanceShaping(gym.Wrapper):
         return observation, reward + term, terminated, truncated, info
 
 
+class WorldCycle(gym.Env):
+    """Several dpf_gym envs behind one: episode ``k`` plays on ``envs[(offset + k) % n]``.
+
+    Training over a distribution of worlds (``dpf-gym train`` with several ``--env``). The
+    envs must share their observation shapes and action space (checked here); the Dict
+    observation space reported is the first env's (its position bounds differ per map, which
+    the version-3 encoder never reads).
+    """
+
+    def __init__(self, envs: list[gym.Env], offset: int = 0) -> None:
+        if not envs:
+            raise ValueError("WorldCycle needs at least one env")
+        first = observation_signature(envs[0].observation_space)
+        for env in envs[1:]:
+            if observation_signature(env.observation_space) != first:
+                raise ValueError(
+                    "WorldCycle envs differ in observation shapes: "
+                    f"{first} vs {observation_signature(env.observation_space)}"
+                )
+            if env.action_space != envs[0].action_space:
+                raise ValueError(
+                    f"WorldCycle envs differ in action space: {envs[0].action_space} vs "
+                    f"{env.action_space}"
+                )
+        self.envs = list(envs)
+        self.observation_space = envs[0].observation_space
+        self.action_space = envs[0].action_space
+        self.metadata = dict(envs[0].metadata)
+        self._episode = int(offset)
+        self.active = self.envs[self._episode % len(self.envs)]
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.active = self.envs[self._episode % len(self.envs)]
+        self._episode += 1
+        return self.active.reset(seed=seed, options=options)
+
+    def step(self, action):
+        return self.active.step(action)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class EnvFactory:
     """Picklable env constructor for a vec env worker.
 
     Imports :mod:`dpf_gym` inside the worker process before ``gym.make`` so the ids are
     registered there too (a ``SubprocVecEnv`` worker started with ``forkserver`` or
-    ``spawn`` does not inherit the parent's registry).
+    ``spawn`` does not inherit the parent's registry). With a tuple of ids, the worker plays
+    them in turn (:class:`WorldCycle`, worker ``rank`` starting on id ``rank % n``), every
+    episode seeded by :class:`TrainingSeeds` from the train split.
     """
 
-    env_id: str
+    env_id: str | tuple[str, ...]
     env_kwargs: Mapping[str, Any]
     encoder: EncoderConfig
     base_seed: int = 0
@@ -416,7 +665,11 @@ class EnvFactory:
     def __call__(self) -> gym.Env:
         import dpf_gym  # noqa: F401  (registers the env ids in this process)
 
-        env = gym.make(self.env_id, **dict(self.env_kwargs))
+        if isinstance(self.env_id, str):
+            env = gym.make(self.env_id, **dict(self.env_kwargs))
+        else:
+            envs = [gym.make(env_id, **dict(self.env_kwargs)) for env_id in self.env_id]
+            env = WorldCycle(envs, offset=self.rank)
         if self.clearance_penalty > 0:
             env = ClearanceShaping(env, self.clearance_penalty, self.clearance_margin_cm)
         env = TrainingSeeds(env, self.base_seed, self.rank, self.n_envs)
