@@ -18,7 +18,9 @@ raises :class:`~dpf_gym.rl.policy.PolicyFileError` (a ValueError), naming the fi
 the mismatch. A model used on another env than it was trained on (an ``env_id`` other than
 the recorded one, or, at reset, another world: map size, resolution, robot radius, static
 layout) raises :class:`~dpf_gym.rl.policy.PolicyEnvMismatchError` naming both, unless
-``allow_other_env=True``.
+``allow_other_env=True``. A general policy (encoder version 3, trained over several worlds
+and recorded ``"general": true``) acts on any env whose observation shapes fit: no env id or
+world refusal.
 """
 
 from __future__ import annotations
@@ -86,10 +88,12 @@ class RLAgent(Agent):
         return str(self.policy.model_path)
 
     def _reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
-        """Nothing to plan (the policy is reactive); the map prior only shows whether this is
-        the world the policy was trained in."""
+        """Nothing to plan (the policy is reactive). The map prior shows whether this is the
+        world the policy was trained in, and a version-3 encoder takes its local map patch
+        from it (and the robot facts from ``info["robot"]``)."""
         if not self.params.allow_other_env and "map_prior" in info:
             self.policy.check_world(info["map_prior"])
+        self.policy.reset(info)
 
     def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
         return self.policy.act(

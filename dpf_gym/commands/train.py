@@ -32,7 +32,13 @@ def _json_object(text: str) -> dict:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--env", required=True, help="env id, e.g. dpf_gym/Static300x150-v0")
+    parser.add_argument(
+        "--env",
+        required=True,
+        action="append",
+        help="env id, e.g. dpf_gym/Static300x150-v0; repeat it to train one map-general policy "
+        "over several worlds (needs --encoder-version 3)",
+    )
     parser.add_argument("--algo", default="ppo", help="ppo (default) or sac")
     parser.add_argument("--timesteps", type=int, default=200_000, help="training env steps")
     parser.add_argument("--n-envs", type=int, default=2, help="parallel training envs")
@@ -74,8 +80,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--encoder-version",
         type=int,
         default=1,
-        choices=(1, 2),
-        help="observation encoding: 1 (default) or 2 (adds closest-approach features per body)",
+        choices=(1, 2, 3),
+        help="observation encoding: 1 (default), 2 (adds closest-approach features per body) "
+        "or 3 (map-general: robot-centred, local map patch; the policy is recorded as general)",
     )
     parser.add_argument("--eval-freq", type=int, default=None, help="timesteps between evals")
     parser.add_argument("--eval-episodes", type=int, default=20, help="episodes per eval")
@@ -107,9 +114,10 @@ def run(args: argparse.Namespace) -> int:
         validate_config,
     )
 
+    env_ids = list(args.env)
     out = args.out
     if out is None:
-        slug = args.env.split("/")[-1].lower()
+        slug = env_ids[0].split("/")[-1].lower() + ("-mix" if len(env_ids) > 1 else "")
         out = Path("runs") / f"{slug}-{args.algo}-s{args.seed}"
     init_from = args.init_from
     if args.resume:
@@ -123,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
         init_from = str(out)
 
     config = TrainConfig(
-        env_id=args.env,
+        env_id=env_ids[0],
+        env_ids=tuple(env_ids) if len(env_ids) > 1 else (),
         algo=args.algo,
         total_timesteps=args.timesteps,
         n_envs=args.n_envs,

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from dpf_gym.rl.evaluation import EvalResult, evaluate_on_seeds
+from dpf_gym.rl.evaluation import EvalResult, evaluate_over_envs
 from dpf_gym.rl.wrappers import ObservationEncoder
 
 __all__ = ["SeededEvalCallback"]
@@ -30,7 +30,7 @@ class SeededEvalCallback(BaseCallback):
     beats the best so far, the model is saved to ``best_model_path``.
 
     Args:
-        env_id: env to evaluate on.
+        env_id: env to evaluate on, or a sequence of ids (seed ``i`` plays on id ``i % n``).
         env_kwargs: its ``gym.make`` overrides (the training ones).
         encoder: the training observation encoder.
         seeds: evaluation seeds (from the evaluation range, disjoint from training).
@@ -44,7 +44,7 @@ class SeededEvalCallback(BaseCallback):
 
     def __init__(
         self,
-        env_id: str,
+        env_id: str | Sequence[str],
         env_kwargs: Mapping[str, Any],
         encoder: ObservationEncoder,
         seeds: Sequence[int],
@@ -55,7 +55,7 @@ class SeededEvalCallback(BaseCallback):
         previous_curve: Sequence[Mapping[str, Any]] = (),
     ) -> None:
         super().__init__(verbose)
-        self.env_id = env_id
+        self.env_ids = (env_id,) if isinstance(env_id, str) else tuple(env_id)
         self.env_kwargs = dict(env_kwargs)
         self.encoder = encoder
         self.seeds = tuple(seeds)
@@ -69,7 +69,7 @@ class SeededEvalCallback(BaseCallback):
         self.best: dict[str, Any] | None = None
         self._next_eval = 0
         self._started = 0.0
-        self._env = None
+        self._envs: dict[str, Any] | None = None
 
     def _act(self, observation):
         action, _ = self.model.predict(self.encoder.encode(observation), deterministic=True)
@@ -79,9 +79,11 @@ class SeededEvalCallback(BaseCallback):
         """Run one evaluation at the current timestep and record it."""
         import gymnasium as gym
 
-        if self._env is None:
-            self._env = gym.make(self.env_id, **self.env_kwargs)
-        result = evaluate_on_seeds(self._act, self.env_id, self.seeds, env=self._env)
+        if self._envs is None:
+            self._envs = {env_id: gym.make(env_id, **self.env_kwargs) for env_id in self.env_ids}
+        result, _ = evaluate_over_envs(
+            self._act, self.env_ids, self.seeds, envs=self._envs, on_reset=self.encoder.reset
+        )
         record = {
             "timesteps": int(self.num_timesteps),
             "wall_time_s": round(time.perf_counter() - self._started, 2),
@@ -126,6 +128,7 @@ class SeededEvalCallback(BaseCallback):
     def _on_training_end(self) -> None:
         if len(self.curve) == self._first or self.curve[-1]["timesteps"] != self.num_timesteps:
             self.evaluate_now()
-        if self._env is not None:
-            self._env.close()
-            self._env = None
+        if self._envs is not None:
+            for env in self._envs.values():
+                env.close()
+            self._envs = None

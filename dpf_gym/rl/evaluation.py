@@ -15,7 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["EvalResult", "evaluate_on_seeds"]
+__all__ = ["EvalResult", "evaluate_on_seeds", "evaluate_over_envs", "merge_results"]
 
 #: one raw observation -> one action
 ActFn = Callable[[Mapping[str, np.ndarray]], np.ndarray]
@@ -59,6 +59,7 @@ def evaluate_on_seeds(
     seeds: Sequence[int],
     env_kwargs: Mapping[str, Any] | None = None,
     env: gym.Env | None = None,
+    on_reset: Callable[[Mapping[str, Any]], None] | None = None,
 ) -> EvalResult:
     """Play one episode per seed and count outcomes.
 
@@ -68,6 +69,8 @@ def evaluate_on_seeds(
         seeds: reset seeds, one episode each.
         env_kwargs: ``gym.make`` overrides.
         env: an already made env of ``env_id`` to reuse (not closed here).
+        on_reset: called with each episode's reset info before the first action (a version-3
+            encoder reads its map prior there).
     """
     import dpf_gym  # noqa: F401  (registers the ids)
 
@@ -79,7 +82,9 @@ def evaluate_on_seeds(
     steps: list[int] = []
     try:
         for seed in seeds:
-            observation, _info = env.reset(seed=int(seed))
+            observation, reset_info = env.reset(seed=int(seed))
+            if on_reset is not None:
+                on_reset(reset_info)
             total = 0.0
             n = 0
             while True:
@@ -104,3 +109,47 @@ def evaluate_on_seeds(
         outcomes=dict(sorted(outcomes.items())),
         returns=tuple(returns),
     )
+
+
+def merge_results(results: Sequence[EvalResult]) -> EvalResult:
+    """One result over the episodes of several (seeds in the order given)."""
+    seeds = tuple(seed for result in results for seed in result.seeds)
+    returns = tuple(value for result in results for value in result.returns)
+    outcomes: Counter[str] = Counter()
+    steps = 0.0
+    for result in results:
+        outcomes.update(result.outcomes)
+        steps += result.mean_steps * len(result.seeds)
+    count = max(len(seeds), 1)
+    return EvalResult(
+        seeds=seeds,
+        success_rate=outcomes["success"] / count,
+        mean_return=float(np.mean(returns)) if returns else 0.0,
+        mean_steps=steps / count,
+        outcomes=dict(sorted(outcomes.items())),
+        returns=returns,
+    )
+
+
+def evaluate_over_envs(
+    act: ActFn,
+    env_ids: Sequence[str],
+    seeds: Sequence[int],
+    env_kwargs: Mapping[str, Any] | None = None,
+    envs: Mapping[str, gym.Env] | None = None,
+    on_reset: Callable[[Mapping[str, Any]], None] | None = None,
+) -> tuple[EvalResult, dict[str, EvalResult]]:
+    """Seed ``i`` plays on ``env_ids[i % n]``: the merged result and the result per id."""
+    per_env: dict[str, EvalResult] = {}
+    for index, env_id in enumerate(env_ids):
+        own_seeds = list(seeds)[index :: len(env_ids)]
+        if own_seeds:
+            per_env[env_id] = evaluate_on_seeds(
+                act,
+                env_id,
+                own_seeds,
+                env_kwargs=env_kwargs,
+                env=None if envs is None else envs.get(env_id),
+                on_reset=on_reset,
+            )
+    return merge_results(list(per_env.values())), per_env

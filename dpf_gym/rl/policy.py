@@ -194,11 +194,25 @@ class LoadedPolicy:
 
     @property
     def env_id(self) -> str:
-        """The env id the policy was trained on."""
+        """The env id the policy was trained on (the first, for a general policy)."""
         return str(self.config["env_id"])
 
+    @property
+    def general(self) -> bool:
+        """A map-general policy (encoder version 3, recorded ``"general": true``): it acts in
+        any world whose observation shapes fit, so no env id or world check refuses it."""
+        return bool(self.config.get("general", False))
+
+    def reset(self, info: Mapping[str, Any]) -> None:
+        """Start an episode from the env's reset ``info`` (the encoder reads ``map_prior`` and
+        ``robot`` for version 3; a no-op for versions 1 and 2)."""
+        self.encoder.reset(info)
+
     def check_env_id(self, env_id: str) -> None:
-        """Raise :class:`PolicyEnvMismatchError` unless the policy was trained on ``env_id``."""
+        """Raise :class:`PolicyEnvMismatchError` unless the policy was trained on ``env_id``
+        (a general policy passes)."""
+        if self.general:
+            return
         if env_id != self.env_id:
             raise PolicyEnvMismatchError(
                 f"model {self.model_path} was trained on {self.env_id!r}, not on {env_id!r}; "
@@ -209,9 +223,9 @@ class LoadedPolicy:
     def check_world(self, map_prior: Mapping[str, Any]) -> None:
         """Raise :class:`PolicyEnvMismatchError` if ``map_prior`` (an env's reset info) shows
         another world than the one recorded at training. Models trained before worlds were
-        recorded pass."""
+        recorded, and general policies, pass."""
         trained = self.config.get("world")
-        if not trained:
+        if not trained or self.general:
             return
         here = world_fingerprint(map_prior, layout_varies=trained["static_layout_sha256"] is None)
         if here != trained:

@@ -37,7 +37,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from dpf_gym.rl.evaluation import EvalResult, evaluate_on_seeds
+from dpf_gym.rl.evaluation import EvalResult, evaluate_over_envs
 from dpf_gym.rl.policy import (
     ALGORITHMS,
     algorithm_class,
@@ -123,8 +123,9 @@ class TrainConfig:
         clearance_margin_cm: gap below which the clearance penalty starts.
         velocity_scale_cm_s: encoder velocity scale; None: the robot's maximum speed.
         encoder_version: observation encoding layout
-            (:attr:`~dpf_gym.rl.wrappers.EncoderConfig.version`): 1 (default) or 2 (adds
-            closest-approach features per tracked body).
+            (:attr:`~dpf_gym.rl.wrappers.EncoderConfig.version`): 1 (default), 2 (adds
+            closest-approach features per tracked body) or 3 (map-general: robot-centred,
+            with a local patch of the map prior; the policy is recorded as general).
         eval_freq: timesteps between selection evaluations; None: ``total_timesteps // 20``.
         eval_episodes: episodes per selection evaluation.
         final_eval_episodes: episodes of the reported evaluation.
@@ -136,6 +137,11 @@ class TrainConfig:
             count on from the model's, ``total_timesteps`` more are trained and the earlier
             learning curve heads the new one. ``algo``, ``env_id``, ``env_kwargs`` and the
             encoder must match the earlier run; ``algo_kwargs`` apply on top.
+        env_ids: train over several worlds (encoder version 3 only): every id, ``env_id``
+            first. Each worker plays the ids in turn, episode by episode
+            (:class:`~dpf_gym.rl.wrappers.WorldCycle`), seeded from the train split; the
+            selection (tune split) and the reported evaluation (test split) play seed ``i``
+            on id ``i % n``. Empty: ``env_id`` alone.
     """
 
     env_id: str
@@ -158,6 +164,12 @@ class TrainConfig:
     torch_threads: int = 1
     device: str = "cpu"
     init_from: str | None = None
+    env_ids: tuple[str, ...] = ()
+
+    @property
+    def training_env_ids(self) -> tuple[str, ...]:
+        """The ids trained on: ``env_ids``, or ``(env_id,)``."""
+        return tuple(self.env_ids) or (self.env_id,)
 
     @property
     def resolved_eval_freq(self) -> int:
@@ -178,8 +190,10 @@ class TrainConfig:
         parts = [
             "dpf-gym",
             "train",
-            "--env",
-            self.env_id,
+        ]
+        for env_id in self.training_env_ids:
+            parts += ["--env", env_id]
+        parts += [
             "--algo",
             self.algo,
             "--timesteps",
@@ -249,6 +263,7 @@ class ValidatedConfig(NamedTuple):
     observation_space: Any
     max_speed_cm_s: float
     hyperparameters: dict[str, Any]
+    robot: dict[str, float] | None = None
 
 
 def validate_config(config: TrainConfig) -> ValidatedConfig:
@@ -267,9 +282,24 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         raise TrainConfigError(
             f"unknown algorithm {config.algo!r}; valid algorithms: {sorted(ALGORITHMS)}"
         )
-    if config.env_id not in registry:
+    env_ids = config.training_env_ids
+    for env_id in env_ids:
+        if env_id not in registry:
+            raise TrainConfigError(
+                f"unknown env id {env_id!r}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+            )
+    if config.env_ids:
+        if env_ids[0] != config.env_id:
+            raise TrainConfigError(
+                f"env_ids {list(env_ids)} must start with env_id {config.env_id!r}"
+            )
+        if len(set(env_ids)) != len(env_ids):
+            raise TrainConfigError(f"env ids repeat: {list(env_ids)}; give each --env once")
+    if len(env_ids) > 1 and config.encoder_version != 3:
         raise TrainConfigError(
-            f"unknown env id {config.env_id!r}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+            f"training on several env ids ({', '.join(env_ids)}) needs the map-general "
+            f"encoder: pass --encoder-version 3 (got {config.encoder_version}); versions 1 "
+            "and 2 scale positions by one map's size"
         )
     _positive_int("total_timesteps (--timesteps)", config.total_timesteps)
     _positive_int("n_envs (--n-envs)", config.n_envs)
@@ -319,23 +349,41 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         )
     if config.init_from is not None:
         _check_init_from(config)
-    try:
-        probe = gym.make(config.env_id, **dict(config.env_kwargs))
-    except (TypeError, ValueError) as error:
-        raise TrainConfigError(f"env_kwargs {dict(config.env_kwargs)} rejected: {error}") from error
-    try:
-        from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
+    from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
 
-        if not isinstance(probe.unwrapped, DynamicGridEnv):
+    found = []
+    for env_id in env_ids:
+        try:
+            probe = gym.make(env_id, **dict(config.env_kwargs))
+        except (TypeError, ValueError) as error:
             raise TrainConfigError(
-                f"env id {config.env_id!r} is not a dpf_gym env (it makes "
-                f"{type(probe.unwrapped).__name__}); dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+                f"env_kwargs {dict(config.env_kwargs)} rejected by {env_id!r}: {error}"
+            ) from error
+        try:
+            if not isinstance(probe.unwrapped, DynamicGridEnv):
+                raise TrainConfigError(
+                    f"env id {env_id!r} is not a dpf_gym env (it makes "
+                    f"{type(probe.unwrapped).__name__}); dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+                )
+            found.append(
+                (
+                    env_id,
+                    probe.observation_space,
+                    float(probe.unwrapped.config.robot.max_speed_cm_s),
+                    probe.unwrapped.robot_facts(),
+                )
             )
-        observation_space = probe.observation_space
-        max_speed = float(probe.unwrapped.config.robot.max_speed_cm_s)
-    finally:
-        probe.close()
-    return ValidatedConfig(observation_space, max_speed, hyper)
+        finally:
+            probe.close()
+    first_id, observation_space, max_speed, robot = found[0]
+    for env_id, space, _, _ in found[1:]:
+        if observation_signature(space) != observation_signature(observation_space):
+            raise TrainConfigError(
+                f"env ids {first_id!r} and {env_id!r} have different observation shapes "
+                f"({observation_signature(observation_space)} vs {observation_signature(space)});"
+                " one policy needs the same sensor settings in every world (n_beams, max_tracked)"
+            )
+    return ValidatedConfig(observation_space, max_speed, hyper, robot)
 
 
 def _init_model_path(init_from: str | Path) -> Path:
@@ -354,6 +402,11 @@ def _check_init_from(config: TrainConfig) -> dict[str, Any]:
         previous, _ = _read_config(model_path)
     except ValueError as error:
         raise TrainConfigError(f"init_from: {error}") from error
+    if tuple(previous.get("env_ids", ())) != tuple(config.env_ids):
+        raise TrainConfigError(
+            f"init_from: {model_path} was trained on env ids {previous.get('env_ids')}, "
+            f"this run has {list(config.env_ids)}; pass the same --env list"
+        )
     for name in ("algo", "env_id"):
         if previous[name] != getattr(config, name):
             raise TrainConfigError(
@@ -404,13 +457,13 @@ def _sb3_kwargs(hyper: Mapping[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def _world_of(config: TrainConfig) -> dict[str, Any]:
+def _world_of(config: TrainConfig, env_id: str | None = None) -> dict[str, Any]:
     """The fingerprint of the world ``config`` trains in (see :func:`world_fingerprint`)."""
     import gymnasium as gym
 
     from dpf_gym.rl.policy import world_fingerprint
 
-    env = gym.make(config.env_id, **dict(config.env_kwargs))
+    env = gym.make(env_id or config.env_id, **dict(config.env_kwargs))
     try:
         _, info = env.reset(seed=EVAL_SEED_START)
         varies = env.unwrapped.config.world.random is not None
@@ -467,7 +520,9 @@ def train(
             work starts).
         ImportError: stable-baselines3 is not installed.
     """
-    observation_space, max_speed, hyper = validate_config(config)
+    observation_space, max_speed, hyper, robot = validate_config(config)
+    env_ids = config.training_env_ids
+    general = config.encoder_version >= 3
     out_dir = check_out_dir(out_dir, config, overwrite)
     # read before config.json is rewritten: a resumed run's own record is the earlier one
     previous = _check_init_from(config) if config.init_from is not None else {}
@@ -483,6 +538,7 @@ def train(
         observation_space,
         velocity_scale_cm_s=config.velocity_scale_cm_s or max_speed,
         version=config.encoder_version,
+        robot=robot,
     )
     encoder = ObservationEncoder(encoder_config)
     selection_seeds = [EVAL_SEED_START + i for i in range(config.eval_episodes)]
@@ -494,8 +550,11 @@ def train(
             k: v
             for k, v in dataclasses.asdict(config).items()
             # a version-1 run records exactly the fields it did before versions existed
-            if not (k == "encoder_version" and v == 1)
+            if not (k == "encoder_version" and v == 1) and not (k == "env_ids" and not v)
         },
+        **({"env_ids": list(env_ids)} if config.env_ids else {}),
+        # a version-3 policy is map-general: no env id or world check refuses it
+        **({"general": True} if general else {}),
         "env_kwargs": dict(config.env_kwargs),
         "algo_kwargs": dict(config.algo_kwargs),
         "command": config.command_line(),
@@ -508,7 +567,10 @@ def train(
         },
         "encoder": encoder_config.to_dict(),
         "observation_signature": observation_signature(observation_space),
-        "world": _world_of(config),
+        "world": None if general else _world_of(config),
+        **(
+            {"worlds": {env_id: _world_of(config, env_id) for env_id in env_ids}} if general else {}
+        ),
         "seeds": {
             "training": (
                 f"episode k of worker r resets with (seed + r + k * n_envs) mod {TRAIN_SEED_END}"
@@ -527,7 +589,7 @@ def train(
     set_random_seed(config.seed)
     factories = [
         EnvFactory(
-            env_id=config.env_id,
+            env_id=env_ids if len(env_ids) > 1 else config.env_id,
             env_kwargs=dict(config.env_kwargs),
             encoder=encoder_config,
             base_seed=config.seed,
@@ -596,7 +658,7 @@ def train(
     best_path = out_dir / "best_model.zip"
     curve_path = out_dir / "learning_curve.json"
     eval_callback = SeededEvalCallback(
-        config.env_id,
+        env_ids,
         config.env_kwargs,
         encoder,
         selection_seeds,
@@ -631,7 +693,9 @@ def train(
     best = eval_callback.best or {}
 
     policy = load_policy(out_dir / "model.zip", observation_space, device=config.device)
-    final = evaluate_on_seeds(policy.act, config.env_id, report_seeds, env_kwargs=config.env_kwargs)
+    final, final_per_env = evaluate_over_envs(
+        policy.act, env_ids, report_seeds, env_kwargs=config.env_kwargs, on_reset=policy.reset
+    )
     record["status"] = "done"
     record["results"] = {
         "training_wall_time_s": round(wall_time, 1),
@@ -640,6 +704,11 @@ def train(
         "selected_timesteps": int(best.get("timesteps", model.num_timesteps)),
         "selection_eval": best,
         "final_eval": final.summary(),
+        **(
+            {"final_eval_per_env": {k: v.summary() for k, v in final_per_env.items()}}
+            if len(env_ids) > 1
+            else {}
+        ),
     }
     config_path.write_text(json.dumps(record, indent=2) + "\n")
     from dpf_gym.rl.plots import plot_learning_curve

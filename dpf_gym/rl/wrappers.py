@@ -346,7 +346,8 @@ class ObservationEncoder:
             )
         p = self.config.patch_cells
         cell = np.floor(
-            (np.asarray(position, dtype=np.float64) - self._origin) / self.config.patch_resolution_cm
+            (np.asarray(position, dtype=np.float64) - self._origin)
+            / self.config.patch_resolution_cm
         ).astype(np.int64)
         n_rows, n_cols = self._coarse.shape
         row = int(np.clip(cell[1], 0, n_rows - p))  # padded grid: row r of the map is r + P/2
