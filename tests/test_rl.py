@@ -26,6 +26,8 @@ from dpf_gym.rl.wrappers import (
     FlatObservation,
     ObservationEncoder,
     TrainingSeeds,
+    WorldCycle,
+    coarse_occupancy,
 )
 
 STATIC = "dpf_gym/Static300x150-v0"
@@ -155,6 +157,14 @@ def test_cli_init_from_refuses_other_env_settings(trained_run: Path, tmp_path, c
         (["--env", STATIC, "--timesteps", "-5"], "must be a positive integer"),
         (["--env", STATIC, "--env-kwargs", '{"n_beamz": 3}'], "n_beamz"),
         (["--env", STATIC, "--seed", str(EVAL_SEED_START)], "reserved for evaluation"),
+        (["--env", STATIC, "--env", DYNAMIC], "pass --encoder-version 3 (got 1)"),
+        (["--env", STATIC, "--env", DYNAMIC, "--encoder-version", "2"], "(got 2)"),
+        (["--env", STATIC, "--env", STATIC, "--encoder-version", "3"], "env ids repeat"),
+        (
+            ["--env", STATIC, "--env", DYNAMIC, "--encoder-version", "3"]
+            + ["--env-kwargs", '{"n_beams": 16}', "--env", "dpf_gym/Nowhere-v0"],
+            "unknown env id 'dpf_gym/Nowhere-v0'",
+        ),
     ],
 )
 def test_cli_bad_input_fails_before_work_starts(tmp_path, capsys, argv, message) -> None:
@@ -418,7 +428,7 @@ def test_encoder_without_version_encodes_as_before(trained_run: Path) -> None:
         assert encoder.size == 9 + encoder_config.n_beams + 6 * encoder_config.max_tracked
         assert encoder.encode(observation).shape == (encoder.size,)
     with pytest.raises(ValueError, match="version"):
-        EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, 4, 2, version=3)
+        EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, 4, 2, version=4)
 
 
 def test_cli_encoder_version_2_is_recorded_and_loads(tmp_path: Path) -> None:
@@ -437,3 +447,161 @@ def test_cli_encoder_version_2_is_recorded_and_loads(tmp_path: Path) -> None:
     agent.reset(observation, info)
     action, _ = agent.predict(observation)
     assert env.action_space.contains(action)
+
+
+# -- encoder version 3: map-general, robot-centred, local map patch ------------------------
+def _hand_made_prior() -> dict:
+    """A 300 x 150 cm map at 1 cm cells with one block x in [120, 140), y in [96, 112)."""
+    occupancy = np.zeros((150, 300), dtype=bool)
+    occupancy[96:112, 120:140] = True
+    return {
+        "occupancy": occupancy,
+        "inflated": occupancy.copy(),
+        "resolution_cm": 1.0,
+        "origin_cm": np.zeros(2),
+        "width_cm": 300.0,
+        "height_cm": 150.0,
+        "robot_radius_cm": 10.0,
+    }
+
+
+V3 = EncoderConfig(300.0, 150.0, 150.0, 150.0, 8.0, n_beams=4, max_tracked=2, version=3)
+
+
+def test_encoder_v3_on_a_hand_made_observation_and_map_prior() -> None:
+    encoder = ObservationEncoder(V3)
+    observation = _hand_made_observation()  # robot (100, 100), goal (400, 100), v = (8, 0)
+    with pytest.raises(RuntimeError, match=r"call encoder.reset\(info\)"):
+        encoder.encode(observation)
+    with pytest.raises(ValueError, match=r"lacks \['robot'\]"):
+        encoder.reset({"map_prior": _hand_made_prior()})
+    # a robot twice as fast as the reference, same radius and period
+    robot = {"max_speed_cm_s": 16.0, "control_dt_s": 0.1, "radius_cm": 10.0}
+    encoder.reset({"map_prior": _hand_made_prior(), "robot": robot})
+    vector = encoder.encode(observation)
+    assert vector.shape == (8 + 4 + 6 * 2 + 32 * 32,) == encoder.observation_space.shape
+    np.testing.assert_allclose(vector[0:2], [1.0, 0.0])  # goal straight along +x
+    np.testing.assert_allclose(vector[2], 300.0 / 200.0)  # goal distance / distance scale
+    np.testing.assert_allclose(vector[3:5], [0.5, 0.0])  # 8 cm/s of a 16 cm/s robot
+    np.testing.assert_allclose(vector[5:8], [2.0, 1.0, 1.0])  # robot facts / reference robot
+    np.testing.assert_allclose(vector[8:12], 1.0)  # lidar 150 of 150 cm
+    np.testing.assert_allclose(vector[12:16], [80 / 150, -40 / 150, 0.0, 0.0], rtol=1e-6)
+    # body velocity (0, 4) relative to the robot's (8, 0), in robot speeds
+    np.testing.assert_allclose(vector[16:20], [-8 / 16, 4 / 16, 0.0, 0.0])
+    np.testing.assert_allclose(vector[20:24], [10 / 150, 0.0, 1.0, 0.0], rtol=1e-6)
+    patch = vector[24:].reshape(32, 32)  # rows along +y, columns along +x
+    # the robot is in coarse cell (row 25, col 25) = patch (16, 16); 4 cm cells
+    assert patch[16, 16] == 0.0
+    # the block covers coarse cols 30..34 (x 120..140), rows 24..27 (y 96..112)
+    expected = np.zeros((32, 32), np.float32)
+    expected[15:19, 21:26] = 1.0
+    # beyond the map's top edge (coarse rows 38.., y >= 152) reads blocked
+    expected[29:, :] = 1.0
+    np.testing.assert_array_equal(patch, expected)
+    # the goal moves with the robot: the same scene shifted by (-60, +20) encodes the same
+    # goal/body features and sees the block 15 coarse cells further right, 5 further up
+    shifted = {
+        **observation,
+        "position": np.array([40.0, 120.0], np.float32),
+        "goal": np.array([340.0, 120.0], np.float32),
+    }
+    moved = encoder.encode(shifted)
+    np.testing.assert_allclose(moved[:24], vector[:24], rtol=1e-6)
+    moved_patch = moved[24:].reshape(32, 32)
+    # robot coarse cell (30, 10): block rows 24..27 -> patch 10..13, cols 30..34 -> 36.. (out)
+    np.testing.assert_array_equal(moved_patch[:, :6], 1.0)  # x < 0: left of the map
+    assert moved_patch[10:14, 6:].sum() == 0.0  # the block is beyond the patch's right edge
+
+
+def test_coarse_occupancy_pools_fine_maps_and_samples_coarse_ones() -> None:
+    fine = np.zeros((8, 8), bool)
+    fine[5, 2] = True  # y 5, x 2 (1 cm cells) -> 4 cm cell (row 1, col 0)
+    np.testing.assert_array_equal(
+        coarse_occupancy(fine, 1.0, 4.0, pad=0), np.array([[0, 0], [1, 0]], np.float32)
+    )
+    coarse = np.zeros((2, 2), bool)
+    coarse[0, 1] = True  # a 10 cm map: x 10..20, y 0..10 -> 4 cm cols 2..4 (starts 8, 12, 16)
+    pooled = coarse_occupancy(coarse, 10.0, 4.0, pad=1)
+    assert pooled.shape == (5 + 2, 5 + 2)
+    np.testing.assert_array_equal(pooled[1, 1:-1], [0, 0, 1, 1, 1])  # nearest map cell
+    assert pooled[0].all() and pooled[:, 0].all()  # the padding reads blocked
+
+
+def test_flat_observation_v3_reads_the_map_prior_from_the_reset_info() -> None:
+    env = gym.make(STATIC)
+    config = EncoderConfig.from_space(env.observation_space, 8.0, version=3)
+    wrapped = FlatObservation(gym.make(STATIC), ObservationEncoder(config))
+    encoded, info = wrapped.reset(seed=7)
+    observation, raw_info = env.reset(seed=7)
+    # the patch equals a per-cell reference computed from the reset info's occupancy
+    occupancy = raw_info["map_prior"]["occupancy"]
+    x, y = (int(v) // 4 for v in observation["position"])
+    reference = np.ones((32, 32), np.float32)
+    for i in range(32):
+        for j in range(32):
+            row, col = y + i - 16, x + j - 16
+            if 0 <= row < 38 and 0 <= col < 75:
+                reference[i, j] = occupancy[4 * row : 4 * row + 4, 4 * col : 4 * col + 4].any()
+    np.testing.assert_array_equal(encoded[-32 * 32 :].reshape(32, 32), reference)
+    assert 0 < reference.sum() < 32 * 32  # the patch sees both walls and free space
+    step_encoded = wrapped.step(np.zeros(2, np.float32))[0]
+    assert step_encoded.shape == encoded.shape
+
+
+def test_world_cycle_plays_the_ids_in_turn() -> None:
+    envs = [gym.make(STATIC), gym.make(DYNAMIC)]
+    cycle = WorldCycle(envs, offset=1)
+    widths = [cycle.reset(seed=s)[1]["map_prior"]["width_cm"] for s in range(4)]
+    assert widths == [600.0, 300.0, 600.0, 300.0]
+    with pytest.raises(ValueError, match="observation shapes"):
+        WorldCycle([gym.make(STATIC), gym.make(STATIC, n_beams=16)])
+
+
+@pytest.fixture(scope="module")
+def general_run(tmp_path_factory) -> Path:
+    """2k steps of PPO over two env ids with the map-general encoder."""
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path_factory.mktemp("run") / "general"
+    argv = ["train", "--env", DYNAMIC, "--env", "dpf_gym/Dynamic300x150-v0", "--n-envs", "2"]
+    argv += ["--encoder-version", "3", "--out", str(out), "--timesteps", "2048"]
+    argv += ["--env-kwargs", json.dumps(SHORT_EPISODES), "--eval-freq", "1024"]
+    argv += ["--algo-kwargs", json.dumps({"n_steps": 512, "batch_size": 128, "n_epochs": 1})]
+    argv += ["--eval-episodes", "2", "--final-eval-episodes", "2", "--no-progress-bar", "--quiet"]
+    assert main(argv) == 0
+    return out
+
+
+def test_cli_trains_one_general_policy_over_two_env_ids(general_run: Path) -> None:
+    config = json.loads((general_run / "config.json").read_text())
+    assert config["env_ids"] == [DYNAMIC, "dpf_gym/Dynamic300x150-v0"]
+    assert config["general"] is True and config["world"] is None
+    assert set(config["worlds"]) == set(config["env_ids"])
+    assert config["encoder"]["version"] == 3 and config["encoder"]["patch_cells"] == 32
+    assert config["command"].count("--env ") == 2
+    assert config["results"]["timesteps_trained"] >= 2048
+    per_env = config["results"]["final_eval_per_env"]
+    assert [v["first_seed"] for v in per_env.values()] == [REPORT_SEED_START, REPORT_SEED_START + 1]
+    curve = json.loads((general_run / "learning_curve.json").read_text())["evaluations"]
+    assert curve[0]["first_seed"] == EVAL_SEED_START and curve[-1]["timesteps"] >= 2048
+
+
+@pytest.mark.parametrize("env_id", [DYNAMIC, STATIC, "dpf_gym/Random-v0"])
+def test_general_policy_loads_and_acts_on_any_env_id(general_run: Path, env_id: str) -> None:
+    # a trained id, and two ids it never saw: no env id or world refusal
+    env = gym.make(env_id)
+    agent = make_rl_agent(env, env_id=env_id, model_path=str(general_run / "model.zip"))
+    assert agent.policy.general
+    observation, info = env.reset(seed=EVAL_SEED_START)
+    agent.reset(observation, info)
+    for _ in range(5):
+        action, _ = agent.predict(observation)
+        assert env.action_space.contains(action)
+        observation, *_ = env.step(action)
+
+
+def test_map_bound_policy_still_refuses_another_env_id(trained_run: Path) -> None:
+    from dpf_gym.rl.policy import PolicyEnvMismatchError
+
+    env = gym.make(DYNAMIC)
+    with pytest.raises(PolicyEnvMismatchError, match="trained on"):
+        make_rl_agent(env, env_id=DYNAMIC, model_path=str(trained_run / "model.zip"))

@@ -53,10 +53,10 @@ nothing else: the fairness boundary) and must be called before the first ``encod
 | obstacles, relative velocity | 2 k | ``(velocity - robot velocity) / max_speed``, zero in padding rows |
 | obstacles, radius | k | ``radius / obstacle_range_cm``, zero in padding rows |
 | obstacles, mask | k | 1 for a tracked body, 0 for padding |
-| local map | P x P | the static occupancy of the map prior on a coarse grid of ``patch_resolution_cm`` cells (a coarse cell is 1 if any map cell in it is occupied; outside the map reads 1), the P x P cells around the robot's coarse cell: patch row ``i``, column ``j`` is coarse cell ``(r + i - P/2, c + j - P/2)`` where ``(r, c)`` holds the robot; rows run along +y, columns along +x, flattened row-major |
+| local map | P x P | the static occupancy of the map prior on a coarse grid of ``patch_resolution_cm`` cells (a coarse cell is 1 if any map cell it overlaps is occupied; outside the map reads 1), the P x P cells around the robot's coarse cell: patch row ``i``, column ``j`` is coarse cell ``(r + i - P/2, c + j - P/2)`` where ``(r, c)`` holds the robot; rows run along +y, columns along +x, flattened row-major |
 
 (P = ``patch_cells``, default 32 cells of 4 cm: 128 cm across, inside the lidar range.) The
-coarse grid is pooled once per reset (``np.maximum.reduceat``) and padded by P/2 blocked
+coarse grid is pooled once per reset (a summed-area table) and padded by P/2 blocked
 cells, so each step takes the patch with one numpy slice. The policy is an MLP on the flat
 vector, as for versions 1 and 2.
 No frame stacking: the observation already carries the robot's and every tracked body's
@@ -487,23 +487,32 @@ def coarse_occupancy(
     occupancy: np.ndarray, resolution_cm: float, coarse_resolution_cm: float, pad: int
 ) -> np.ndarray:
     """The occupancy grid (rows along +y) pooled onto cells of ``coarse_resolution_cm``: a
-    coarse cell is 1 if any map cell whose lower-left corner lies in it is occupied (nearest
-    map cell when the map is coarser), padded by ``pad`` blocked cells on every side.
-    float32, no per-cell Python loop (``np.maximum.reduceat`` per axis)."""
-    grid = np.asarray(occupancy, dtype=np.uint8)
+    coarse cell is 1 if any map cell it overlaps is occupied (also when the map's cells are
+    the larger), padded by ``pad`` blocked cells on every side. float32; a summed-area table
+    and index arrays, no per-cell Python loop."""
+    grid = np.asarray(occupancy, dtype=bool)
     n_rows, n_cols = grid.shape
-    height, width = n_rows * resolution_cm, n_cols * resolution_cm
-    coarse_rows = max(int(math.ceil(height / coarse_resolution_cm - 1e-9)), 1)
-    coarse_cols = max(int(math.ceil(width / coarse_resolution_cm - 1e-9)), 1)
     ratio = coarse_resolution_cm / resolution_cm
-    row_starts = np.minimum(
-        np.floor(np.arange(coarse_rows) * ratio + 1e-9).astype(np.int64), n_rows - 1
+    coarse_rows = max(int(math.ceil(n_rows / ratio - 1e-9)), 1)
+    coarse_cols = max(int(math.ceil(n_cols / ratio - 1e-9)), 1)
+
+    def spans(count: int, limit: int) -> tuple[np.ndarray, np.ndarray]:
+        edges = np.arange(count + 1) * ratio
+        start = np.clip(np.floor(edges[:-1] + 1e-9).astype(np.int64), 0, limit - 1)
+        stop = np.clip(np.ceil(edges[1:] - 1e-9).astype(np.int64), start + 1, limit)
+        return start, stop
+
+    row_start, row_stop = spans(coarse_rows, n_rows)
+    col_start, col_stop = spans(coarse_cols, n_cols)
+    table = np.zeros((n_rows + 1, n_cols + 1), dtype=np.int64)
+    table[1:, 1:] = np.cumsum(np.cumsum(grid, axis=0), axis=1)
+    counts = (
+        table[np.ix_(row_stop, col_stop)]
+        - table[np.ix_(row_start, col_stop)]
+        - table[np.ix_(row_stop, col_start)]
+        + table[np.ix_(row_start, col_start)]
     )
-    col_starts = np.minimum(
-        np.floor(np.arange(coarse_cols) * ratio + 1e-9).astype(np.int64), n_cols - 1
-    )
-    pooled = np.maximum.reduceat(np.maximum.reduceat(grid, row_starts, axis=0), col_starts, axis=1)
-    return np.pad(pooled.astype(np.float32), pad, constant_values=1.0)
+    return np.pad((counts > 0).astype(np.float32), pad, constant_values=1.0)
 
 
 class FlatObservation(gym.ObservationWrapper):
