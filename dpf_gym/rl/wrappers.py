@@ -67,8 +67,10 @@ velocity, which is what a stack of frames would let the policy infer.
 * Training: the ``k``-th episode of vec-env worker ``r`` resets with seed
   ``(S + r + k * n_envs) mod TRAIN_SEED_END`` where ``S`` is ``--seed``
   (:class:`TrainingSeeds`). Every training seed is below :data:`TRAIN_SEED_END`.
+* Training over several env ids (version 3, :class:`WorldCycle`): each worker plays the ids
+  in turn, episode by episode (worker ``r`` starts on id ``r mod n``), with the same seeds.
 * Model selection during training (the evaluation callback): seeds
-  ``EVAL_SEED_START + i``.
+  ``EVAL_SEED_START + i`` (with several ids, seed ``i`` on id ``i mod n``).
 * The reported figure (final evaluation, shipped-policy report): seeds
   ``REPORT_SEED_START + i``, disjoint from both the training and the selection seeds.
 """
