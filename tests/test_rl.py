@@ -412,6 +412,8 @@ def test_encoder_without_version_encodes_as_before(trained_run: Path) -> None:
     # a default (version-1) run records the encoder exactly as runs did before versions
     config = json.loads((trained_run / "config.json").read_text())
     assert "encoder_version" not in config and "version" not in config["encoder"]
+    assert not {"env_ids", "general", "worlds", "hyperparams_file"} & set(config)
+    assert "patch_cells" not in config["encoder"] and config["world"]["static_layout_sha256"]
     assert "--encoder-version" not in config["command"]
     for env_id, model_path in shipped_policies().items():
         stem = model_path.name[: -len(".zip")]
@@ -605,3 +607,35 @@ def test_map_bound_policy_still_refuses_another_env_id(trained_run: Path) -> Non
     env = gym.make(DYNAMIC)
     with pytest.raises(PolicyEnvMismatchError, match="trained on"):
         make_rl_agent(env, env_id=DYNAMIC, model_path=str(trained_run / "model.zip"))
+
+
+def test_hyperparameter_file_is_written_and_read_back(general_run: Path, tmp_path, capsys) -> None:
+    written = json.loads((general_run / "hyperparameters.json").read_text())
+    assert written["format"] == 1 and written["algo"] == "ppo"
+    assert written["hyperparameters"]["n_steps"] == 512  # the run's --algo-kwargs, resolved
+    from dpf_gym.rl.training import TrainConfig, validate_config
+
+    config = TrainConfig(
+        env_id=STATIC,
+        hyperparams_file=str(general_run / "hyperparameters.json"),
+        algo_kwargs={"n_epochs": 3},
+    )
+    hyper = validate_config(config).hyperparameters
+    assert hyper["n_steps"] == 512 and hyper["batch_size"] == 128 and hyper["n_epochs"] == 3
+    assert "--hyperparams" in config.command_line()
+    bad = tmp_path / "bad.json"
+    for content, message in (
+        ("{", "not a readable JSON file"),
+        ('{"format": 2, "algo": "ppo", "hyperparameters": {}}', "format 2"),
+        ('{"format": 1, "algo": "sac", "hyperparameters": {}}', "holds 'sac' hyperparameters"),
+        ('{"n_steps": 4}', "expected"),
+    ):
+        bad.write_text(content)
+        assert (
+            main(
+                ["train", "--env", STATIC, "--hyperparams", str(bad), "--out", str(tmp_path / "x")]
+            )
+            == 2
+        )
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -2,7 +2,8 @@
 
 Writes into ``--out DIR``: ``model.zip`` (the model selected on the evaluation seeds),
 ``config.json`` (exact configuration and results), ``vecnormalize.pkl`` (reward statistics),
-``learning_curve.json``, ``final_model.zip``, ``checkpoints/`` and, when tensorboard is
+``learning_curve.json``, ``hyperparameters.json`` (the resolved hyperparameters as a
+versioned file that ``--hyperparams`` reads back), ``final_model.zip``, ``checkpoints/`` and, when tensorboard is
 installed, ``tensorboard/``. Prints the success rate on the held-out report seeds.
 An ``--out`` that holds an earlier run is refused unless ``--resume`` (continue that run's
 model for ``--timesteps`` more steps) or ``--overwrite`` (replace it) is given.
@@ -63,6 +64,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=_json_object,
         default={},
         help="hyperparameter overrides as JSON, e.g. '{\"n_steps\": 512}'",
+    )
+    parser.add_argument(
+        "--hyperparams",
+        default=None,
+        help="versioned hyperparameter file (a run's hyperparameters.json: "
+        '{"format": 1, "algo": ..., "hyperparameters": {...}}); --algo-kwargs apply on top',
     )
     parser.add_argument(
         "--no-normalize-reward", action="store_true", help="do not wrap in VecNormalize"
@@ -140,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
         vec_env=args.vec_env,
         env_kwargs=args.env_kwargs,
         algo_kwargs=args.algo_kwargs,
+        hyperparams_file=args.hyperparams,
         normalize_reward=not args.no_normalize_reward,
         clearance_penalty=args.clearance_penalty,
         clearance_margin_cm=args.clearance_margin_cm,

@@ -13,8 +13,10 @@
    ``checkpoint_freq`` timesteps, and TensorBoard logs when ``tensorboard`` is installed;
 4. writes ``DIR/model.zip`` (the selected model: best selection evaluation),
    ``DIR/final_model.zip``, ``DIR/vecnormalize.pkl`` (if rewards were normalised),
-   ``DIR/learning_curve.json`` (+ ``.png``) and ``DIR/config.json`` (the exact configuration,
-   the resolved hyperparameters, library versions, wall time and results);
+   ``DIR/learning_curve.json`` (+ ``.png``), ``DIR/hyperparameters.json`` (the resolved
+   hyperparameters as a versioned file, read back by ``--hyperparams``) and
+   ``DIR/config.json`` (the exact configuration, the resolved hyperparameters, library
+   versions, wall time and results);
 5. reloads ``DIR/model.zip`` the way the RL agent does and reports its success rate on
    ``final_eval_episodes`` report seeds (``REPORT_SEED_START + i``), disjoint from the
    training and selection seeds.
@@ -62,6 +64,7 @@ __all__ = [
     "TrainConfigError",
     "TrainResult",
     "export_policy",
+    "read_hyperparameter_file",
     "resolve_hyperparameters",
     "train",
     "validate_config",
@@ -137,6 +140,9 @@ class TrainConfig:
             count on from the model's, ``total_timesteps`` more are trained and the earlier
             learning curve heads the new one. ``algo``, ``env_id``, ``env_kwargs`` and the
             encoder must match the earlier run; ``algo_kwargs`` apply on top.
+        hyperparams_file: a versioned hyperparameter file (:func:`read_hyperparameter_file`:
+            ``{"format": 1, "algo": ..., "hyperparameters": {...}}``, the ``hyperparameters.json``
+            every run writes), applied over the defaults; ``algo_kwargs`` apply on top.
         env_ids: train over several worlds (encoder version 3 only): every id, ``env_id``
             first. Each worker plays the ids in turn, episode by episode
             (:class:`~dpf_gym.rl.wrappers.WorldCycle`), seeded from the train split; the
@@ -165,6 +171,7 @@ class TrainConfig:
     device: str = "cpu"
     init_from: str | None = None
     env_ids: tuple[str, ...] = ()
+    hyperparams_file: str | None = None
 
     @property
     def training_env_ids(self) -> tuple[str, ...]:
@@ -207,6 +214,8 @@ class TrainConfig:
             parts += ["--vec-env", self.vec_env]
         if self.env_kwargs:
             parts += ["--env-kwargs", json.dumps(dict(self.env_kwargs), sort_keys=True)]
+        if self.hyperparams_file is not None:
+            parts += ["--hyperparams", str(self.hyperparams_file)]
         if self.algo_kwargs:
             parts += ["--algo-kwargs", json.dumps(dict(self.algo_kwargs), sort_keys=True)]
         if not self.normalize_reward:
@@ -246,15 +255,53 @@ def _positive_int(name: str, value: Any) -> None:
         raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
 
 
-def resolve_hyperparameters(algo: str, overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """Defaults of ``algo`` updated by ``overrides`` (``policy_kwargs`` merged key by key)."""
+def resolve_hyperparameters(
+    algo: str, overrides: Mapping[str, Any], *more: Mapping[str, Any]
+) -> dict[str, Any]:
+    """Defaults of ``algo`` updated by ``overrides``, then by each of ``more``
+    (``policy_kwargs`` merged key by key)."""
     resolved = json.loads(json.dumps(DEFAULT_HYPERPARAMETERS[algo]))  # deep copy
-    for key, value in overrides.items():
-        if key == "policy_kwargs" and isinstance(value, Mapping):
-            resolved["policy_kwargs"].update(value)
-        else:
-            resolved[key] = value
+    for layer in (overrides, *more):
+        for key, value in layer.items():
+            if key == "policy_kwargs" and isinstance(value, Mapping):
+                resolved["policy_kwargs"].update(value)
+            else:
+                resolved[key] = value
     return resolved
+
+
+#: format of the versioned hyperparameter file (``hyperparameters.json`` of a run)
+HYPERPARAMETER_FILE_FORMAT = 1
+
+
+def read_hyperparameter_file(path: str | Path, algo: str) -> dict[str, Any]:
+    """The hyperparameters of a versioned file ``{"format": 1, "algo": ALGO,
+    "hyperparameters": {...}}`` (what every run writes as ``hyperparameters.json``).
+
+    Raises:
+        TrainConfigError: unreadable, not that layout, another format or another algorithm.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise TrainConfigError(f"--hyperparams {path}: not a readable JSON file: {error}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("hyperparameters"), dict):
+        raise TrainConfigError(
+            f'--hyperparams {path}: expected {{"format": {HYPERPARAMETER_FILE_FORMAT}, '
+            '"algo": ..., "hyperparameters": {...}}'
+        )
+    if data.get("format") != HYPERPARAMETER_FILE_FORMAT:
+        raise TrainConfigError(
+            f"--hyperparams {path}: format {data.get('format')!r}; this version reads format "
+            f"{HYPERPARAMETER_FILE_FORMAT}"
+        )
+    if data.get("algo") != algo:
+        raise TrainConfigError(
+            f"--hyperparams {path} holds {data.get('algo')!r} hyperparameters; this run trains "
+            f"{algo!r}"
+        )
+    return dict(data["hyperparameters"])
 
 
 class ValidatedConfig(NamedTuple):
@@ -330,7 +377,12 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         )
     if config.vec_env not in _VEC_ENVS:
         raise TrainConfigError(f"vec_env={config.vec_env!r}; valid: {list(_VEC_ENVS)}")
-    hyper = resolve_hyperparameters(config.algo, config.algo_kwargs)
+    from_file = (
+        read_hyperparameter_file(config.hyperparams_file, config.algo)
+        if config.hyperparams_file is not None
+        else {}
+    )
+    hyper = resolve_hyperparameters(config.algo, from_file, config.algo_kwargs)
     activation = hyper.get("policy_kwargs", {}).get("activation_fn")
     if activation is not None and activation not in _ACTIVATIONS:
         raise TrainConfigError(
@@ -550,7 +602,8 @@ def train(
             k: v
             for k, v in dataclasses.asdict(config).items()
             # a version-1 run records exactly the fields it did before versions existed
-            if not (k == "encoder_version" and v == 1) and not (k == "env_ids" and not v)
+            if not (k == "encoder_version" and v == 1)
+            and not (k in ("env_ids", "hyperparams_file") and not v)
         },
         **({"env_ids": list(env_ids)} if config.env_ids else {}),
         # a version-3 policy is map-general: no env id or world check refuses it
@@ -584,6 +637,14 @@ def train(
     }
     config_path = out_dir / "config.json"
     config_path.write_text(json.dumps(record, indent=2) + "\n")
+    # the policy's versioned hyperparameter file: `--hyperparams DIR/hyperparameters.json`
+    (out_dir / "hyperparameters.json").write_text(
+        json.dumps(
+            {"format": HYPERPARAMETER_FILE_FORMAT, "algo": config.algo, "hyperparameters": hyper},
+            indent=2,
+        )
+        + "\n"
+    )
 
     torch.set_num_threads(config.torch_threads)
     set_random_seed(config.seed)
@@ -748,7 +809,7 @@ def export_policy(
 
     ``model.zip`` -> ``STEM.zip``, ``config.json`` -> ``STEM.config.json``,
     ``vecnormalize.pkl`` -> ``STEM.vecnormalize.pkl``, ``learning_curve.json`` ->
-    ``STEM.learning_curve.json``; with ``figure_dir``, ``learning_curve.png`` ->
+    ``STEM.learning_curve.json``, ``hyperparameters.json`` -> ``STEM.hyperparameters.json``; with ``figure_dir``, ``learning_curve.png`` ->
     ``figure_dir/learning_curve_STEM.png``. Returns the written paths.
     """
     run_dir, policy_dir = Path(run_dir), Path(policy_dir)
@@ -759,6 +820,7 @@ def export_policy(
         ("config.json", "config.json"),
         ("vecnormalize.pkl", "vecnormalize.pkl"),
         ("learning_curve.json", "learning_curve.json"),
+        ("hyperparameters.json", "hyperparameters.json"),
     ):
         if (run_dir / source).exists():
             target = policy_dir / f"{stem}.{suffix}"
