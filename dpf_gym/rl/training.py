@@ -13,8 +13,10 @@
    ``checkpoint_freq`` timesteps, and TensorBoard logs when ``tensorboard`` is installed;
 4. writes ``DIR/model.zip`` (the selected model: best selection evaluation),
    ``DIR/final_model.zip``, ``DIR/vecnormalize.pkl`` (if rewards were normalised),
-   ``DIR/learning_curve.json`` (+ ``.png``) and ``DIR/config.json`` (the exact configuration,
-   the resolved hyperparameters, library versions, wall time and results);
+   ``DIR/learning_curve.json`` (+ ``.png``), ``DIR/hyperparameters.json`` (the resolved
+   hyperparameters as a versioned file, read back by ``--hyperparams``) and
+   ``DIR/config.json`` (the exact configuration, the resolved hyperparameters, library
+   versions, wall time and results);
 5. reloads ``DIR/model.zip`` the way the RL agent does and reports its success rate on
    ``final_eval_episodes`` report seeds (``REPORT_SEED_START + i``), disjoint from the
    training and selection seeds.
@@ -37,7 +39,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from dpf_gym.rl.evaluation import EvalResult, evaluate_on_seeds
+from dpf_gym.rl.evaluation import EvalResult, evaluate_over_envs
 from dpf_gym.rl.policy import (
     ALGORITHMS,
     algorithm_class,
@@ -62,6 +64,7 @@ __all__ = [
     "TrainConfigError",
     "TrainResult",
     "export_policy",
+    "read_hyperparameter_file",
     "resolve_hyperparameters",
     "train",
     "validate_config",
@@ -123,8 +126,9 @@ class TrainConfig:
         clearance_margin_cm: gap below which the clearance penalty starts.
         velocity_scale_cm_s: encoder velocity scale; None: the robot's maximum speed.
         encoder_version: observation encoding layout
-            (:attr:`~dpf_gym.rl.wrappers.EncoderConfig.version`): 1 (default) or 2 (adds
-            closest-approach features per tracked body).
+            (:attr:`~dpf_gym.rl.wrappers.EncoderConfig.version`): 1 (default), 2 (adds
+            closest-approach features per tracked body) or 3 (map-general: robot-centred,
+            with a local patch of the map prior; the policy is recorded as general).
         eval_freq: timesteps between selection evaluations; None: ``total_timesteps // 20``.
         eval_episodes: episodes per selection evaluation.
         final_eval_episodes: episodes of the reported evaluation.
@@ -136,6 +140,14 @@ class TrainConfig:
             count on from the model's, ``total_timesteps`` more are trained and the earlier
             learning curve heads the new one. ``algo``, ``env_id``, ``env_kwargs`` and the
             encoder must match the earlier run; ``algo_kwargs`` apply on top.
+        hyperparams_file: a versioned hyperparameter file (:func:`read_hyperparameter_file`:
+            ``{"format": 1, "algo": ..., "hyperparameters": {...}}``, the ``hyperparameters.json``
+            every run writes), applied over the defaults; ``algo_kwargs`` apply on top.
+        env_ids: train over several worlds (encoder version 3 only): every id, ``env_id``
+            first. Each worker plays the ids in turn, episode by episode
+            (:class:`~dpf_gym.rl.wrappers.WorldCycle`), seeded from the train split; the
+            selection (tune split) and the reported evaluation (test split) play seed ``i``
+            on id ``i % n``. Empty: ``env_id`` alone.
     """
 
     env_id: str
@@ -158,6 +170,13 @@ class TrainConfig:
     torch_threads: int = 1
     device: str = "cpu"
     init_from: str | None = None
+    env_ids: tuple[str, ...] = ()
+    hyperparams_file: str | None = None
+
+    @property
+    def training_env_ids(self) -> tuple[str, ...]:
+        """The ids trained on: ``env_ids``, or ``(env_id,)``."""
+        return tuple(self.env_ids) or (self.env_id,)
 
     @property
     def resolved_eval_freq(self) -> int:
@@ -178,8 +197,10 @@ class TrainConfig:
         parts = [
             "dpf-gym",
             "train",
-            "--env",
-            self.env_id,
+        ]
+        for env_id in self.training_env_ids:
+            parts += ["--env", env_id]
+        parts += [
             "--algo",
             self.algo,
             "--timesteps",
@@ -193,6 +214,8 @@ class TrainConfig:
             parts += ["--vec-env", self.vec_env]
         if self.env_kwargs:
             parts += ["--env-kwargs", json.dumps(dict(self.env_kwargs), sort_keys=True)]
+        if self.hyperparams_file is not None:
+            parts += ["--hyperparams", str(self.hyperparams_file)]
         if self.algo_kwargs:
             parts += ["--algo-kwargs", json.dumps(dict(self.algo_kwargs), sort_keys=True)]
         if not self.normalize_reward:
@@ -232,15 +255,53 @@ def _positive_int(name: str, value: Any) -> None:
         raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
 
 
-def resolve_hyperparameters(algo: str, overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """Defaults of ``algo`` updated by ``overrides`` (``policy_kwargs`` merged key by key)."""
+def resolve_hyperparameters(
+    algo: str, overrides: Mapping[str, Any], *more: Mapping[str, Any]
+) -> dict[str, Any]:
+    """Defaults of ``algo`` updated by ``overrides``, then by each of ``more``
+    (``policy_kwargs`` merged key by key)."""
     resolved = json.loads(json.dumps(DEFAULT_HYPERPARAMETERS[algo]))  # deep copy
-    for key, value in overrides.items():
-        if key == "policy_kwargs" and isinstance(value, Mapping):
-            resolved["policy_kwargs"].update(value)
-        else:
-            resolved[key] = value
+    for layer in (overrides, *more):
+        for key, value in layer.items():
+            if key == "policy_kwargs" and isinstance(value, Mapping):
+                resolved["policy_kwargs"].update(value)
+            else:
+                resolved[key] = value
     return resolved
+
+
+#: format of the versioned hyperparameter file (``hyperparameters.json`` of a run)
+HYPERPARAMETER_FILE_FORMAT = 1
+
+
+def read_hyperparameter_file(path: str | Path, algo: str) -> dict[str, Any]:
+    """The hyperparameters of a versioned file ``{"format": 1, "algo": ALGO,
+    "hyperparameters": {...}}`` (what every run writes as ``hyperparameters.json``).
+
+    Raises:
+        TrainConfigError: unreadable, not that layout, another format or another algorithm.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise TrainConfigError(f"--hyperparams {path}: not a readable JSON file: {error}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("hyperparameters"), dict):
+        raise TrainConfigError(
+            f'--hyperparams {path}: expected {{"format": {HYPERPARAMETER_FILE_FORMAT}, '
+            '"algo": ..., "hyperparameters": {...}}'
+        )
+    if data.get("format") != HYPERPARAMETER_FILE_FORMAT:
+        raise TrainConfigError(
+            f"--hyperparams {path}: format {data.get('format')!r}; this version reads format "
+            f"{HYPERPARAMETER_FILE_FORMAT}"
+        )
+    if data.get("algo") != algo:
+        raise TrainConfigError(
+            f"--hyperparams {path} holds {data.get('algo')!r} hyperparameters; this run trains "
+            f"{algo!r}"
+        )
+    return dict(data["hyperparameters"])
 
 
 class ValidatedConfig(NamedTuple):
@@ -249,6 +310,7 @@ class ValidatedConfig(NamedTuple):
     observation_space: Any
     max_speed_cm_s: float
     hyperparameters: dict[str, Any]
+    robot: dict[str, float] | None = None
 
 
 def validate_config(config: TrainConfig) -> ValidatedConfig:
@@ -267,9 +329,24 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         raise TrainConfigError(
             f"unknown algorithm {config.algo!r}; valid algorithms: {sorted(ALGORITHMS)}"
         )
-    if config.env_id not in registry:
+    env_ids = config.training_env_ids
+    for env_id in env_ids:
+        if env_id not in registry:
+            raise TrainConfigError(
+                f"unknown env id {env_id!r}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+            )
+    if config.env_ids:
+        if env_ids[0] != config.env_id:
+            raise TrainConfigError(
+                f"env_ids {list(env_ids)} must start with env_id {config.env_id!r}"
+            )
+        if len(set(env_ids)) != len(env_ids):
+            raise TrainConfigError(f"env ids repeat: {list(env_ids)}; give each --env once")
+    if len(env_ids) > 1 and config.encoder_version != 3:
         raise TrainConfigError(
-            f"unknown env id {config.env_id!r}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+            f"training on several env ids ({', '.join(env_ids)}) needs the map-general "
+            f"encoder: pass --encoder-version 3 (got {config.encoder_version}); versions 1 "
+            "and 2 scale positions by one map's size"
         )
     _positive_int("total_timesteps (--timesteps)", config.total_timesteps)
     _positive_int("n_envs (--n-envs)", config.n_envs)
@@ -300,7 +377,12 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         )
     if config.vec_env not in _VEC_ENVS:
         raise TrainConfigError(f"vec_env={config.vec_env!r}; valid: {list(_VEC_ENVS)}")
-    hyper = resolve_hyperparameters(config.algo, config.algo_kwargs)
+    from_file = (
+        read_hyperparameter_file(config.hyperparams_file, config.algo)
+        if config.hyperparams_file is not None
+        else {}
+    )
+    hyper = resolve_hyperparameters(config.algo, from_file, config.algo_kwargs)
     activation = hyper.get("policy_kwargs", {}).get("activation_fn")
     if activation is not None and activation not in _ACTIVATIONS:
         raise TrainConfigError(
@@ -319,23 +401,41 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         )
     if config.init_from is not None:
         _check_init_from(config)
-    try:
-        probe = gym.make(config.env_id, **dict(config.env_kwargs))
-    except (TypeError, ValueError) as error:
-        raise TrainConfigError(f"env_kwargs {dict(config.env_kwargs)} rejected: {error}") from error
-    try:
-        from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
+    from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
 
-        if not isinstance(probe.unwrapped, DynamicGridEnv):
+    found = []
+    for env_id in env_ids:
+        try:
+            probe = gym.make(env_id, **dict(config.env_kwargs))
+        except (TypeError, ValueError) as error:
             raise TrainConfigError(
-                f"env id {config.env_id!r} is not a dpf_gym env (it makes "
-                f"{type(probe.unwrapped).__name__}); dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+                f"env_kwargs {dict(config.env_kwargs)} rejected by {env_id!r}: {error}"
+            ) from error
+        try:
+            if not isinstance(probe.unwrapped, DynamicGridEnv):
+                raise TrainConfigError(
+                    f"env id {env_id!r} is not a dpf_gym env (it makes "
+                    f"{type(probe.unwrapped).__name__}); dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+                )
+            found.append(
+                (
+                    env_id,
+                    probe.observation_space,
+                    float(probe.unwrapped.config.robot.max_speed_cm_s),
+                    probe.unwrapped.robot_facts(),
+                )
             )
-        observation_space = probe.observation_space
-        max_speed = float(probe.unwrapped.config.robot.max_speed_cm_s)
-    finally:
-        probe.close()
-    return ValidatedConfig(observation_space, max_speed, hyper)
+        finally:
+            probe.close()
+    first_id, observation_space, max_speed, robot = found[0]
+    for env_id, space, _, _ in found[1:]:
+        if observation_signature(space) != observation_signature(observation_space):
+            raise TrainConfigError(
+                f"env ids {first_id!r} and {env_id!r} have different observation shapes "
+                f"({observation_signature(observation_space)} vs {observation_signature(space)});"
+                " one policy needs the same sensor settings in every world (n_beams, max_tracked)"
+            )
+    return ValidatedConfig(observation_space, max_speed, hyper, robot)
 
 
 def _init_model_path(init_from: str | Path) -> Path:
@@ -354,6 +454,11 @@ def _check_init_from(config: TrainConfig) -> dict[str, Any]:
         previous, _ = _read_config(model_path)
     except ValueError as error:
         raise TrainConfigError(f"init_from: {error}") from error
+    if tuple(previous.get("env_ids", ())) != tuple(config.env_ids):
+        raise TrainConfigError(
+            f"init_from: {model_path} was trained on env ids {previous.get('env_ids')}, "
+            f"this run has {list(config.env_ids)}; pass the same --env list"
+        )
     for name in ("algo", "env_id"):
         if previous[name] != getattr(config, name):
             raise TrainConfigError(
@@ -404,13 +509,13 @@ def _sb3_kwargs(hyper: Mapping[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def _world_of(config: TrainConfig) -> dict[str, Any]:
+def _world_of(config: TrainConfig, env_id: str | None = None) -> dict[str, Any]:
     """The fingerprint of the world ``config`` trains in (see :func:`world_fingerprint`)."""
     import gymnasium as gym
 
     from dpf_gym.rl.policy import world_fingerprint
 
-    env = gym.make(config.env_id, **dict(config.env_kwargs))
+    env = gym.make(env_id or config.env_id, **dict(config.env_kwargs))
     try:
         _, info = env.reset(seed=EVAL_SEED_START)
         varies = env.unwrapped.config.world.random is not None
@@ -467,7 +572,9 @@ def train(
             work starts).
         ImportError: stable-baselines3 is not installed.
     """
-    observation_space, max_speed, hyper = validate_config(config)
+    observation_space, max_speed, hyper, robot = validate_config(config)
+    env_ids = config.training_env_ids
+    general = config.encoder_version >= 3
     out_dir = check_out_dir(out_dir, config, overwrite)
     # read before config.json is rewritten: a resumed run's own record is the earlier one
     previous = _check_init_from(config) if config.init_from is not None else {}
@@ -483,6 +590,7 @@ def train(
         observation_space,
         velocity_scale_cm_s=config.velocity_scale_cm_s or max_speed,
         version=config.encoder_version,
+        robot=robot,
     )
     encoder = ObservationEncoder(encoder_config)
     selection_seeds = [EVAL_SEED_START + i for i in range(config.eval_episodes)]
@@ -495,7 +603,11 @@ def train(
             for k, v in dataclasses.asdict(config).items()
             # a version-1 run records exactly the fields it did before versions existed
             if not (k == "encoder_version" and v == 1)
+            and not (k in ("env_ids", "hyperparams_file") and not v)
         },
+        **({"env_ids": list(env_ids)} if config.env_ids else {}),
+        # a version-3 policy is map-general: no env id or world check refuses it
+        **({"general": True} if general else {}),
         "env_kwargs": dict(config.env_kwargs),
         "algo_kwargs": dict(config.algo_kwargs),
         "command": config.command_line(),
@@ -508,7 +620,10 @@ def train(
         },
         "encoder": encoder_config.to_dict(),
         "observation_signature": observation_signature(observation_space),
-        "world": _world_of(config),
+        "world": None if general else _world_of(config),
+        **(
+            {"worlds": {env_id: _world_of(config, env_id) for env_id in env_ids}} if general else {}
+        ),
         "seeds": {
             "training": (
                 f"episode k of worker r resets with (seed + r + k * n_envs) mod {TRAIN_SEED_END}"
@@ -522,12 +637,20 @@ def train(
     }
     config_path = out_dir / "config.json"
     config_path.write_text(json.dumps(record, indent=2) + "\n")
+    # the policy's versioned hyperparameter file: `--hyperparams DIR/hyperparameters.json`
+    (out_dir / "hyperparameters.json").write_text(
+        json.dumps(
+            {"format": HYPERPARAMETER_FILE_FORMAT, "algo": config.algo, "hyperparameters": hyper},
+            indent=2,
+        )
+        + "\n"
+    )
 
     torch.set_num_threads(config.torch_threads)
     set_random_seed(config.seed)
     factories = [
         EnvFactory(
-            env_id=config.env_id,
+            env_id=env_ids if len(env_ids) > 1 else config.env_id,
             env_kwargs=dict(config.env_kwargs),
             encoder=encoder_config,
             base_seed=config.seed,
@@ -596,7 +719,7 @@ def train(
     best_path = out_dir / "best_model.zip"
     curve_path = out_dir / "learning_curve.json"
     eval_callback = SeededEvalCallback(
-        config.env_id,
+        env_ids,
         config.env_kwargs,
         encoder,
         selection_seeds,
@@ -631,7 +754,9 @@ def train(
     best = eval_callback.best or {}
 
     policy = load_policy(out_dir / "model.zip", observation_space, device=config.device)
-    final = evaluate_on_seeds(policy.act, config.env_id, report_seeds, env_kwargs=config.env_kwargs)
+    final, final_per_env = evaluate_over_envs(
+        policy.act, env_ids, report_seeds, env_kwargs=config.env_kwargs, on_reset=policy.reset
+    )
     record["status"] = "done"
     record["results"] = {
         "training_wall_time_s": round(wall_time, 1),
@@ -640,6 +765,11 @@ def train(
         "selected_timesteps": int(best.get("timesteps", model.num_timesteps)),
         "selection_eval": best,
         "final_eval": final.summary(),
+        **(
+            {"final_eval_per_env": {k: v.summary() for k, v in final_per_env.items()}}
+            if len(env_ids) > 1
+            else {}
+        ),
     }
     config_path.write_text(json.dumps(record, indent=2) + "\n")
     from dpf_gym.rl.plots import plot_learning_curve
@@ -679,7 +809,7 @@ def export_policy(
 
     ``model.zip`` -> ``STEM.zip``, ``config.json`` -> ``STEM.config.json``,
     ``vecnormalize.pkl`` -> ``STEM.vecnormalize.pkl``, ``learning_curve.json`` ->
-    ``STEM.learning_curve.json``; with ``figure_dir``, ``learning_curve.png`` ->
+    ``STEM.learning_curve.json``, ``hyperparameters.json`` -> ``STEM.hyperparameters.json``; with ``figure_dir``, ``learning_curve.png`` ->
     ``figure_dir/learning_curve_STEM.png``. Returns the written paths.
     """
     run_dir, policy_dir = Path(run_dir), Path(policy_dir)
@@ -690,6 +820,7 @@ def export_policy(
         ("config.json", "config.json"),
         ("vecnormalize.pkl", "vecnormalize.pkl"),
         ("learning_curve.json", "learning_curve.json"),
+        ("hyperparameters.json", "hyperparameters.json"),
     ):
         if (run_dir / source).exists():
             target = policy_dir / f"{stem}.{suffix}"
