@@ -138,8 +138,23 @@ def bad_inputs(tmp_path) -> list[tuple[list[str], str]]:
         ([*compare, "--out", str(tmp_path / "c"), "--workers", "0"], "--workers"),
         ([*compare, "--out", str(bad_records["utf8"])], "UTF-8"),
         ([*compare, "--out", str(bad_records["outcome"])], "exploded"),
-        ([*train, "--out", str(tmp_path / "t"), "--env", "CartPole-v1"], "not a dpf_gym env"),
-        ([*train, "--out", str(tmp_path / "t"), "--env", "dpf_gym/Nope-v0"], "unknown env id"),
+        # --env is repeatable (several ids train one general policy): these give one id only
+        (
+            ["train", "--timesteps", "64", "--out", str(tmp_path / "t"), "--env", "CartPole-v1"],
+            "not a dpf_gym env",
+        ),
+        (
+            [
+                "train",
+                "--timesteps",
+                "64",
+                "--out",
+                str(tmp_path / "t"),
+                "--env",
+                "dpf_gym/Nope-v0",
+            ],
+            "unknown env id",
+        ),
         ([*train, "--out", str(tmp_path / "t"), "--timesteps", "0"], "timesteps"),
         ([*train, "--out", str(tmp_path / "t"), "--algo", "dqn"], "dqn"),
         ([*train, "--out", str(tmp_path / "t"), "--env-kwargs", "{bad"], "JSON"),
