@@ -36,7 +36,7 @@ import numpy as np
 from dpf_gym.agents.base import Agent, AgentParams
 from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
-from dpf_gym.planning.obstacles import first_conflict, stamp_discs
+from dpf_gym.planning.obstacles import first_conflict, stamp_perceived
 from dpf_gym.planning.search import path_to_cm, shortest_path
 from dpf_gym.planning.smoothing import shortcut_path
 
@@ -227,21 +227,13 @@ class SearchAgent(Agent):
     def _replan(self, observation: dict[str, np.ndarray]) -> None:
         params: SearchParams = self.params  # type: ignore[assignment]
         position = np.asarray(observation["position"], dtype=np.float64)
-        valid = observation["obstacles_mask"] > 0.5
-        centres = position + observation["obstacles_rel_pos"][valid]
-        radii = (
-            observation["obstacles_radius"][valid]
-            + self._map.robot_radius_cm
-            + params.margin_cm
-            + params.block_margin_cm
-        )
-        free = stamp_discs(
+        free = stamp_perceived(
             self._map.plan_free,
-            centres,
-            radii,
+            position,
+            observation,
+            (self._map.robot_radius_cm, params.margin_cm, params.block_margin_cm),
             self._map.origin_cm,
             self._map.resolution_cm,
-            observation["obstacles_vel"][valid],
             params.sweep_s,
         )
         path, cost, expanded = plan_on_grid(

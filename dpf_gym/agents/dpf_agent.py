@@ -82,7 +82,7 @@ from dpf_gym.planning.alternatives import (
     candidate_paths,
 )
 from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
-from dpf_gym.planning.obstacles import first_conflict, stamp_discs
+from dpf_gym.planning.obstacles import first_conflict, stamp_perceived
 from dpf_gym.planning.smoothing import segments_free
 
 __all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]  # safe_velocity: re-exported
@@ -713,21 +713,13 @@ class DynamicDPFAgent(Agent):
         """Every alternative blocked too long: search around the perceived bodies."""
         params: DPFParams = self.params  # type: ignore[assignment]
         position = np.asarray(observation["position"], dtype=np.float64)
-        valid = observation["obstacles_mask"] > 0.5
-        centres = position + observation["obstacles_rel_pos"][valid]
-        radii = (
-            observation["obstacles_radius"][valid]
-            + self._map.robot_radius_cm
-            + params.margin_cm
-            + params.block_margin_cm
-        )
-        free = stamp_discs(
+        free = stamp_perceived(
             self._plan_free,
-            centres,
-            radii,
+            position,
+            observation,
+            (self._map.robot_radius_cm, params.margin_cm, params.block_margin_cm),
             self._map.origin_cm,
             self._map.resolution_cm,
-            observation["obstacles_vel"][valid],
             1.0,
         )
         path, _cost, expanded = plan_on_grid(self._map, free, position, self._goal, "astar")

@@ -52,7 +52,7 @@ from dpf_gym.agents.base import Agent, AgentParams
 from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
 from dpf_gym.agents.tracking import PathTracker, StaticMap
 from dpf_gym.planning.dstar_lite import DStarLite
-from dpf_gym.planning.obstacles import carve_disc, stamp_discs
+from dpf_gym.planning.obstacles import carve_disc, stamp_perceived
 from dpf_gym.planning.search import path_to_cm, shortest_path
 from dpf_gym.planning.smoothing import polyline_length, segments_free, shortcut_path
 
@@ -180,23 +180,15 @@ class DStarLiteAgent(Agent):
 
     def _stamped(self, observation: dict[str, np.ndarray], position: np.ndarray) -> np.ndarray:
         params: DStarLiteParams = self.params  # type: ignore[assignment]
-        valid = observation["obstacles_mask"] > 0.5
-        if not valid.any():
+        if not (observation["obstacles_mask"] > 0.5).any():
             return self._base
-        centres = position + observation["obstacles_rel_pos"][valid]
-        radii = (
-            observation["obstacles_radius"][valid]
-            + self._map.robot_radius_cm
-            + params.margin_cm
-            + params.body_margin_cm
-        )
-        grid = stamp_discs(
+        grid = stamp_perceived(
             self._base,
-            centres,
-            radii,
+            position,
+            observation,
+            (self._map.robot_radius_cm, params.margin_cm, params.body_margin_cm),
             self._map.origin_cm,
             self._map.resolution_cm,
-            observation["obstacles_vel"][valid],
             params.sweep_s,
         )
         for point in (position, self._goal):

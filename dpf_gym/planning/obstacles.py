@@ -157,3 +157,25 @@ def carve_disc(
     window = out[r0 : r1 + 1, c0 : c1 + 1]
     window[inside] = allowed[r0 : r1 + 1, c0 : c1 + 1][inside]
     return out
+
+
+def stamp_perceived(
+    free: np.ndarray,
+    position_cm: np.ndarray,
+    observation: dict[str, np.ndarray],
+    clearances_cm: tuple[float, ...],
+    origin_cm: np.ndarray,
+    resolution_cm: float,
+    sweep_s: float,
+) -> np.ndarray:
+    """:func:`stamp_discs` of the perceived bodies of an observation (its
+    ``obstacles_*`` arrays): each body's disc grown by ``clearances_cm`` (the robot radius
+    and margins, added one after the other) and swept along its velocity for ``sweep_s``."""
+    valid = observation["obstacles_mask"] > 0.5
+    centres = position_cm + observation["obstacles_rel_pos"][valid]
+    radii = observation["obstacles_radius"][valid]
+    for clearance in clearances_cm:
+        radii = radii + clearance
+    return stamp_discs(
+        free, centres, radii, origin_cm, resolution_cm, observation["obstacles_vel"][valid], sweep_s
+    )
