@@ -14,12 +14,9 @@ Exit status: 0 done, 1 an episode failed, 2 bad options or a foreign ``--out`` f
 from __future__ import annotations
 
 import argparse
-import sys
 
-from dpf_gym.commands.options import DEFAULT_WORKERS, positive_int, seed_offset
+from dpf_gym.commands.options import DEFAULT_WORKERS, positive_int, run_resumable, seed_offset
 from dpf_gym.evaluation.compare import (
-    CompareError,
-    SweepInterrupted,
     make_plan,
     run_compare,
 )
@@ -95,7 +92,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     agents = args.agents.split(",") if args.agents is not None else None
-    try:
+
+    def work() -> None:
         plan = make_plan(
             args.env_ids,
             agents,
@@ -111,20 +109,10 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             figures=not args.no_figures,
         )
-    except CompareError as error:
-        print(f"dpf-gym compare: error: {error}", file=sys.stderr)
-        return 2
-    except SweepInterrupted as stop:
-        print(f"dpf-gym compare: {stop}", file=sys.stderr)
-        return 130
-    except RuntimeError as error:
-        print(f"dpf-gym compare: error: {error}", file=sys.stderr)
-        print(
-            f"finished episodes are kept in {args.out}; fix the cause and run the same "
-            "command again to resume",
-            file=sys.stderr,
-        )
-        return 1
+
+    status = run_resumable("compare", args.out, work)
+    if status != 0:
+        return status
     if args.explain:
         from pathlib import Path
 

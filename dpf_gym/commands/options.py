@@ -1,33 +1,62 @@
-"""Option types and defaults shared by the run commands (``compare``, ``sweep``)."""
+"""Option types, defaults and error handling shared by the run commands (``compare``,
+``sweep``, ``render``, ``explain``)."""
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
+from collections.abc import Callable
 
-__all__ = ["DEFAULT_WORKERS", "positive_int", "seed_offset"]
+__all__ = ["DEFAULT_WORKERS", "positive_int", "run_resumable", "seed_offset", "whole_number"]
 
 #: parallel episode processes by default: one per core (records do not depend on it)
 DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
 
 
-def positive_int(text: str) -> int:
-    """An argparse type: a whole number >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
-    return value
+def whole_number(minimum: int) -> Callable[[str], int]:
+    """An argparse type: a whole number >= ``minimum``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number >= {minimum}, got {text!r}"
+            ) from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {minimum}, got {value}")
+        return value
+
+    return parse
 
 
-def seed_offset(text: str) -> int:
-    """An argparse type: a whole number >= 0."""
+#: an argparse type: a whole number >= 1
+positive_int = whole_number(1)
+#: an argparse type: a whole number >= 0
+seed_offset = whole_number(0)
+
+
+def run_resumable(command: str, out: str, work: Callable[[], object]) -> int:
+    """Run a command that writes a resumable results folder, and map its ends to exit codes:
+    0 done, 2 bad options or a foreign folder, 130 interrupted (the finished episodes are
+    kept), 1 an episode failed (kept too; the same command resumes)."""
+    from dpf_gym.evaluation.errors import EvaluationError, SweepInterrupted
+
     try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
-    return value
+        work()
+    except EvaluationError as error:
+        print(f"dpf-gym {command}: error: {error}", file=sys.stderr)
+        return 2
+    except SweepInterrupted as stop:
+        print(f"dpf-gym {command}: {stop}", file=sys.stderr)
+        return 130
+    except RuntimeError as error:
+        print(f"dpf-gym {command}: error: {error}", file=sys.stderr)
+        print(
+            f"finished episodes are kept in {out}; fix the cause and run the same "
+            "command again to resume",
+            file=sys.stderr,
+        )
+        return 1
+    return 0

@@ -9,22 +9,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from dpf_gym.commands.options import whole_number
+
 HELP = "play one episode with a simple goal-seeking controller and write a .gif or .png"
-
-
-def _whole_number(minimum: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"expected a whole number >= {minimum}, got {text!r}"
-            ) from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"expected a whole number >= {minimum}, got {value}")
-        return value
-
-    return parse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,15 +25,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="a YAML scenario file to preview instead of --env (.png: the world at reset)",
     )
-    parser.add_argument("--seed", type=_whole_number(0), default=0, help="reset seed")
+    parser.add_argument("--seed", type=whole_number(0), default=0, help="reset seed")
     parser.add_argument("--out", required=True, help="output file: .gif (animation) or .png")
     parser.add_argument(
         "--every",
-        type=_whole_number(0),
+        type=whole_number(0),
         default=0,
         help="keep every N-th frame in a GIF (default 0: auto)",
     )
-    parser.add_argument("--fps", type=_whole_number(1), default=15, help="GIF frames per second")
+    parser.add_argument("--fps", type=whole_number(1), default=15, help="GIF frames per second")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -15,11 +15,9 @@ backend that cannot start, 130 interrupted (finished episodes are kept).
 from __future__ import annotations
 
 import argparse
-import sys
 
-from dpf_gym.commands.options import DEFAULT_WORKERS, positive_int, seed_offset
+from dpf_gym.commands.options import DEFAULT_WORKERS, positive_int, run_resumable, seed_offset
 from dpf_gym.evaluation.backends import BACKENDS, make_backend
-from dpf_gym.evaluation.errors import EvaluationError, SweepInterrupted
 from dpf_gym.evaluation.factors import parse_factor_text
 from dpf_gym.evaluation.plan import DEFAULT_SWEEP_EPISODES, make_sweep_plan
 from dpf_gym.evaluation.sweeps import run_sweep
@@ -100,7 +98,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     agents = args.agents.split(",") if args.agents is not None else None
-    try:
+
+    def work() -> None:
         # a missing Ray or a malformed address fails before the plan builds any agent
         make_backend(args.backend, args.workers, args.address)
         factors = [parse_factor_text(text) for text in args.factors]
@@ -116,18 +115,5 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             figures=not args.no_figures,
         )
-    except EvaluationError as error:
-        print(f"dpf-gym sweep: error: {error}", file=sys.stderr)
-        return 2
-    except SweepInterrupted as stop:
-        print(f"dpf-gym sweep: {stop}", file=sys.stderr)
-        return 130
-    except RuntimeError as error:
-        print(f"dpf-gym sweep: error: {error}", file=sys.stderr)
-        print(
-            f"finished episodes are kept in {args.out}; fix the cause and run the same "
-            "command again to resume",
-            file=sys.stderr,
-        )
-        return 1
-    return 0
+
+    return run_resumable("sweep", args.out, work)
