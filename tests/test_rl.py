@@ -231,11 +231,17 @@ def test_shipped_static_policy_reaches_the_goal() -> None:
     assert result.success_rate >= 0.8, result.outcomes
 
 
-def test_unshipped_env_id_names_the_ids_that_have_a_policy() -> None:
-    env = gym.make("dpf_gym/Random-v0")
+def test_unshipped_env_id_without_a_general_policy_names_the_ids_that_have_one(
+    trained_run: Path, tmp_path
+) -> None:
+    from dpf_gym.rl.policy import shipped_policy_path
+    from dpf_gym.rl.training import export_policy
+
+    export_policy(trained_run, tmp_path, "static_tiny")  # one specialised policy, no general
+    assert shipped_policy_path(STATIC, tmp_path) == tmp_path / "static_tiny.zip"
     with pytest.raises(PolicyNotFoundError, match="Static300x150-v0") as error:
-        make_rl_agent(env, env_id="dpf_gym/Random-v0")
-    assert "dpf_gym/Random-v0" in str(error.value)
+        shipped_policy_path("dpf_gym/Random-v0", tmp_path)
+    assert "dpf_gym/Random-v0" in str(error.value) and "general" in str(error.value)
 
 
 def test_agent_without_env_id_or_model_path_says_what_it_needs() -> None:
@@ -599,6 +605,44 @@ def test_general_policy_loads_and_acts_on_any_env_id(general_run: Path, env_id: 
         action, _ = agent.predict(observation)
         assert env.action_space.contains(action)
         observation, *_ = env.step(action)
+
+
+def test_ids_without_a_specialised_policy_get_the_general_one(
+    trained_run: Path, general_run: Path, tmp_path
+) -> None:
+    from dpf_gym.rl.policy import (
+        describe_policy,
+        shipped_general_policy,
+        shipped_policies,
+        shipped_policy_path,
+    )
+    from dpf_gym.rl.training import export_policy
+
+    export_policy(trained_run, tmp_path, "static_tiny")
+    export_policy(general_run, tmp_path, "general_tiny")
+    # the general policy's first id is DYNAMIC, yet it is not listed as DYNAMIC's own policy
+    assert shipped_policies(tmp_path) == {STATIC: tmp_path / "static_tiny.zip"}
+    assert shipped_general_policy(tmp_path) == tmp_path / "general_tiny.zip"
+    assert shipped_policy_path(STATIC, tmp_path) == tmp_path / "static_tiny.zip"
+    for env_id in (DYNAMIC, "dpf_gym/Random-v0", "dpf_gym/Random-v0:n_moving=8"):
+        assert shipped_policy_path(env_id, tmp_path) == tmp_path / "general_tiny.zip"
+    assert describe_policy(tmp_path / "general_tiny.zip") == (
+        "general_tiny (general: trained on Dynamic600x600-v0, Dynamic300x150-v0)"
+    )
+    assert describe_policy(tmp_path / "static_tiny.zip") == (
+        "static_tiny (specialised: trained on Static300x150-v0 only)"
+    )
+
+
+def test_compare_names_the_policy_rl_played_on_each_env(general_run: Path, tmp_path) -> None:
+    spec = f"rl:model_path={general_run / 'model.zip'}"
+    out = tmp_path / "results"
+    argv = ["compare", "--env", "Dynamic300x150-v0", "--agents", f"astar,{spec}"]
+    assert main([*argv, "--episodes", "1", "--out", str(out), "--no-figures", "--quiet"]) == 0
+    config = json.loads((out / "config.json").read_text())
+    played = "general/model (general: trained on Dynamic600x600-v0, Dynamic300x150-v0)"
+    assert config["policies"] == {"dpf_gym/Dynamic300x150-v0": {spec: played}}
+    assert f"- {spec} played {played}" in (out / "report.md").read_text()
 
 
 def test_map_bound_policy_still_refuses_another_env_id(trained_run: Path) -> None:

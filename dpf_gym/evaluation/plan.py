@@ -128,6 +128,9 @@ class ComparePlan:
     agents_by_env: dict[str, tuple[str, ...]]
     skipped: dict[str, dict[str, str]] = field(default_factory=dict)
     split: str = DEFAULT_SPLIT
+    #: ``policies[env_id][agent]``: which trained policy a learned agent plays on an env
+    #: (:func:`policy_ran`): a resume must find the same ones, and the report names them
+    policies: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def seeds(self, env_id: str) -> list[int]:
         """The seeds every agent meets on ``env_id``: ``episodes`` seeds of the split from
@@ -165,6 +168,7 @@ class ComparePlan:
             "split": "seed split",
             "seed": "seed",
             "agents_by_env": "agents that run on each env",
+            "policies": "trained policies the learned agents play",
         }
 
     def to_json(self) -> dict[str, Any]:
@@ -177,6 +181,8 @@ class ComparePlan:
             "split": self.split,
             "seed": self.seed,
             "agents_by_env": {env_id: list(self.agents_by_env[env_id]) for env_id in self.env_ids},
+            # only when a learned agent runs, so other runs' configurations stay as they were
+            **({"policies": self.policies} if self.policies else {}),
         }
 
 
@@ -252,6 +258,21 @@ def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
     elif agent == "rl":
         return {"env_id": env_id}
     return {}
+
+
+def policy_ran(agent: str, env_id: str) -> str | None:
+    """For a learned agent (``rl``), the policy it plays on ``env_id`` as one line
+    (:func:`dpf_gym.rl.policy.describe_policy`: the specialised policy of that id, else the
+    general one, or its spec's ``model_path``); None for any other agent."""
+    from dpf_gym.agents import agent_base_name, parse_agent_spec
+
+    if agent_base_name(agent) != "rl":
+        return None
+    from dpf_gym.rl.policy import describe_policy, shipped_policy_path
+
+    _, params = parse_agent_spec(agent)
+    model_path = params.get("model_path") or shipped_policy_path(params.get("env_id", env_id))
+    return describe_policy(model_path)
 
 
 def has_moving_bodies(env_id: str) -> bool:
@@ -334,6 +355,7 @@ def make_plan(
         )
     agents_by_env: dict[str, tuple[str, ...]] = {}
     skipped: dict[str, dict[str, str]] = {}
+    policies: dict[str, dict[str, str]] = {}
     all_agents = list(resolved_agents)
     for env_id in resolved_envs:
         runnable = []
@@ -348,6 +370,9 @@ def make_plan(
             reason = cannot_run(agent, env_id)
             if reason is None:
                 runnable.append(agent)
+                policy = policy_ran(agent, env_id)
+                if policy is not None:
+                    policies.setdefault(env_id, {})[agent] = policy
             else:
                 skipped.setdefault(env_id, {})[agent] = reason
                 note(f"note: skipping agent {agent!r} on {env_id}: {reason}")
@@ -362,6 +387,7 @@ def make_plan(
         agents_by_env=agents_by_env,
         skipped=skipped,
         split=split,
+        policies=policies,
     )
 
 

@@ -604,6 +604,9 @@ def render_markdown(
         table = metrics_table(summary, env_id, with_ci=True)
         if table is not None:
             lines.append(table.to_markdown())
+            ran = plan_json.get("policies", {}).get(env_id, {})
+            if ran:
+                lines += [f"- {agent} played {policy}" for agent, policy in ran.items()] + [""]
     for env_id in plan_json["env_ids"]:
         table = ablation_table(summary, env_id)
         if table is not None:

@@ -35,6 +35,8 @@ __all__ = [
     "companion_path",
     "load_policy",
     "require_sb3",
+    "describe_policy",
+    "shipped_general_policy",
     "shipped_policies",
     "shipped_policy_path",
 ]
@@ -149,32 +151,76 @@ def _read_config(model_path: Path) -> tuple[dict[str, Any], Path]:
     return config, config_path
 
 
-def shipped_policies(policy_dir: str | Path | None = None) -> dict[str, Path]:
-    """Env id -> model zip of every policy shipped in ``policy_dir`` (default: the package's)."""
+def _shipped_configs(policy_dir: str | Path | None) -> list[tuple[dict[str, Any], Path]]:
+    """(configuration, model zip) of every complete policy shipped in ``policy_dir``."""
     policy_dir = Path(policy_dir) if policy_dir is not None else POLICY_DIR
-    found: dict[str, Path] = {}
+    found = []
     for config_path in sorted(policy_dir.glob("*.config.json")):
         model_path = config_path.with_name(config_path.name[: -len(".config.json")] + ".zip")
         try:
-            env_id = json.loads(config_path.read_text())["env_id"]
+            config = json.loads(config_path.read_text())
+            config["env_id"]
         except (OSError, ValueError, KeyError, TypeError):
             continue  # not a policy configuration
         if model_path.exists():
-            found[env_id] = model_path
+            found.append((config, model_path))
     return found
 
 
+def shipped_policies(policy_dir: str | Path | None = None) -> dict[str, Path]:
+    """Env id -> model zip of every *specialised* policy shipped in ``policy_dir`` (default:
+    the package's): one trained on that id alone. The general policy is
+    :func:`shipped_general_policy`."""
+    return {
+        config["env_id"]: model_path
+        for config, model_path in _shipped_configs(policy_dir)
+        if not config.get("general", False)
+    }
+
+
+def shipped_general_policy(policy_dir: str | Path | None = None) -> Path | None:
+    """The shipped map-general policy (encoder version 3, trained over several worlds), or
+    None when none is shipped. With several, the first by file name."""
+    for config, model_path in _shipped_configs(policy_dir):
+        if config.get("general", False):
+            return model_path
+    return None
+
+
 def shipped_policy_path(env_id: str, policy_dir: str | Path | None = None) -> Path:
-    """The shipped model for ``env_id``; raises :class:`PolicyNotFoundError` naming the ids
-    that have one."""
+    """The shipped model for ``env_id``: the policy specialised for that id when one is
+    shipped, else the general policy; raises :class:`PolicyNotFoundError` naming the ids
+    that have one when neither is.
+
+    ``env_id`` is compared whole: an env spec with options (``Random-v0:n_moving=8``) is
+    another world than its id's defaults, so it gets the general policy."""
     available = shipped_policies(policy_dir)
-    if env_id not in available:
-        raise PolicyNotFoundError(
-            f"no RL policy is shipped for env id {env_id!r}; shipped policies exist for "
-            f"{sorted(available)}. Train one with `dpf-gym train --env {env_id} --algo ppo "
-            "--out DIR` and pass model_path='DIR/model.zip'"
-        )
-    return available[env_id]
+    if env_id in available:
+        return available[env_id]
+    general = shipped_general_policy(policy_dir)
+    if general is not None:
+        return general
+    raise PolicyNotFoundError(
+        f"no RL policy is shipped for env id {env_id!r}, and no general policy is shipped; "
+        f"specialised policies exist for {sorted(available)}. Train one with `dpf-gym train "
+        f"--env {env_id} --algo ppo --out DIR` and pass model_path='DIR/model.zip'"
+    )
+
+
+def describe_policy(model_path: str | Path) -> str:
+    """One line naming a policy file and what it was trained on, for reports: ``"general_ppo
+    (general: trained on Dynamic600x600-v0, ...)"`` or ``"static300x150_ppo (specialised:
+    trained on Static300x150-v0 only)"``. Reads only the configuration."""
+    model_path = Path(model_path)
+    config, _ = _read_config(model_path)
+    stem = model_path.name[: -len(".zip")] if model_path.name.endswith(".zip") else model_path.name
+    if stem == "model":  # a training folder: DIR/model.zip
+        stem = f"{model_path.parent.name}/model"
+    ids = config.get("env_ids") or [config["env_id"]]
+    short = ", ".join(str(i).split("/")[-1] for i in ids)
+    if config.get("general", False):
+        return f"{stem} (general: trained on {short})"
+    return f"{stem} (specialised: trained on {short} only)"
 
 
 class LoadedPolicy:
