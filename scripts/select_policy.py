@@ -1,0 +1,138 @@
+"""Choose a training run's model on the ``tune`` split, the way the shipped policies were chosen.
+
+A run's own evaluations during training (``--eval-episodes``, 20 by default) are too noisy to
+pick a checkpoint by (DESIGN.md, "Seeds"; the 600x600 policy's log in its config shows a
+20-episode pick 12 points off its 200-episode rate). This script plays every candidate of a
+run — its checkpoints (``DIR/checkpoints/ppo_N_steps.zip``) and the trainer's own pick
+(``DIR/model.zip``) — on the same seeds of the ``tune`` split, ``--episodes-per-env`` per
+training env id (seed ``i`` plays on id ``i % n``, as in training's evaluations), prints the
+success rate of each per id, and with ``--write`` makes the best (highest mean success over
+the ids; ties: fewer timesteps) the run's ``model.zip``, keeping the trainer's pick as
+``trainer_model.zip`` and recording the whole table in ``config.json``
+(``results.tune_selection``). No test seed is played.
+
+    python scripts/select_policy.py runs/general --episodes-per-env 50 --last 6 --write
+
+Then ``dpf-gym compare`` reports the chosen model on the test split.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+
+import dpf_gym  # noqa: F401  (registers the ids)
+from dpf_gym.rl.evaluation import evaluate_over_envs
+from dpf_gym.rl.policy import load_policy
+from dpf_gym.seeds import split_seeds
+
+_STEPS = re.compile(r"_(\d+)_steps\.zip$")
+
+
+def candidates(run_dir: Path, last: int | None) -> list[tuple[str, Path]]:
+    """(label, model zip) of every checkpoint by timesteps (the ``last`` ones only), plus the
+    trainer's pick."""
+    found = []
+    for path in (run_dir / "checkpoints").glob("*_steps.zip"):
+        match = _STEPS.search(path.name)
+        if match and "vecnormalize" not in path.name:
+            found.append((int(match.group(1)), path))
+    found.sort()
+    if last is not None:
+        found = found[-last:]
+    out = [(str(steps), path) for steps, path in found]
+    pick = run_dir / "trainer_model.zip"
+    if not pick.exists():
+        pick = run_dir / "model.zip"
+    if pick.exists():
+        out.append(("trainer's pick", pick))
+    return out
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--episodes-per-env", type=int, default=50)
+    parser.add_argument("--last", type=int, default=None, help="only the last N checkpoints")
+    parser.add_argument("--write", action="store_true", help="make the best the run's model")
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    run_dir: Path = args.run_dir
+    config_path = run_dir / "config.json"
+    config = json.loads(config_path.read_text())
+    env_ids = list(config.get("env_ids") or [config["env_id"]])
+    env_kwargs = dict(config.get("env_kwargs") or {})
+    seeds = split_seeds("tune", args.episodes_per_env * len(env_ids))
+    envs = {env_id: gym.make(env_id, **env_kwargs) for env_id in env_ids}
+    space = envs[env_ids[0]].observation_space
+    table = {}
+    for label, path in candidates(run_dir, args.last):
+        started = time.perf_counter()
+        # a checkpoint has no configuration beside it: load a copy next to the run's one
+        staged = run_dir / "_candidate.zip"
+        shutil.copyfile(path, staged)
+        try:
+            policy = load_policy(staged, space)
+        finally:
+            staged.unlink()
+        merged, per_env = evaluate_over_envs(
+            policy.act, env_ids, seeds, env_kwargs=env_kwargs, envs=envs, on_reset=policy.reset
+        )
+        rates = {env_id: per_env[env_id].success_rate for env_id in env_ids}
+        mean = sum(rates.values()) / len(rates)
+        table[label] = {
+            "model": str(path.relative_to(run_dir)),
+            "mean_success_rate": mean,
+            "success_rate_by_env": rates,
+            "outcomes_by_env": {env_id: dict(per_env[env_id].outcomes) for env_id in env_ids},
+        }
+        shown = "  ".join(f"{e.split('/')[-1]} {r:5.0%}" for e, r in rates.items())
+        print(f"{label:>16s}  mean {mean:5.1%}  {shown}  ({time.perf_counter() - started:.0f} s)")
+        sys.stdout.flush()
+    if not table:
+        raise SystemExit(f"{run_dir}: no checkpoints and no model.zip to choose from")
+
+    def rank(item):
+        label, entry = item
+        steps = int(label) if label.isdigit() else 10**12
+        return (-entry["mean_success_rate"], steps)
+
+    best_label, best = sorted(table.items(), key=rank)[0]
+    print(f"best on the tune split: {best_label} ({best['mean_success_rate']:.1%})")
+    if args.write:
+        model = run_dir / "model.zip"
+        if not (run_dir / "trainer_model.zip").exists() and model.exists():
+            shutil.copyfile(model, run_dir / "trainer_model.zip")
+        shutil.copyfile(run_dir / best["model"], model)
+        results = config.setdefault("results", {})
+        results["tune_selection"] = {
+            "procedure": (
+                "every candidate played the same tune-split seeds after training (seed i on "
+                "env id i % n); the highest mean success over the ids was kept (ties: fewer "
+                "timesteps) as model.zip; the trainer's own pick is trainer_model.zip"
+            ),
+            "command": "python scripts/select_policy.py " + " ".join(argv),
+            "seeds": {"split": "tune", "first": seeds[0], "count": len(seeds)},
+            "episodes_per_env": args.episodes_per_env,
+            "candidates": table,
+            "selected": best_label,
+        }
+        results["selected_model"] = f"tune selection: {best_label}"
+        if best_label.isdigit():
+            results["selected_timesteps"] = int(best_label)
+        config_path.write_text(json.dumps(config, indent=1) + "\n")
+        print(f"wrote {model} and {config_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
