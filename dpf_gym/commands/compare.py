@@ -7,6 +7,10 @@ with the paper's figures beside ours and writes ``records.csv``, ``config.json``
 ``summary.json``, ``report.md``, the figures and a GIF into ``--out`` (default
 ``results/``). Started again with the same ``--out``, an interrupted run resumes.
 
+``--env`` takes env ids or env specs ``ID:KEY=VALUE[:KEY=VALUE...]`` (``gym.make`` options,
+e.g. ``Random-v0:movingai_map=den312d:cell_cm=10``; see
+:mod:`dpf_gym.evaluation.env_specs`), checked before any episode runs.
+
 Exit status: 0 done, 1 an episode failed, 2 bad options or a foreign ``--out`` folder,
 130 interrupted (finished episodes are kept).
 """
@@ -30,9 +34,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--env",
         dest="env_ids",
         action="append",
-        metavar="ID",
-        help="env id (repeatable; 'dpf_gym/' may be left out); default: the paper's "
-        "Static300x150-v0 and Dynamic600x600-v0",
+        metavar="SPEC",
+        help="env id, or env spec ID:KEY=VALUE[:KEY=VALUE...] with gym.make options (e.g. "
+        "Random-v0:movingai_map=den312d:cell_cm=10; values typed as in agent specs, lists "
+        "as [4,12]; checked before any episode runs); repeatable; 'dpf_gym/' may be left "
+        "out. Records name it by its canonical spec (dpf_gym/ID, options sorted by key). "
+        "Default: the paper's Static300x150-v0 and Dynamic600x600-v0",
     )
     parser.add_argument(
         "--agents",
@@ -46,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=positive_int,
         metavar="N",
         help="episodes per env (default: the paper's 100 on the static map, 50 on the "
-        "dynamic one, 50 elsewhere)",
+        "dynamic one, 50 elsewhere, env specs with options included)",
     )
     parser.add_argument(
         "--split",

@@ -41,9 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--env",
         dest="env_ids",
         action="append",
-        metavar="ID",
-        help="env id (repeatable; 'dpf_gym/' may be left out): the envs to run, or with "
-        "RESULTS the envs to keep",
+        metavar="SPEC",
+        help="env id or env spec ID:KEY=VALUE[:KEY=VALUE...] as for compare (repeatable; "
+        "'dpf_gym/' may be left out): the envs to run, or with RESULTS the envs to keep",
     )
     parser.add_argument(
         "--agents",
@@ -100,7 +100,7 @@ def _agent_list(text: str | None) -> list[str] | None:
 
 
 def _from_results(args: argparse.Namespace):
-    from dpf_gym.evaluation.compare import resolve_env_id
+    from dpf_gym.evaluation.plan import resolve_env_spec
     from dpf_gym.evaluation.records import read_records
 
     given = [
@@ -122,7 +122,7 @@ def _from_results(args: argparse.Namespace):
     if not records:
         raise SystemExit(f"{path} holds no episodes")
     if args.env_ids:
-        wanted = {resolve_env_id(name) for name in args.env_ids}
+        wanted = {resolve_env_spec(name) for name in args.env_ids}
         records = [r for r in records if r.env_id in wanted]
     agents = _agent_list(args.agents)
     if agents:

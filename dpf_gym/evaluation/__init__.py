@@ -1,6 +1,8 @@
 """Evaluation: episode runner, metric records, comparison sweeps, statistics, tables, plots.
 
 * :func:`run_episode`: one agent, one env id, one seed -> one :class:`EpisodeRecord`.
+* :mod:`~dpf_gym.evaluation.env_specs`: env specs ``ID:KEY=VALUE...`` (an id with
+  ``gym.make`` options) and their canonical names, which name the env in every record.
 * :func:`make_plan`, :func:`run_compare`: every agent over the same seeds, resumable and
   parallel (``dpf-gym compare``).
 * :func:`sweep` (:func:`make_sweep_plan`, :func:`run_sweep`): every agent over a grid of

@@ -4,7 +4,9 @@
 ``records.csv`` (finished episodes kept, a torn last line dropped, a foreign row refused),
 hands the missing jobs to a backend, appends one flushed line per finished episode, and at
 the end rewrites the file in job order, so its content does not depend on the backend or
-the number of workers. An episode depends only on its env id, cell, agent and seed, so the
+the number of workers. An episode depends only on its env id (or env spec: the job's
+``env_id`` holds its options, and each process makes the env with them), cell, agent and
+seed, so the
 records are the same row for row on every backend (timing columns aside).
 
 Backends (:func:`make_backend`):
@@ -32,6 +34,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any, Protocol
 
+from dpf_gym.evaluation.env_specs import env_short_name
 from dpf_gym.evaluation.errors import EvaluationError, SweepInterrupted
 from dpf_gym.evaluation.plan import Job, agent_params_for
 from dpf_gym.evaluation.records import (
@@ -97,11 +100,11 @@ def _warm_up(env: Any, env_id: str, agent: str) -> None:
 
 
 def _env_for(job: Job) -> Any:
-    import gymnasium as gym
-
+    from dpf_gym.evaluation.env_specs import make_env
     from dpf_gym.evaluation.factors import cell_env_kwargs
     from dpf_gym.evaluation.runner import episode_env_kwargs
 
+    # an env spec's options come from job.env_id (make_env); a sweep's cell adds its own
     kwargs = cell_env_kwargs(job.env_id, job.cell) if job.cell else {}
     # the privileged channel for the oracle only
     privileged = episode_env_kwargs(job.agent)
@@ -110,7 +113,7 @@ def _env_for(job: Job) -> Any:
     if env is None:
         while len(_ENVS) >= _MAX_ENVS:
             _ENVS.pop(next(iter(_ENVS))).close()
-        env = _ENVS[key] = gym.make(job.env_id, **kwargs, **privileged)
+        env = _ENVS[key] = make_env(job.env_id, **kwargs, **privileged)
     return env
 
 
@@ -496,7 +499,8 @@ def run_jobs(
             done[job.row_key] = record
             where = " ".join(f"{n}={v}" for n, v in job.cell)
             bar.set_postfix_str(
-                f"{record.agent} {record.env_id.split('/')[-1]} {where}".rstrip(), refresh=False
+                f"{record.agent} {env_short_name(record.env_id)} {where}".rstrip(),
+                refresh=False,
             )
             bar.update(1)
 

@@ -27,6 +27,7 @@ from typing import Any
 
 from dpf_gym.evaluation import backends
 from dpf_gym.evaluation.backends import run_job
+from dpf_gym.evaluation.env_specs import env_slug
 from dpf_gym.evaluation.errors import CompareError, SweepInterrupted
 from dpf_gym.evaluation.plan import (
     ABLATIONS,
@@ -116,14 +117,15 @@ class CompareResult:
 
 
 def env_facts(env_id: str, seed: int) -> dict[str, Any]:
-    """Facts the report quotes about an env: speed, grid, shortest path at ``seed``."""
-    import gymnasium as gym
+    """Facts the report quotes about an env (id or spec): speed, grid, shortest path at
+    ``seed``."""
     import numpy as np
 
+    from dpf_gym.evaluation.env_specs import make_env
     from dpf_gym.grid import cm_to_cell
     from dpf_gym.planning import shortest_path
 
-    env = gym.make(env_id)
+    env = make_env(env_id)
     try:
         _, info = env.reset(seed=seed)
         prior = info["map_prior"]
@@ -187,8 +189,8 @@ def make_figures(
             )
 
     static_env, dynamic_env, showcase = _figure_targets(plan)
-    static_slug = static_env.split("/")[-1]
-    dynamic_slug = dynamic_env.split("/")[-1]
+    static_slug = env_slug(static_env)
+    dynamic_slug = env_slug(dynamic_env)
     traces = {}
     for agent in plan.agents_by_env[static_env]:
         traces[agent] = trace_episode(
@@ -233,7 +235,7 @@ def make_figures(
     for env_id in plan.env_ids:
         if not plan.agents_by_env[env_id]:
             continue
-        name = f"metrics_{env_id.split('/')[-1]}.png"
+        name = f"metrics_{env_slug(env_id)}.png"
         plots.plot_metric_boxes(records, env_id, out_dir / name)
         figures.append((name, f"Metrics per agent on {env_id}"))
     return figures, warnings

@@ -274,9 +274,11 @@ def replay(
 ) -> FailureState:
     """Play one episode (as :func:`~dpf_gym.evaluation.runner.run_episode` does, so the same
     id, spec and seed give the same episode) and keep what :func:`diagnose` and
-    :func:`plot_failure` need, the env's true state at the end included."""
-    import gymnasium as gym
+    :func:`plot_failure` need, the env's true state at the end included.
 
+    ``env_id`` may be an env spec (a record's canonical name, ``ID:KEY=VALUE...``): the env
+    is made with its options, and ``env_kwargs`` are added to them."""
+    from dpf_gym.evaluation.env_specs import make_env
     from dpf_gym.physics import MOTION_CODES
 
     motion_names = {code: name for name, code in MOTION_CODES.items()}
@@ -284,7 +286,7 @@ def replay(
         from dpf_gym.evaluation.plan import agent_params_for
 
         agent_params = agent_params_for(agent, env_id)
-    env = gym.make(env_id, **dict(env_kwargs or {}))
+    env = make_env(env_id, **dict(env_kwargs or {}))
     positions: list[np.ndarray] = []
     body_positions: list[np.ndarray] = []
     body_velocities: list[np.ndarray] = []
@@ -684,8 +686,11 @@ def plot_failure(state: FailureState, cause: Cause, path: str | Path) -> Path:
 
 # -- many failures -------------------------------------------------------------------------------
 def picture_name(record: EpisodeRecord) -> str:
-    """``AGENT_ENV_SEED.png`` with anything but letters, digits, ``.``, ``-`` made ``_``."""
-    env = record.env_id.split("/")[-1]
+    """``AGENT_ENV_SEED.png`` with anything but letters, digits, ``.``, ``-`` made ``_``
+    (``ENV`` the env id or spec without ``dpf_gym/``)."""
+    from dpf_gym.evaluation.env_specs import env_short_name
+
+    env = env_short_name(record.env_id)
     raw = f"{record.agent}_{env}_{record.seed}"
     return re.sub(r"[^A-Za-z0-9.\-]+", "_", raw) + ".png"
 

@@ -3,7 +3,8 @@
 The ``oracle`` agent (privileged: it knows the bodies' true future) says per episode whether
 a contact-free timed path exists at all (``oracle_solvable``) and how early it arrives
 (``oracle_travel_time_s``). :func:`join_oracle` copies both onto every record of the same
-env id and seed; :func:`yardstick` then gives, per agent, its success on the seeds the
+env id and seed (the env's full name: two env specs of one id, ``Random-v0:n_moving=2`` and
+``Random-v0:n_moving=6``, are two envs and never join); :func:`yardstick` then gives, per agent, its success on the seeds the
 oracle could solve (with a Wilson 95% interval) and the mean ratio of its travel time to the
 oracle's over its successes. Privileged rows are labelled by :func:`agent_label`.
 """
@@ -15,6 +16,7 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+from dpf_gym.evaluation.env_specs import env_short_name
 from dpf_gym.evaluation.plan import agent_label, order_agents
 from dpf_gym.evaluation.records import EpisodeRecord
 from dpf_gym.evaluation.report import Table, fmt, fmt_rate
@@ -86,7 +88,7 @@ def yardstick_table(records: Sequence[EpisodeRecord], env_id: str):
         return None
     oracle = by_agent[ORACLE_AGENT]
     table = Table(
-        title=f"Against the oracle on {env_id.split('/')[-1]}",
+        title=f"Against the oracle on {env_short_name(env_id)}",
         columns=["agent", "success on oracle-solvable seeds", "time / oracle [ok]", "n [ok]"],
         caption=(
             f"The oracle (SIPP on the bodies' true future) found a safe timed path on "

@@ -1,7 +1,8 @@
 """What an evaluation runs: plans of jobs (agents x env ids x seeds, or x factor cells).
 
-Every name and number is checked here, before any episode runs: env ids, agent specs, seed
-split and offset, episode counts, factors. A plan lists its jobs in the canonical order of
+Every name and number is checked here, before any episode runs: env ids and env specs
+(:mod:`dpf_gym.evaluation.env_specs`), agent specs, seed split and offset, episode counts,
+factors. A plan lists its jobs in the canonical order of
 ``records.csv`` and the configuration a results folder stores (``config.json``).
 
 * :class:`ComparePlan` / :func:`make_plan`: ``dpf-gym compare``, every agent on every env id
@@ -49,6 +50,7 @@ __all__ = [
     "registered_agents",
     "resolve_agents",
     "resolve_env_id",
+    "resolve_env_spec",
     "valid_env_ids",
 ]
 
@@ -89,8 +91,12 @@ FORMAT_VERSION = 2
 
 @dataclass(frozen=True)
 class Job:
-    """One episode: an agent spec on an env id with a seed, in a cell of factor values
-    (``()`` in a comparison; see :mod:`dpf_gym.evaluation.factors`)."""
+    """One episode: an agent spec on an env with a seed, in a cell of factor values
+    (``()`` in a comparison; see :mod:`dpf_gym.evaluation.factors`).
+
+    ``env_id`` is an env id or the canonical name of an env spec (``ID:KEY=VALUE...``, see
+    :mod:`dpf_gym.evaluation.env_specs`): the job carries the env's ``gym.make`` options in
+    it (:attr:`env_kwargs`), and every process that runs it rebuilds them from it."""
 
     env_id: str
     agent: str
@@ -101,6 +107,13 @@ class Job:
     def key(self) -> tuple[str, str, int]:
         """``(env_id, agent, seed)``, as :attr:`EpisodeRecord.key`."""
         return (self.env_id, self.agent, self.seed)
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The ``gym.make`` options of :attr:`env_id` (empty for a plain id)."""
+        from dpf_gym.evaluation.env_specs import env_kwargs
+
+        return env_kwargs(self.env_id)
 
     @property
     def extra(self) -> tuple[str, ...]:
@@ -197,6 +210,22 @@ def resolve_env_id(name: str) -> str:
     raise CompareError(f"unknown env id {name!r}; valid env ids: {', '.join(valid)}")
 
 
+def resolve_env_spec(name: str) -> str:
+    """An env id or env spec (``ID:KEY=VALUE...``) as its canonical name, checked by building
+    the env with its options (:func:`dpf_gym.evaluation.env_specs.parse_env_spec`); a plain
+    id gives its full id, as :func:`resolve_env_id`.
+
+    Raises:
+        CompareError: an unknown id; :class:`~dpf_gym.evaluation.env_specs.EnvSpecError`
+            (a CompareError) for a malformed spec or an option the env refuses.
+    """
+    if ":" not in name:
+        return resolve_env_id(name.strip())
+    from dpf_gym.evaluation.env_specs import canonical_env_spec
+
+    return canonical_env_spec(name)
+
+
 def registered_agents() -> list[str]:
     """The agent names of :data:`dpf_gym.agents.AGENTS`, in :data:`AGENT_ORDER`."""
     from dpf_gym.agents import AGENTS
@@ -239,11 +268,16 @@ def resolve_agents(names: Iterable[str] | None) -> tuple[str, ...]:
 def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
     """Parameters an agent spec needs for an env: ``env_id`` for an agent whose ``Params``
     has that field (a learned policy is trained per env id) and that its spec does not set,
-    none otherwise."""
+    none otherwise. For an env spec the agent gets its registered id (the policy shipped
+    for that id; a general policy acts on any world)."""
     from dpf_gym.agents import AGENTS, agent_base_name
 
     if ":" in agent and "env_id=" in agent:
         return {}
+    if ":" in env_id:
+        from dpf_gym.evaluation.env_specs import env_base_id
+
+        env_id = env_base_id(env_id)
     agent = agent_base_name(agent)
     params_cls = getattr(AGENTS[agent], "Params", None)
     if params_cls is not None and dataclasses.is_dataclass(params_cls):
@@ -255,10 +289,10 @@ def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
 
 
 def has_moving_bodies(env_id: str) -> bool:
-    """Whether an env id has moving bodies (where the ablations mean something)."""
-    import gymnasium as gym
+    """Whether an env id or spec has moving bodies (where the ablations mean something)."""
+    from dpf_gym.evaluation.env_specs import make_env
 
-    env = gym.make(env_id)
+    env = make_env(env_id)
     try:
         world = env.unwrapped.config.world
         return bool(world.moving_bodies) or (world.random is not None and world.random.n_moving > 0)
@@ -278,10 +312,13 @@ def make_plan(
     """Check every name and number and decide what runs, before any episode runs.
 
     Args:
-        env_ids: env ids (``dpf_gym/`` may be left out); None for the paper's two.
+        env_ids: env ids or env specs ``ID:KEY=VALUE...`` (``dpf_gym/`` may be left out;
+            see :mod:`dpf_gym.evaluation.env_specs`); None for the paper's two. Each is
+            named by its canonical name in the plan (and so in the records).
         agents: agent names; None for every registered agent.
         episodes: episodes per env id; None for the paper's numbers (100 on the static map,
-            50 on the dynamic one, :data:`DEFAULT_EPISODES` elsewhere).
+            50 on the dynamic one, :data:`DEFAULT_EPISODES` elsewhere, a spec with options
+            included).
         seed: offset of the first seed within the split; env ``e`` runs the split's seeds
             ``start + seed .. start + seed + episodes(e) - 1``.
         note: called with a line for each agent skipped on an env, and with the warning
@@ -291,8 +328,9 @@ def make_plan(
             them when ``agents`` is None (the default run).
 
     Raises:
-        CompareError: an unknown env id or agent (the message lists the valid names), or an
-            episode count below 1, or a seed below 0.
+        CompareError: an unknown env id or agent (the message lists the valid names), an
+            env spec the env refuses (:class:`~dpf_gym.evaluation.env_specs.EnvSpecError`),
+            an episode count below 1, or a seed below 0.
     """
     if episodes is not None and (
         isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1
@@ -306,7 +344,7 @@ def make_plan(
         raise CompareError(f"unknown --split {split!r}; valid splits: {', '.join(SPLITS)}")
     resolved_envs: list[str] = []
     for name in env_ids if env_ids else list(PAPER_EPISODES):
-        env_id = resolve_env_id(name)
+        env_id = resolve_env_spec(name)
         if env_id not in resolved_envs:
             resolved_envs.append(env_id)
     with_ablations = agents is None if ablations is None else bool(ablations)
@@ -370,18 +408,24 @@ def cannot_run(agent: str, env_id: str) -> str | None:
 
     An agent whose optional library is missing (an ImportError naming its extra, e.g.
     ``orca`` without ``dpf_gym[baselines]``) is skipped with that note, and so is an agent
-    that takes the env id (a learned policy) when no policy is shipped for the env. Any
+    that takes the env id (a learned policy) when no policy is shipped for the env or, on an
+    env spec, when its policy refuses the spec's world at reset. Any
     other agent that fails to build is a bug, and the error propagates.
     """
-    import gymnasium as gym
-
     from dpf_gym.agents import make_agent
+    from dpf_gym.evaluation.env_specs import make_env
 
-    env = gym.make(env_id)
+    env = make_env(env_id)
     try:
         params = agent_params_for(agent, env_id)
         try:
-            make_agent(agent, env.observation_space, env.action_space, **params)
+            instance = make_agent(agent, env.observation_space, env.action_space, **params)
+            if "env_id" in params and ":" in env_id:
+                # a policy of the spec's id may refuse the spec's world, at reset: say so now
+                from dpf_gym.evaluation.runner import agent_reset_info
+
+                observation, info = env.reset(seed=0)
+                instance.reset(observation, agent_reset_info(info, instance))
         except ImportError as error:  # an optional extra is not installed
             return str(error)
         except Exception as error:  # noqa: BLE001 - a missing policy may raise anything
@@ -534,6 +578,11 @@ def make_sweep_plan(
             bad numbers, or no agent that can run.
     """
     note = note or _note_to_stderr
+    if ":" in env_id:
+        raise EvaluationError(
+            f"dpf-gym sweep takes a plain env id, not the env spec {env_id!r}: give the "
+            "options as factors with one value each (e.g. --factor n_moving=6)"
+        )
     env_id = resolve_env_id(env_id)
     _check_numbers(episodes, seed, split, what="cell")
     from dpf_gym.seeds import SPLITS, SplitError, split_seeds

@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from dpf_gym.evaluation.env_specs import env_short_name
 from dpf_gym.evaluation.plan import agent_label, order_agents
 
 __all__ = [
@@ -140,7 +141,7 @@ def ablation_table(summary: Mapping[str, Any], env_id: str) -> Table | None:
         agents += [base] + [a for a in variants if a.split(":", 1)[0] == base]
     agents += [a for a in variants if a not in agents]
     table = metrics_table(
-        summary, env_id, agents=agents, title=f"Ablations on {env_id.split('/')[-1]}"
+        summary, env_id, agents=agents, title=f"Ablations on {env_short_name(env_id)}"
     )
     return table
 
@@ -191,7 +192,7 @@ def paired_table(paired: Mapping[str, Any], env_id: str) -> Table | None:
     agents = _ordered(list(by_agent))
     reference = next(iter(by_agent.values()))["reference"]
     table = Table(
-        title=f"Paired against {reference} on {env_id.split('/')[-1]} (same seeds)",
+        title=f"Paired against {reference} on {env_short_name(env_id)} (same seeds)",
         columns=[
             "agent",
             "seeds",
@@ -285,7 +286,7 @@ def table_i(summary: Mapping[str, Any], env_id: str = STATIC_ENV) -> Table | Non
         for a in agents
     ]
     table = Table(
-        title=f"Table I: static map {env_id.split('/')[-1]}, paper vs ours",
+        title=f"Table I: static map {env_short_name(env_id)}, paper vs ours",
         columns=["", *headers],
         caption=(
             "Ours: means; travel and length over the successful episodes, plan time and "
@@ -329,7 +330,7 @@ def table_ii(
     n_ok = entry["counts"]["success"]
     statistics = (("STD", "std"), ("Mean", "mean"), ("Median", "median"), ("Lowest", "min"))
     table = Table(
-        title=f"Table II: Dynamic D-PF ({agent}) on {env_id.split('/')[-1]}, paper vs ours",
+        title=f"Table II: Dynamic D-PF ({agent}) on {env_short_name(env_id)}, paper vs ours",
         columns=["", *(label for label, _ in statistics)],
         caption=(
             f"Ours: travel and length over the {n_ok} successful of {entry['episodes']} "
@@ -399,7 +400,7 @@ def metrics_table(
     if not agents:
         return None
     table = Table(
-        title=title or f"All agents on {env_id.split('/')[-1]}",
+        title=title or f"All agents on {env_short_name(env_id)}",
         columns=["", *(agent_label(a) for a in agents)],
         caption=(
             "Rates with Wilson 95% intervals; means; [ok] over the successful episodes only, "
@@ -573,7 +574,7 @@ def render_markdown(
     first = SPLITS[split].start + plan_json["seed"]
     lines.append(
         f"Env ids: {', '.join(plan_json['env_ids'])}; episodes per env: "
-        + ", ".join(f"{k.split('/')[-1]} {v}" for k, v in plan_json["episodes"].items())
+        + ", ".join(f"{env_short_name(k)} {v}" for k, v in plan_json["episodes"].items())
         + f"; seeds of the **{split}** split from {first}; agents: "
         + f"{', '.join(plan_json['agents'])}."
     )

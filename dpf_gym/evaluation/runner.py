@@ -73,14 +73,17 @@ def run_episode(
     end episodes.
 
     Args:
-        env_id: a registered id, e.g. ``"dpf_gym/Static300x150-v0"``.
+        env_id: a registered id, e.g. ``"dpf_gym/Static300x150-v0"``, or an env spec
+            (``"dpf_gym/Random-v0:n_moving=6"``, :mod:`dpf_gym.evaluation.env_specs`): the
+            env is made with the spec's options, and the record's ``env_id`` holds it as
+            given.
         agent_name: a key of :data:`dpf_gym.agents.AGENTS` or an agent spec
             (``"dpf:switching=false"``); the record's ``agent`` column holds it as given.
         seed: the env's reset seed.
-        env_kwargs: overrides for ``gym.make``.
+        env_kwargs: overrides for ``gym.make`` (added to, and overriding, the spec's).
         agent_params: parameters for :func:`dpf_gym.agents.make_agent` (added to the spec's).
         on_step: optional callback after each step (rendering, tracing).
-        env: an already made env to reuse (its id must be ``env_id``). For a privileged
+        env: an already made env to reuse (made from ``env_id``, with its options). For a privileged
             agent (``privileged = True``, the oracle) it must have the privileged channel on
             (``privileged_info=True``); if it has not, a privileged env is made instead.
 
@@ -94,7 +97,9 @@ def run_episode(
         env = None
     own_env = env is None
     if env is None:
-        env = gym.make(env_id, **episode_env_kwargs(agent_name, env_kwargs))
+        from dpf_gym.evaluation.env_specs import make_env
+
+        env = make_env(env_id, **episode_env_kwargs(agent_name, env_kwargs))
     try:
         agent = make_agent(
             agent_name, env.observation_space, env.action_space, **(agent_params or {})

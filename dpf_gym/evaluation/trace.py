@@ -85,17 +85,16 @@ def trace_episode(
     """Run and trace one episode.
 
     Args:
-        env_id, agent, seed: as in ``records.csv``.
+        env_id, agent, seed: as in ``records.csv`` (``env_id`` may be an env spec).
         agent_params: the agent's parameters (see :func:`~dpf_gym.evaluation.compare.agent_params_for`).
         frame_every: render a frame every this many control steps (plus the first and last
             and, with ``frame_at_switch``, each step where the agent switched paths); None
             renders nothing.
     """
-    import gymnasium as gym
-
+    from dpf_gym.evaluation.env_specs import make_env
     from dpf_gym.evaluation.runner import episode_env_kwargs
 
-    env = gym.make(
+    env = make_env(  # an env spec's options too
         env_id,
         render_mode="rgb_array" if frame_every else None,
         **episode_env_kwargs(agent),  # the privileged channel for a privileged agent only

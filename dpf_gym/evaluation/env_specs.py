@@ -1,0 +1,263 @@
+"""Env specs: an env id with ``gym.make`` options, ``ID[:KEY=VALUE[:KEY=VALUE...]]``.
+
+``dpf-gym compare --env`` (and ``dpf-gym explain``) take a spec wherever they take an env id,
+so agents can be compared on held-out worlds without registering a new id::
+
+    Random-v0:movingai_map=den312d:cell_cm=10
+    Random-v0:static_density=0.2:n_moving=6
+
+``dpf_gym/`` may be left out of the id. Values are typed as in agent specs
+(:func:`dpf_gym.agents.parse_agent_spec`): ``true``/``false``, ``none``, integers, floats,
+JSON lists (``[4,12]``, read with :func:`json.loads`), or else strings (a value cannot
+contain ``:``). Each key is
+an option of ``gym.make(id, **options)`` (a field of the env config; see
+:meth:`dpf_gym.config.EnvConfig.with_overrides`).
+
+**The canonical name** (:attr:`EnvSpec.name`) is the full id (``dpf_gym/`` prefixed) followed
+by the options *sorted by key*, each value written so that it reads back as the same value
+(booleans ``true``/``false``, ``none``, numbers with ``repr``, lists as compact JSON): ``"Random-v0:n_moving=1:cell_cm=10"`` is
+``"dpf_gym/Random-v0:cell_cm=10:n_moving=1"``. A spec without options is its plain id, so a
+plain id names its env exactly as before. The canonical name is the env's name everywhere a
+run stores one: the ``env_id`` column of ``records.csv``, ``config.json`` and its resume
+check, ``summary.json``, the report's tables and figures, and the oracle join (by env and
+seed: two specs of one id never join). Every process that runs an episode rebuilds the
+``gym.make`` options from that name (:func:`make_env`), so a job needs to carry nothing else.
+
+:func:`parse_env_spec` checks a spec before any episode runs: the id must be registered and
+the env must build with the options; otherwise :class:`EnvSpecError` names the spec, the bad
+key and what to change.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from typing import Any
+
+from dpf_gym.evaluation.errors import EvaluationError
+
+__all__ = [
+    "RESERVED_OPTIONS",
+    "EnvSpec",
+    "EnvSpecError",
+    "canonical_env_spec",
+    "env_base_id",
+    "env_kwargs",
+    "env_short_name",
+    "env_slug",
+    "make_env",
+    "parse_env_spec",
+    "split_env_spec",
+]
+
+#: options a spec may not set: the runner sets ``privileged_info`` for privileged agents only,
+#: and rendering is chosen by whoever draws
+RESERVED_OPTIONS: tuple[str, ...] = ("privileged_info", "render_mode")
+
+_PREFIX = "dpf_gym/"
+
+
+class EnvSpecError(EvaluationError):
+    """An env spec that cannot be read or built: unknown id, malformed ``KEY=VALUE``, an
+    option the env does not have, or a value it refuses. The message names the spec and the
+    key, and says what to change."""
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """A parsed env spec: the full registered ``env_id`` and its options sorted by key."""
+
+    env_id: str
+    options: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def kwargs(self) -> dict[str, Any]:
+        """The ``gym.make`` options (fresh copies of list values)."""
+        return {key: json.loads(json.dumps(value)) for key, value in self.options}
+
+    @property
+    def name(self) -> str:
+        """The canonical spec string (see the module doc)."""
+        return self.env_id + "".join(
+            f":{key}={format_spec_value(value)}" for key, value in self.options
+        )
+
+    def __str__(self) -> str:
+        return self.name
+
+
+def spec_value(text: str) -> Any:
+    """A spec value typed: ``true``/``false``, ``none``/``null``, int, float, JSON list,
+    or else the stripped string.
+
+    Raises:
+        ValueError: a value that starts like a JSON list (``[``) but is not valid JSON.
+    """
+    text = text.strip()
+    lowered = text.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    if lowered in ("none", "null"):
+        return None
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    if text[:1] == "[":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ValueError(f"{text!r} is not valid JSON ({error.msg})") from None
+    return text
+
+
+def format_spec_value(value: Any) -> str:
+    """A value as the canonical name writes it; :func:`spec_value` reads it back as ``value``."""
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value, separators=(",", ":"), sort_keys=True)
+    return str(value)
+
+
+def _resolve_id(name: str, spec: str) -> str:
+    from dpf_gym import ENV_IDS
+
+    valid = list(ENV_IDS)
+    for candidate in (name, f"{_PREFIX}{name}"):
+        if candidate in valid:
+            return candidate
+    raise EnvSpecError(
+        f"unknown env id {name!r} in env spec {spec!r}; valid env ids: {', '.join(valid)}"
+    )
+
+
+def split_env_spec(spec: str) -> EnvSpec:
+    """Read a spec's id and options, without building the env (cheap: what each episode's
+    process does with a job's canonical name).
+
+    Raises:
+        EnvSpecError: an empty spec, an unknown id, a part that is not ``KEY=VALUE``, a key
+            set twice, a reserved key (:data:`RESERVED_OPTIONS`) or a malformed JSON value.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise EnvSpecError(f"an env spec must be a non-empty string, got {spec!r}")
+    name, *pairs = [part.strip() for part in spec.strip().split(":")]
+    env_id = _resolve_id(name, spec)
+    options: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        key = key.strip()
+        if not sep or not key or not text.strip():
+            raise EnvSpecError(
+                f"env spec {spec!r}: {pair!r} is not KEY=VALUE (write "
+                "ID:KEY=VALUE:KEY=VALUE, e.g. Random-v0:static_density=0.2:n_moving=6)"
+            )
+        if key in options:
+            raise EnvSpecError(f"env spec {spec!r} sets {key!r} twice; give each option once")
+        if key in RESERVED_OPTIONS:
+            raise EnvSpecError(
+                f"env spec {spec!r}: option {key!r} cannot be set in a spec (the runner "
+                "chooses it); leave it out"
+            )
+        try:
+            value = spec_value(text)
+        except ValueError as error:
+            raise EnvSpecError(f"env spec {spec!r}: option {key!r}: {error}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise EnvSpecError(f"env spec {spec!r}: option {key!r} must be a finite number")
+        options[key] = value
+    return EnvSpec(env_id, tuple(sorted(options.items())))
+
+
+def _bad_keys(spec: EnvSpec, error: Exception) -> list[str]:
+    """The options an env refused: those its message names, else those that fail alone."""
+    import gymnasium as gym
+
+    # an unknown option's message lists the valid ones after the unknown: read only its start
+    message = str(error).split("valid options")[0]
+    keys = [key for key, _ in spec.options]
+    named = [
+        key
+        for key in keys
+        if re.search(rf"(?<![A-Za-z0-9_]){re.escape(key)}(?![A-Za-z0-9_])", message)
+    ]
+    if len(named) == 1 or (named and len(named) < len(keys)):
+        return named
+    alone = []
+    for key, value in spec.options:
+        try:
+            gym.make(spec.env_id, **{key: value}).close()
+        except Exception:  # noqa: BLE001 - any refusal of this key alone
+            alone.append(key)
+    return alone or named or keys
+
+
+def parse_env_spec(spec: str, validate: bool = True) -> EnvSpec:
+    """``"ID:KEY=VALUE:..."`` -> :class:`EnvSpec`, checked by building the env (``validate``):
+    ``gym.make(id, **options)`` must succeed, so a bad key or value fails here, not mid-run.
+
+    Raises:
+        EnvSpecError: what is wrong (see :func:`split_env_spec`), or the option(s) the env
+            refused with its reason (for an unknown key, the valid option names).
+    """
+    parsed = split_env_spec(spec)
+    if validate and parsed.options:
+        import gymnasium as gym
+
+        try:
+            gym.make(parsed.env_id, **parsed.kwargs).close()
+        except (TypeError, ValueError, OSError) as error:
+            bad = _bad_keys(parsed, error)
+            reason = str(error).split(" was raised from the environment creator")[0]
+            which = "option" if len(bad) == 1 else "options"
+            raise EnvSpecError(
+                f"env spec {spec!r}: {parsed.env_id} refuses {which} "
+                f"{', '.join(repr(k) for k in bad)}: {reason}. Fix or remove "
+                f"{'it' if len(bad) == 1 else 'them'} (dpf-gym envs lists the ids; the "
+                "options are the env config's fields)"
+            ) from None
+    return parsed
+
+
+def canonical_env_spec(spec: str, validate: bool = True) -> str:
+    """The canonical name of a spec (see the module doc); a plain id gives its full id."""
+    return parse_env_spec(spec, validate=validate).name
+
+
+def env_base_id(spec: str) -> str:
+    """The registered id a spec (canonical or not) starts with."""
+    return split_env_spec(spec).env_id
+
+
+def env_kwargs(spec: str) -> dict[str, Any]:
+    """The ``gym.make`` options of a spec (empty for a plain id)."""
+    return split_env_spec(spec).kwargs
+
+
+def make_env(spec: str, **kwargs: Any):
+    """``gym.make`` of a spec: its id with its options and ``kwargs`` (which win)."""
+    import gymnasium as gym
+
+    parsed = split_env_spec(spec)
+    return gym.make(parsed.env_id, **{**parsed.kwargs, **kwargs})
+
+
+def env_short_name(spec: str) -> str:
+    """A spec as titles show it: without the ``dpf_gym/`` prefix."""
+    return spec.removeprefix(_PREFIX)
+
+
+def env_slug(spec: str) -> str:
+    """A spec as file names use it: the short name, anything but letters, digits, ``.``,
+    ``-``, ``=`` made ``_`` (a plain id is its name after ``dpf_gym/``)."""
+    return re.sub(r"[^A-Za-z0-9.\-=]+", "_", env_short_name(spec)).strip("_")
