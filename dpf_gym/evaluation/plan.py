@@ -274,16 +274,13 @@ def resolve_agents(names: Iterable[str] | None) -> tuple[str, ...]:
 def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
     """Parameters an agent spec needs for an env: ``env_id`` for an agent whose ``Params``
     has that field (a learned policy is trained per env id) and that its spec does not set,
-    none otherwise. For an env spec the agent gets its registered id (the policy shipped
-    for that id; a general policy acts on any world)."""
+    none otherwise. An env spec with options is passed whole: no specialised policy is
+    shipped for it (its world is not the id's own), so ``rl`` plays the general policy
+    (:func:`dpf_gym.rl.policy.shipped_policy_path`)."""
     from dpf_gym.agents import AGENTS, agent_base_name
 
     if ":" in agent and "env_id=" in agent:
         return {}
-    if ":" in env_id:
-        from dpf_gym.evaluation.env_specs import env_base_id
-
-        env_id = env_base_id(env_id)
     agent = agent_base_name(agent)
     params_cls = getattr(AGENTS[agent], "Params", None)
     if params_cls is not None and dataclasses.is_dataclass(params_cls):
