@@ -244,6 +244,12 @@ def test_unshipped_env_id_without_a_general_policy_names_the_ids_that_have_one(
     assert "dpf_gym/Random-v0" in str(error.value) and "general" in str(error.value)
 
 
+def test_general_flag_and_a_model_path_together_are_refused(trained_run: Path) -> None:
+    env = gym.make(STATIC)
+    with pytest.raises(ValueError, match="general=True.*model_path"):
+        make_rl_agent(env, general=True, model_path=str(trained_run / "model.zip"))
+
+
 def test_agent_without_env_id_or_model_path_says_what_it_needs() -> None:
     env = gym.make(STATIC)
     with pytest.raises(ValueError, match="env_id"):

@@ -1,7 +1,9 @@
 """``RLAgent``: a policy trained by ``dpf-gym train`` (stable-baselines3 PPO or SAC).
 
 ``make_agent("rl", observation_space, action_space, env_id=ID)`` loads the policy shipped
-for ``ID`` in ``dpf_gym/policies/``; ``model_path=PATH`` loads another (a model zip written
+for ``ID`` in ``dpf_gym/policies/``: the one specialised for that id if there is one, else
+the shipped general policy (``general=True`` picks the general one anyway);
+``model_path=PATH`` loads another (a model zip written
 by ``dpf-gym train``, with its ``config.json`` beside it). The agent encodes each raw Dict
 observation with the encoder saved in that configuration (see :mod:`dpf_gym.rl.wrappers`),
 so it needs nothing but the observation. Predictions are deterministic (the policy mean)
@@ -48,6 +50,8 @@ class RLParams(AgentParams):
         allow_other_env: act on an env other than the one the model was trained on
             (another ``env_id`` than the recorded one, or another world at reset); refused
             by default with :class:`~dpf_gym.rl.policy.PolicyEnvMismatchError`.
+        general: play the shipped general policy even on an id that has a specialised one
+            (``rl:general=true``, to set the two side by side); with ``model_path``, refused.
     """
 
     env_id: str | None = None
@@ -55,6 +59,14 @@ class RLParams(AgentParams):
     deterministic: bool = True
     device: str = "cpu"
     allow_other_env: bool = False
+    general: bool = False
+
+    def __post_init__(self) -> None:
+        if self.general and self.model_path is not None:
+            raise ValueError(
+                "RLParams: general=True plays the shipped general policy, model_path another "
+                "model; give one of them"
+            )
 
 
 class RLAgent(Agent):
@@ -67,10 +79,22 @@ class RLAgent(Agent):
         self, observation_space: spaces.Space, action_space: spaces.Space, **params: Any
     ) -> None:
         super().__init__(observation_space, action_space, **params)
-        from dpf_gym.rl.policy import load_policy, shipped_policy_path
+        from dpf_gym.rl.policy import (
+            PolicyNotFoundError,
+            load_policy,
+            shipped_general_policy,
+            shipped_policy_path,
+        )
 
         if self.params.model_path is not None:
             model_path = self.params.model_path
+        elif self.params.general:
+            model_path = shipped_general_policy()
+            if model_path is None:
+                raise PolicyNotFoundError(
+                    "rl:general=true: no general policy is shipped in dpf_gym/policies/; "
+                    "train one with `dpf-gym train --env A --env B --encoder-version 3`"
+                )
         elif self.params.env_id is not None:
             model_path = shipped_policy_path(self.params.env_id)
         else:
