@@ -83,7 +83,7 @@ from dpf_gym.planning.alternatives import (
 )
 from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
 from dpf_gym.planning.obstacles import first_conflict, stamp_perceived
-from dpf_gym.planning.smoothing import segments_free
+from dpf_gym.planning.smoothing import segments_free, taut_path
 
 __all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]  # safe_velocity: re-exported
 
@@ -138,6 +138,18 @@ class DPFParams(SafetyParams):
             It is off while a moving body is tracked: there, a lagging command costs
             collisions (measured: 54/60 successes at 0.5 against 58/60 unfiltered on
             Dynamic600x600 train seeds 0-59), so evasive moves are never delayed.
+        taut_passes: passes of :func:`~dpf_gym.planning.smoothing.taut_path` (resample
+            every cell, shortcut again on the plan grid) applied to every candidate after
+            :func:`~dpf_gym.planning.candidate_paths` and before the path-net, the routes
+            and eq. 6 are built on them (0 = off, the paper's candidates as generated).
+        yield_horizon_cm: with ``local_controller`` ``"tracker"`` or ``"orca"``: when a
+            perceived body that crosses the route (its course more than 45 deg off the
+            route's direction there) would be in conflict with the robot within this much
+            path ahead at full speed (:func:`~dpf_gym.planning.obstacles.first_conflict`,
+            ``block_margin_cm``) at least a robot radius ahead, the preferred velocity is
+            zero: the robot waits before the crossing, the local layer still keeping it
+            clear (0 = off).
+        yield_max_s: longest uninterrupted wait before a crossing; then the robot goes on.
 
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
@@ -167,6 +179,9 @@ class DPFParams(SafetyParams):
     reevaluate_s: float = 0.5
     replan_after_s: float = 4.0
     command_smoothing: float = 0.5
+    taut_passes: int = 0
+    yield_horizon_cm: float = 0.0
+    yield_max_s: float = 5.0
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
@@ -202,6 +217,8 @@ class DPFParams(SafetyParams):
         for name in ("switching", "replan"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{owner}.{name}={getattr(self, name)!r} must be true or false")
+        if not isinstance(self.taut_passes, int) or self.taut_passes < 0:
+            raise ValueError(f"{owner}.taut_passes={self.taut_passes!r} must be an int >= 0")
         if not isinstance(self.n_alternatives, int) or self.n_alternatives < 0:
             raise ValueError(f"{owner}.n_alternatives={self.n_alternatives!r} must be an int >= 0")
         if not (isinstance(self.max_stretch, (int, float)) and self.max_stretch >= 1.0):
@@ -235,6 +252,8 @@ class DPFParams(SafetyParams):
             k_rep_cm2=self.k_rep_cm2,
             slowdown_radius_cm=self.slowdown_radius_cm,
             block_margin_cm=self.block_margin_cm,
+            yield_horizon_cm=self.yield_horizon_cm,
+            yield_max_s=self.yield_max_s,
             predict_s=self.predict_s,
             switch_hysteresis_cm=self.switch_hysteresis_cm,
             reevaluate_s=self.reevaluate_s,
@@ -390,6 +409,7 @@ class DynamicDPFAgent(Agent):
         self._step = 0
         self._last_command: tuple[float, float] | None = None
         self._blocked_steps = 0
+        self._yield_steps = 0
         self._last_eval_step = -(10**9)
         self._switch_points: list[np.ndarray] = []
         self._stats["switch_points_cm"] = np.zeros((0, 2))
@@ -425,6 +445,11 @@ class DynamicDPFAgent(Agent):
         self._candidate_set: CandidateSet = candidates
         self._stats["nodes_expanded"] += candidates.nodes_expanded
         self._candidates = list(candidates.paths_cm)
+        if params.taut_passes > 0:
+            self._candidates = [
+                taut_path(path, self._plan_free, static_map.prior, max_passes=params.taut_passes)
+                for path in self._candidates
+            ]
         self._net: PathNet = build_path_net(
             self._candidates,
             self._plan_free,
@@ -567,6 +592,8 @@ class DynamicDPFAgent(Agent):
             return np.zeros(2, dtype=np.float32)
         max_speed = self.robot.max_speed_cm_s
         speed = tracker.speed() * max_speed
+        if self._yield_to_crossing(observation, px, py):
+            speed = 0.0
         want_x, want_y = dx / norm * speed, dy / norm * speed
         if self._orca is not None:
             out = self._orca.command(observation, np.array([want_x, want_y]))
@@ -574,6 +601,48 @@ class DynamicDPFAgent(Agent):
         elif self._safety is not None and observation["obstacles_mask"].any():
             want_x, want_y = self._safety.filter(observation, want_x, want_y)
         return np.array([want_x / max_speed, want_y / max_speed], dtype=np.float32)
+
+    def _yield_to_crossing(self, observation: dict[str, np.ndarray], px: float, py: float) -> bool:
+        """``yield_horizon_cm``: whether to wait for a body about to cross the route ahead."""
+        params: DPFParams = self.params  # type: ignore[assignment]
+        mask = observation["obstacles_mask"]
+        if params.yield_horizon_cm <= 0.0 or not mask.any():
+            self._yield_steps = 0
+            return False
+        samples, arcs = self._route.samples.ahead(
+            self._tracker.progress_cm, params.yield_horizon_cm
+        )
+        if len(samples) < 2:
+            self._yield_steps = 0
+            return False
+        index, body = first_conflict(
+            samples,
+            arcs,
+            px,
+            py,
+            observation["obstacles_rel_pos"],
+            observation["obstacles_vel"],
+            observation["obstacles_radius"],
+            mask,
+            self._map.robot_radius_cm,
+            params.block_margin_cm,
+            self._speed_cm_s,
+            params.predict_s,
+        )
+        crossing = False
+        if index >= 0 and arcs[index] >= self._map.robot_radius_cm:  # not yet in its way
+            a = samples[max(index - 1, 0)]
+            b = samples[min(index + 1, len(samples) - 1)]
+            tx, ty = float(b[0] - a[0]), float(b[1] - a[1])
+            vx, vy = (float(v) for v in observation["obstacles_vel"][body])
+            norms = math.hypot(tx, ty) * math.hypot(vx, vy)
+            crossing = norms > 1e-9 and abs(tx * vx + ty * vy) < math.sqrt(0.5) * norms
+        if crossing and self._yield_steps * self.robot.control_dt_s < params.yield_max_s:
+            self._yield_steps += 1
+            return True
+        if not crossing:
+            self._yield_steps = 0
+        return False
 
     def _blocked(
         self, observation: dict[str, np.ndarray], route: _Route, progress_cm: float
@@ -736,6 +805,9 @@ class DPFPlusParams(DPFParams):
 
     local_controller: Literal["potential_field", "tracker", "orca"] = "orca"
     replan: bool = False
+    switching: bool = False
+    taut_passes: int = 4
+    yield_horizon_cm: float = 25.0
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -743,24 +815,46 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
 
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
-    (``dpf_plus:local_controller=potential_field:replan=true`` is ``dpf``). Departures, each
-    measured with ``scripts/tune_dpf_plus.py`` on the first 50 ``tune`` seeds
-    (docs/tuning_dpf_plus.md):
+    (``dpf_plus:local_controller=potential_field:replan=true:switching=true:taut_passes=0:``
+    ``yield_horizon_cm=0`` is ``dpf``). Departures, each measured with
+    ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
+    successes out of 200, mean travel time T over the successes):
 
     1. ``local_controller="orca"``: the selected route is executed by the shared
        pure-pursuit tracker, whose command goes through the ``orca`` agent's ORCA layer
-       (navground, with that agent's tune-split defaults) instead of the paper's
-       potential-field controller and the safety filter. Needs ``dpf_gym[baselines]``.
+       (navground, with that agent's tune-split defaults, ``ORCAParams()``) instead of the
+       paper's potential-field controller and the safety filter. Needs
+       ``dpf_gym[baselines]``.
     2. ``replan=false``: no replanning around the perceived bodies; with ORCA as the local
-       layer, replanned detours cost collisions (600x600: 38/50 with replanning, 47/50
+       layer, replanned detours cost collisions (600x600, 50 seeds: 38/50 with, 47/50
        without).
+    3. ``taut_passes=4``: every candidate is pulled taut (:func:`~dpf_gym.planning.taut_path`:
+       resampled every cell and shortcut again on the plan grid) before the path-net, the
+       routes and eq. 6 are built. The candidates were already shortcut, but greedy
+       shortcutting keeps a subset of the grid path's own points, and D-PF's Dijkstra-descent
+       shortest path bent on the 600x600 map at a corner right in a body's lane, where A*'s
+       grid path (same octile cost) shortcut to a straight leg; the robot met the body
+       side-on there and ORCA dragged it along the lane. 600x600 without switching: length
+       854 -> 772 cm, T 113.1 -> 98.3 s, 188 -> 190/200; 300x150: 319.5 cm, no change in
+       success.
+    4. ``switching=false``: with taut candidates, switching to another candidate when a body
+       blocks the route cost collisions on the 600x600 map (182/200 with, 190/200 without;
+       810 against 772 cm), and on 300x150 it gained 2 episodes (192 against 190/200); ORCA
+       already passes the body locally. The eq. 6 selection at reset (with the bodies
+       perceived then) stays.
+    5. ``yield_horizon_cm=25``: the robot waits (preferred velocity zero, ORCA still acting)
+       while a body whose course crosses the route would be in conflict within 25 cm of
+       path ahead; 9 of the 10 failures of 4. on the 600x600 map were side impacts while
+       crossing a body's lane next to a block (``dpf-gym explain``). 600x600: 190 -> 194/200
+       (20 cm: 194 as well; 40 cm: 183), T 98.3 -> 104.3 s; 300x150: 190 -> 189/200.
 
-    Dynamic600x600, against ``dpf``: 47/50 against 43/50, smoothness 1.5 against 6.1
-    rad/m, length 853 against 886 cm. Dynamic300x150: 48/50 either way, smoothness 2.4
-    against 10.5, length 328 against 340 cm.
+    The result, against the 200-seed tune baselines: 600x600 194/200 (orca 189, oracle
+    200), T 104.3 s (oracle 97.3), 793.6 cm, smoothness 1.02 rad/m; 300x150 189/200 (orca
+    180, oracle 200), T 48.3 s (oracle 40.3), smoothness 2.61 rad/m.
 
-    Tried and not taken (same seeds): the tracker without ORCA (600x600: 45/50, smoothness
-    4.8), ORCA with replanning (38/50), a tighter stretch bound (no change).
+    Tried and not taken: a larger plan margin (600x600 with switching: 3 cm 182/200, 4 cm
+    178/200 against 190), ``switch_hysteresis_cm=60`` (no change), one taut pass instead of
+    four (identical), the tracker without ORCA and ORCA with replanning (50 seeds).
     """
 
     name: ClassVar[str] = "dpf_plus"

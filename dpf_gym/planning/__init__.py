@@ -35,6 +35,7 @@ from dpf_gym.planning.smoothing import (
     segment_is_free,
     segments_free,
     shortcut_path,
+    taut_path,
 )
 
 __all__ = [
@@ -61,6 +62,7 @@ __all__ = [
     "path_overlap",
     # smoothing
     "shortcut_path",
+    "taut_path",
     "segment_is_free",
     "segments_free",
     "polyline_length",

@@ -35,6 +35,7 @@ __all__ = [
     "segment_is_free",
     "segments_free",
     "shortcut_path",
+    "taut_path",
     "resample_polyline",
     "polyline_length",
     "to_cell_coords",
@@ -218,6 +219,43 @@ def shortcut_path(
     cells = to_cell_coords(points, map_prior)
     keep = _shortcut_kernel(np.ascontiguousarray(free, dtype=np.bool_), cells, int(patience))
     return points[keep]
+
+
+def taut_path(
+    path_cm: np.ndarray,
+    free: np.ndarray,
+    map_prior: Mapping[str, Any],
+    spacing_cm: float | None = None,
+    max_passes: int = 4,
+    tolerance_cm: float = 0.1,
+) -> np.ndarray:
+    """Pull a shortcut polyline taut: resample it, shortcut again, repeat.
+
+    :func:`shortcut_path` keeps a subset of the input's points, so its result depends on
+    which grid path it was given: two grid paths of equal octile cost through the same gap
+    can shortcut to polylines of different shape (one bending early, at a point of its own
+    grid path, where the other runs straight past the corner). Resampling the polyline every
+    ``spacing_cm`` (default: one cell) and shortcutting it again lets an anchor see points
+    in the middle of later segments; each pass is never longer than the one before and every
+    segment stays free on ``free``. Passes stop after ``max_passes`` or when one shortens the
+    path by less than ``tolerance_cm``. The first and last points are kept.
+    """
+    points = np.asarray(path_cm, dtype=np.float64).reshape(-1, 2)
+    if len(points) <= 2 or max_passes <= 0:
+        return points.copy()
+    spacing = float(map_prior["resolution_cm"]) if spacing_cm is None else float(spacing_cm)
+    if not spacing > 0:
+        raise ValueError(f"spacing_cm={spacing_cm!r} must be > 0")
+    length = polyline_length(points)
+    for _ in range(int(max_passes)):
+        candidate = shortcut_path(resample_polyline(points, spacing), free, map_prior)
+        shorter = polyline_length(candidate)
+        if shorter > length - 1e-9:
+            break
+        points, gain, length = candidate, length - shorter, shorter
+        if gain < tolerance_cm:
+            break
+    return points
 
 
 def polyline_length(points_cm: np.ndarray) -> float:

@@ -1,0 +1,133 @@
+"""``dpf_plus``'s departures from ``dpf``: taut candidate paths (issue 12).
+
+What a user relies on: :func:`dpf_gym.planning.taut_path` never lengthens a candidate and
+keeps every segment free on the inflated grid (checked by sampling segments every 0.05 cell,
+independently of the Amanatides-Woo walk the function uses); ``dpf`` with its defaults
+drives the candidates exactly as :func:`candidate_paths` returns them (the paper's method is
+unchanged); ``dpf_plus`` drives taut ones and still reaches the goal on the static map.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dpf_gym  # noqa: F401
+from dpf_gym.agents import make_agent
+from dpf_gym.agents.dpf_agent import DPFParams, DPFPlusParams
+from dpf_gym.evaluation import run_episode
+from dpf_gym.evaluation.runner import agent_reset_info
+from dpf_gym.grid import inflate
+from dpf_gym.planning import polyline_length, shortcut_path, taut_path
+from dpf_gym.planning.alternatives import candidate_paths
+
+MARGIN_CM = 2.0
+STATIC = "dpf_gym/Static300x150-v0"
+DYNAMIC_LARGE = "dpf_gym/Dynamic600x600-v0"
+
+
+def _samples_free(free: np.ndarray, path: np.ndarray, spacing: float = 0.05) -> bool:
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(int(math.ceil(np.hypot(*(b - a)) / spacing)), 1)
+        points = a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
+        rows = np.floor(points[:, 1]).astype(int)
+        cols = np.floor(points[:, 0]).astype(int)
+        inside = (rows >= 0) & (rows < free.shape[0]) & (cols >= 0) & (cols < free.shape[1])
+        if not (inside.all() and free[rows, cols].all()):
+            return False
+    return True
+
+
+def _candidates(env_id: str, seed: int):
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=seed)
+    env.close()
+    prior = info["map_prior"]
+    free = ~inflate(prior["occupancy"], prior["robot_radius_cm"] + MARGIN_CM, 1.0)
+    start, goal = obs["position"].astype(float), obs["goal"].astype(float)
+    cell = lambda xy: (int(xy[1] // prior["resolution_cm"]), int(xy[0] // prior["resolution_cm"]))  # noqa: E731
+    return prior, free, candidate_paths(free, cell(start), cell(goal), prior, start_cm=start, goal_cm=goal)
+
+
+@pytest.mark.parametrize("env_id, seed", [(STATIC, 0), (DYNAMIC_LARGE, 0), (DYNAMIC_LARGE, 1)])
+def test_taut_candidates_no_longer_and_collision_free(env_id, seed):
+    prior, free, candidates = _candidates(env_id, seed)
+    shortened = 0
+    for path in candidates.paths_cm:
+        taut = taut_path(path, free, prior, max_passes=4)
+        assert polyline_length(taut) <= polyline_length(path) + 1e-9
+        np.testing.assert_allclose(taut[0], path[0])
+        np.testing.assert_allclose(taut[-1], path[-1])
+        assert _samples_free(free, taut)
+        shortened += polyline_length(taut) < polyline_length(path) - 0.5
+    if env_id == DYNAMIC_LARGE:  # it pulls some candidate tighter than the greedy shortcut
+        assert shortened >= 1
+
+
+def test_taut_path_straightens_a_bent_path_in_open_ground():
+    free = np.ones((50, 50), dtype=bool)
+    free[20:30, 20:30] = False  # a block the path must go round
+    prior = {"resolution_cm": 1.0, "origin_cm": np.zeros(2)}
+    bent = np.array([[2.5, 2.5], [10.5, 30.5], [15.5, 35.5], [47.5, 47.5]])
+    assert _samples_free(free, bent)
+    assert len(shortcut_path(bent, free, prior)) == 3  # greedy shortcut keeps a bend
+    taut = taut_path(bent, free, prior)
+    assert _samples_free(free, taut)
+    assert polyline_length(taut) < polyline_length(shortcut_path(bent, free, prior)) - 1.0
+    np.testing.assert_allclose(taut[[0, -1]], bent[[0, -1]])
+
+
+def test_taut_path_rejects_bad_spacing_and_leaves_short_paths():
+    free = np.ones((5, 5), dtype=bool)
+    prior = {"resolution_cm": 1.0, "origin_cm": np.zeros(2)}
+    two = np.array([[0.5, 0.5], [4.5, 4.5]])
+    np.testing.assert_array_equal(taut_path(two, free, prior), two)
+    with pytest.raises(ValueError, match="spacing_cm"):
+        taut_path(np.array([[0.5, 0.5], [2.5, 0.5], [4.5, 4.5]]), free, prior, spacing_cm=0.0)
+
+
+def test_bad_taut_passes_named():
+    with pytest.raises(ValueError, match="taut_passes"):
+        DPFParams(taut_passes=-1)
+
+
+def _reset(spec: str, env_id: str, seed: int):
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=seed)
+    agent = make_agent(spec, env.observation_space, env.action_space)
+    agent.reset(obs, agent_reset_info(info, agent))
+    return agent
+
+
+def test_dpf_defaults_keep_the_papers_candidates():
+    assert DPFParams().taut_passes == 0
+    prior, free, candidates = _candidates(DYNAMIC_LARGE, 0)
+    agent = _reset("dpf", DYNAMIC_LARGE, 0)
+    paths = agent._stats["candidate_paths_cm"]
+    assert len(paths) == len(candidates.paths_cm)
+    for got, want in zip(paths, candidates.paths_cm):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_dpf_plus_drives_taut_candidates():
+    assert DPFPlusParams().taut_passes > 0
+    plain = _reset("dpf_plus:taut_passes=0", DYNAMIC_LARGE, 0)._stats["candidate_paths_cm"]
+    taut = _reset("dpf_plus", DYNAMIC_LARGE, 0)._stats["candidate_paths_cm"]
+    assert len(plain) == len(taut)
+    assert all(polyline_length(t) <= polyline_length(p) + 1e-9 for t, p in zip(taut, plain))
+    assert sum(polyline_length(taut[k]) for k in range(len(taut))) < sum(
+        polyline_length(p) for p in plain
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_dpf_plus_reaches_the_goal_on_the_static_map(seed):
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    record = run_episode(STATIC, "dpf_plus", seed)
+    astar = run_episode(STATIC, "astar", seed)
+    assert record.outcome == "success", record
+    assert record.collisions == 0
+    assert record.path_length_cm <= 1.02 * astar.path_length_cm
