@@ -157,7 +157,7 @@ def test_cli_init_from_refuses_other_env_settings(trained_run: Path, tmp_path, c
         (["--env", STATIC, "--timesteps", "-5"], "must be a positive integer"),
         (["--env", STATIC, "--env-kwargs", '{"n_beamz": 3}'], "n_beamz"),
         (["--env", STATIC, "--seed", str(EVAL_SEED_START)], "reserved for evaluation"),
-        (["--env", STATIC, "--env", DYNAMIC], "pass --encoder-version 3 (got 1)"),
+        (["--env", STATIC, "--env", DYNAMIC], "pass --encoder-version 3 or 4 (got 1)"),
         (["--env", STATIC, "--env", DYNAMIC, "--encoder-version", "2"], "(got 2)"),
         (["--env", STATIC, "--env", STATIC, "--encoder-version", "3"], "env ids repeat"),
         (
@@ -442,7 +442,7 @@ def test_encoder_without_version_encodes_as_before(trained_run: Path) -> None:
         assert encoder.size == 9 + encoder_config.n_beams + 6 * encoder_config.max_tracked
         assert encoder.encode(observation).shape == (encoder.size,)
     with pytest.raises(ValueError, match="version"):
-        EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, 4, 2, version=4)
+        EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, 4, 2, version=5)
 
 
 def test_cli_encoder_version_2_is_recorded_and_loads(tmp_path: Path) -> None:
@@ -525,6 +525,82 @@ def test_encoder_v3_on_a_hand_made_observation_and_map_prior() -> None:
     # robot coarse cell (30, 10): block rows 24..27 -> patch 10..13, cols 30..34 -> 36.. (out)
     np.testing.assert_array_equal(moved_patch[:, :6], 1.0)  # x < 0: left of the map
     assert moved_patch[10:14, 6:].sum() == 0.0  # the block is beyond the patch's right edge
+
+
+def _walled_prior() -> dict:
+    """300 x 150 cm at 1 cm cells, a wall x in [140, 160) from the floor to y = 110: the way
+    from the left half to the right half is over the wall's top, through y >= 120."""
+    occupancy = np.zeros((150, 300), dtype=bool)
+    occupancy[:110, 140:160] = True
+    from dpf_gym.grid import inflate
+
+    return {
+        "occupancy": occupancy,
+        "inflated": inflate(occupancy, 10.0, 1.0),
+        "resolution_cm": 1.0,
+        "origin_cm": np.zeros(2),
+        "width_cm": 300.0,
+        "height_cm": 150.0,
+        "robot_radius_cm": 10.0,
+    }
+
+
+V4 = dataclasses.replace(V3, version=4, patch_cells=16, patch_resolution_cm=8.0)
+
+
+def test_encoder_v4_route_leads_over_the_wall_not_into_it() -> None:
+    encoder = ObservationEncoder(V4)
+    robot = {"max_speed_cm_s": 8.0, "control_dt_s": 0.1, "radius_cm": 10.0}
+    encoder.reset({"map_prior": _walled_prior(), "robot": robot})
+    observation = {
+        **_hand_made_observation(),
+        "position": np.array([60.0, 30.0], np.float32),
+        "goal": np.array([240.0, 30.0], np.float32),
+    }
+    vector = encoder.encode(observation)
+    assert vector.shape == (8 + 3 + 4 + 6 * 2 + 6 * 2 + 16 * 16,) == encoder.observation_space.shape
+    np.testing.assert_allclose(vector[0:2], [1.0, 0.0])  # the goal lies straight along +x
+    route = vector[3:5]
+    np.testing.assert_allclose(np.hypot(*route), 1.0, rtol=1e-6)
+    assert route[1] > 0.5  # ... but the way there climbs towards the wall's top
+    # the route's cost-to-go is at least the shortest way through (150, 120), at most 30% more
+    # (its clearance cost and the grid's 8 directions)
+    shortest = 2 * np.hypot(90.0, 90.0)
+    assert shortest <= vector[5] * 200.0 <= 1.3 * shortest
+    # the closest-approach rows assume full speed along the route, and sit before the patch
+    cpa = encoder.closest_approach(observation, route.astype(np.float64))
+    np.testing.assert_allclose(vector[-256 - 12 : -256], cpa, rtol=1e-6, atol=1e-6)
+    # past the wall, the route heads down to the goal
+    beyond = {**observation, "position": np.array([200.0, 125.0], np.float32)}
+    assert encoder.encode(beyond)[4] < -0.5
+
+
+def test_encoder_v4_route_alone_drives_the_static_map_without_a_collision() -> None:
+    # the route direction is a safe guide: a robot that only follows it reaches the goal
+    from dpf_gym.seeds import split_seeds
+
+    env = gym.make(STATIC)
+    config = EncoderConfig.from_space(env.observation_space, 8.0, version=4)
+    assert (config.patch_cells, config.patch_resolution_cm) == (16, 8.0)
+    encoder = ObservationEncoder(config)
+    for seed in split_seeds("tune", 3):
+        observation, info = env.reset(seed=seed)
+        encoder.reset(info)
+        done = False
+        while not done:
+            route = encoder.encode(observation)[3:5]
+            observation, _, terminated, truncated, info = env.step(route)
+            done = terminated or truncated
+        assert info["metrics"]["outcome"] == "success", (seed, info["metrics"])
+
+
+def test_encoder_v4_fields_round_trip_and_v3_writes_none_of_them() -> None:
+    assert "route_lookahead_cm" in V4.to_dict()
+    assert EncoderConfig.from_dict(V4.to_dict()) == V4
+    assert "route_lookahead_cm" not in V3.to_dict()
+    from dpf_gym.rl.training import TrainConfig, validate_config
+
+    validate_config(TrainConfig(env_id=DYNAMIC, env_ids=(DYNAMIC, STATIC), encoder_version=4))
 
 
 def test_coarse_occupancy_pools_fine_maps_and_samples_coarse_ones() -> None:

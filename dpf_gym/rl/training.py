@@ -342,10 +342,10 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
             )
         if len(set(env_ids)) != len(env_ids):
             raise TrainConfigError(f"env ids repeat: {list(env_ids)}; give each --env once")
-    if len(env_ids) > 1 and config.encoder_version != 3:
+    if len(env_ids) > 1 and config.encoder_version < 3:
         raise TrainConfigError(
             f"training on several env ids ({', '.join(env_ids)}) needs the map-general "
-            f"encoder: pass --encoder-version 3 (got {config.encoder_version}); versions 1 "
+            f"encoder: pass --encoder-version 3 or 4 (got {config.encoder_version}); versions 1 "
             "and 2 scale positions by one map's size"
         )
     _positive_int("total_timesteps (--timesteps)", config.total_timesteps)

@@ -59,6 +59,25 @@ nothing else: the fairness boundary) and must be called before the first ``encod
 coarse grid is pooled once per reset (a summed-area table) and padded by P/2 blocked
 cells, so each step takes the patch with one numpy slice. The policy is an MLP on the flat
 vector, as for versions 1 and 2.
+### Version 4: version 3 with a route to follow and closest-approach features
+
+A map-general policy that sees only a 128 cm patch cannot know which way round a wall the
+goal lies, and one without the closest-approach rows collides where version 2 does not
+(tune-split probe of a version-3 run after 2.4M steps: 0/10 on Dynamic300x150, 7/10 of
+Random-v0 episodes stuck in front of a block). Version 4 is version 3 with
+
+| slice (after goal distance) | size | encoding |
+|---|---|---|
+| route direction | 2 | unit vector from the robot to the point ``route_lookahead_cm`` ahead on the steepest descent of the static cost-to-go to the goal (:func:`dpf_gym.planning.search.distance_field` on the map prior inflated by the robot radius, with an extra cost on cells within 8 cm of that inflation so that the route keeps off the blocks where there is room; computed once per goal; the descent is compiled and bounded by the look-ahead); the goal direction where the robot's cell has no finite cost (touching a block) |
+| route distance | 1 | that cost-to-go (cm, clearance cost included) ``/ distance_scale_cm``; the straight distance where it has none |
+
+and version 2's closest-approach rows (``6 k``, before the patch) with the route direction,
+not the goal direction, as the "full speed" hypothesis. This is what a robot computes from its
+map prior alone (every planner here does more), so it stays inside the fairness boundary;
+it makes the learned part a local planner that follows a global route, the usual split in
+learned navigation (CrowdNav and navground-learning give the policy a goal or a waypoint).
+Its default patch is 16 x 16 cells of 8 cm (the same 128 cm, a quarter of the inputs).
+
 No frame stacking: the observation already carries the robot's and every tracked body's
 velocity, which is what a stack of frames would let the policy infer.
 
@@ -113,7 +132,7 @@ REPORT_SEED_START = SPLITS["test"].start
 FEATURE_BOUND = 5.0
 
 #: encoder layouts (:attr:`EncoderConfig.version`)
-ENCODER_VERSIONS = (1, 2, 3)
+ENCODER_VERSIONS = (1, 2, 3, 4)
 #: version 2: default horizon (s) capping the time to closest approach
 DEFAULT_CPA_HORIZON_S = 20.0
 
@@ -125,6 +144,10 @@ _V3_FIELDS = (
     "patch_cells",
     "patch_resolution_cm",
 )
+#: the field version 4 adds to version 3's
+_V4_FIELDS = ("route_lookahead_cm",)
+#: version 4's default local patch: 16 cells of 8 cm
+V4_PATCH = {"patch_cells": 16, "patch_resolution_cm": 8.0}
 
 #: the keys of the dpf_gym observation Dict, in encoding order
 OBSERVATION_KEYS = (
@@ -178,6 +201,7 @@ class EncoderConfig:
         control_dt_scale_s: version 3: reference control period (the training robot's).
         patch_cells: version 3: side of the local map patch in cells (even, >= 2).
         patch_resolution_cm: version 3: cell size of the local map patch.
+        route_lookahead_cm: version 4: how far along the static route its direction points.
     """
 
     map_width_cm: float
@@ -194,6 +218,7 @@ class EncoderConfig:
     control_dt_scale_s: float = 0.1
     patch_cells: int = 32
     patch_resolution_cm: float = 4.0
+    route_lookahead_cm: float = 12.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -222,6 +247,7 @@ class EncoderConfig:
             "robot_radius_scale_cm",
             "control_dt_scale_s",
             "patch_resolution_cm",
+            "route_lookahead_cm",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -260,11 +286,15 @@ class EncoderConfig:
                 if robot is not None and int(version) >= 3
                 else {}
             ),
+            **(V4_PATCH if int(version) >= 4 else {}),
         )
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a dict; a version-1 encoder writes exactly the pre-version fields."""
         data = dataclasses.asdict(self)
+        if self.version < 4:
+            for name in _V4_FIELDS:
+                del data[name]
         if self.version < 3:
             for name in _V3_FIELDS:
                 del data[name]
@@ -288,6 +318,8 @@ class ObservationEncoder:
         self.config = config
         if config.version >= 3:
             self.size = 8 + config.n_beams + 6 * config.max_tracked + config.patch_cells**2
+            if config.version >= 4:
+                self.size += 3 + 6 * config.max_tracked
         else:
             self.size = 9 + config.n_beams + 6 * config.max_tracked
         if config.version == 2:
@@ -302,6 +334,8 @@ class ObservationEncoder:
         self._origin = np.zeros(2)
         self._max_speed = float(config.velocity_scale_cm_s)
         self._robot_features = np.ones(3)
+        # version 4: the free grid, the cost-to-go to the current goal, a descent buffer
+        self._route = _RouteGuide(config.route_lookahead_cm) if config.version >= 4 else None
 
     def reset(self, info: Mapping[str, Any]) -> None:
         """Start an episode from the env's reset ``info`` (``map_prior`` and ``robot``).
@@ -329,6 +363,8 @@ class ObservationEncoder:
             pad=cfg.patch_cells // 2,
         )
         self._origin = np.asarray(prior.get("origin_cm", (0.0, 0.0)), dtype=np.float64)
+        if self._route is not None:
+            self._route.reset(prior)
         self._max_speed = float(robot["max_speed_cm_s"])
         self._robot_features = np.array(
             [
@@ -422,9 +458,18 @@ class ObservationEncoder:
         mask = np.asarray(observation["obstacles_mask"], dtype=np.float64)
         rows = mask[:, None]
         relative_velocity = np.asarray(observation["obstacles_vel"], np.float64) - velocity
+        route: list[Any] = []
+        if self._route is not None:
+            route_direction, route_distance = self._route.guide(
+                position, np.asarray(observation["goal"], dtype=np.float64)
+            )
+            if route_direction is None:
+                route_direction, route_distance = direction, goal_distance
+            route = [route_direction, [route_distance / cfg.distance_scale_cm]]
         parts = [
             direction,
             [goal_distance / cfg.distance_scale_cm],
+            *route,
             velocity / self._max_speed,
             self._robot_features,
             np.asarray(observation["lidar"], dtype=np.float64) / cfg.lidar_range_cm,
@@ -435,6 +480,7 @@ class ObservationEncoder:
             * mask
             / cfg.obstacle_range_cm,
             mask,
+            *([self.closest_approach(observation, route[0])] if route else []),
             patch.ravel(),
         ]
         vector = np.concatenate([np.ravel(part) for part in parts])
@@ -483,6 +529,84 @@ class ObservationEncoder:
         features = np.stack([tau, gap], axis=-1)  # (k, 3, 2)
         features[~mask] = 1.0
         return features.ravel()
+
+
+class _RouteGuide:
+    """Version 4's route features: the static cost-to-go to the goal (one compiled Dijkstra
+    per goal) and a bounded compiled descent from the robot's cell each step.
+
+    The field is searched on the prior inflated by the robot radius, with a clearance cost:
+    entering a cell whose clearance beyond the radius is ``g < margin_cm`` costs
+    ``clearance_weight * (1 - g / margin_cm)`` extra per unit step, so the descent keeps off
+    the blocks where there is room, and from a robot already close to one it leads away.
+    """
+
+    #: clearance (cm) beyond the robot radius below which cells cost extra
+    margin_cm = 8.0
+    #: extra cost per unit step on a cell touching the radius (0 clearance)
+    clearance_weight = 4.0
+
+    def __init__(self, lookahead_cm: float) -> None:
+        self.lookahead_cm = float(lookahead_cm)
+        self._free: np.ndarray | None = None
+        self._field: np.ndarray | None = None
+        self._goal_cell: tuple[int, int] | None = None
+
+    def reset(self, prior: Mapping[str, Any]) -> None:
+        from dpf_gym.agents.tracking import StaticMap
+
+        static_map = StaticMap(prior, 0.0)  # cached per map: its clearance transform
+        self._free = np.ascontiguousarray(static_map.prior_free)
+        gap = static_map.field.clearance_cm - static_map.robot_radius_cm
+        self._extra = np.ascontiguousarray(
+            self.clearance_weight * np.clip(1.0 - gap / self.margin_cm, 0.0, 1.0)
+        )
+        self._resolution = float(prior["resolution_cm"])
+        self._origin = np.asarray(prior.get("origin_cm", (0.0, 0.0)), dtype=np.float64)
+        self._field = None
+        self._goal_cell = None
+        steps = int(math.ceil(self.lookahead_cm / self._resolution)) + 1
+        self._buffer = np.empty((max(steps, 2), 2), dtype=np.int64)
+
+    def _cell(self, xy: np.ndarray) -> tuple[int, int]:
+        n_rows, n_cols = self._free.shape
+        col = int(math.floor((xy[0] - self._origin[0]) / self._resolution))
+        row = int(math.floor((xy[1] - self._origin[1]) / self._resolution))
+        return min(max(row, 0), n_rows - 1), min(max(col, 0), n_cols - 1)
+
+    def guide(self, position: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray | None, float]:
+        """(unit direction to the look-ahead point, cost-to-go), or (None, 0) where the
+        robot's cell (or the goal's) has no finite cost (touching a block)."""
+        from dpf_gym.planning.search import descend_into, distance_field
+
+        if self._free is None:
+            raise RuntimeError("encoder version 4: call reset(info) before encoding")
+        goal_cell = self._cell(goal)
+        if goal_cell != self._goal_cell:
+            self._goal_cell = goal_cell
+            self._field = (
+                distance_field(self._free, goal_cell, extra_cost=self._extra)
+                if self._free[goal_cell]
+                else None
+            )
+        if self._field is None:
+            return None, 0.0
+        row, col = self._cell(position)
+        cost = float(self._field[row, col])
+        if not math.isfinite(cost):
+            return None, 0.0
+        count, _ = descend_into(
+            self._field, self._free, row, col, self._extra, True, self._buffer
+        )
+        end = self._buffer[count - 1]
+        point = self._origin + (np.array([end[1], end[0]], np.float64) + 0.5) * self._resolution
+        if count == 1 or cost == 0.0:  # at the goal's cell: head for the goal itself
+            point = goal
+        vector = point - position
+        norm = float(math.hypot(vector[0], vector[1]))
+        if norm < 1e-9:
+            return np.zeros(2), cost * self._resolution
+        return vector / norm, cost * self._resolution
 
 
 def coarse_occupancy(
