@@ -131,3 +131,68 @@ def test_dpf_plus_reaches_the_goal_on_the_static_map(seed):
     assert record.outcome == "success", record
     assert record.collisions == 0
     assert record.path_length_cm <= 1.02 * astar.path_length_cm
+
+
+# --- issue 12d: ORCA output filter, ORCA horizon, yield speed -----------------------------
+
+
+def test_blend_is_a_convex_combination_of_previous_and_new():
+    from dpf_gym.agents.dpf_agent import _blend
+
+    new, previous = (10.0, -4.0), (-2.0, 6.0)
+    for b in (0.0, 0.25, 0.5, 0.9):
+        got = _blend(new, previous, b)
+        assert got == pytest.approx(((1 - b) * 10.0 + b * -2.0, (1 - b) * -4.0 + b * 6.0))
+    assert _blend(new, previous, 0.0) == new
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("orca_smoothing", -0.1),
+        ("orca_smoothing", 1.0),
+        ("yield_speed_fraction", 1.0),
+        ("yield_speed_fraction", -0.5),
+        ("orca_time_horizon_s", -1.0),
+    ],
+)
+def test_bad_orca_and_yield_fields_named(field, value):
+    with pytest.raises(ValueError, match=field):
+        DPFParams(**{field: value})
+
+
+def test_new_fields_default_off_for_dpf():
+    params = DPFParams()
+    assert (params.orca_smoothing, params.orca_time_horizon_s, params.yield_speed_fraction) == (
+        0.0,
+        0.0,
+        0.0,
+    )
+
+
+def test_orca_time_horizon_reaches_the_orca_layer_only_for_dpf_plus():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    from dpf_gym.agents.orca_agent import ORCAParams
+
+    assert ORCAParams().time_horizon_s == 8.0  # the orca agent's own default stays
+    plain = _reset("dpf_plus:orca_time_horizon_s=0", DYNAMIC_LARGE, 0)
+    assert plain._orca.params.time_horizon_s == ORCAParams().time_horizon_s
+    short = _reset("dpf_plus:orca_time_horizon_s=3", DYNAMIC_LARGE, 0)
+    assert short._orca.params.time_horizon_s == 3.0
+    assert short._orca._behavior.time_horizon == pytest.approx(1.5)
+
+
+def test_orca_smoothing_filters_the_orca_output():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    env = gym.make(DYNAMIC_LARGE)
+    obs, info = env.reset(seed=0)
+    agent = make_agent("dpf_plus:orca_smoothing=0.5", env.observation_space, env.action_space)
+    agent.reset(obs, agent_reset_info(info, agent))
+    outputs = iter([np.array([10.0, 0.0]), np.array([0.0, 10.0])])
+    agent._orca.command = lambda observation, preferred: next(outputs)
+    px, py = (float(v) for v in obs["position"])
+    speed = agent.robot.max_speed_cm_s
+    first = agent._tracker_command(obs, px, py) * speed
+    second = agent._tracker_command(obs, px, py) * speed
+    np.testing.assert_allclose(first, [10.0, 0.0], rtol=1e-6)  # nothing to blend with yet
+    np.testing.assert_allclose(second, [5.0, 5.0], rtol=1e-6)  # 0.5 * new + 0.5 * previous

@@ -150,6 +150,15 @@ class DPFParams(SafetyParams):
             zero: the robot waits before the crossing, the local layer still keeping it
             clear (0 = off).
         yield_max_s: longest uninterrupted wait before a crossing; then the robot goes on.
+        yield_speed_fraction: while yielding, the preferred speed as a fraction of the
+            tracker's (0 = stop, the behaviour of ``yield_horizon_cm`` before this field).
+        orca_smoothing: with ``local_controller="orca"``: weight of the previous command in
+            a first-order filter of the ORCA layer's output, ``(1 - b) * new + b * previous``
+            (0 = off; ``command_smoothing`` is the potential-field controller's and does not
+            apply to ORCA's output).
+        orca_time_horizon_s: with ``local_controller="orca"``: ORCA's horizon against the
+            perceived bodies (0 = the ``orca`` agent's default,
+            :attr:`~dpf_gym.agents.orca_agent.ORCAParams.time_horizon_s`).
 
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
@@ -182,6 +191,9 @@ class DPFParams(SafetyParams):
     taut_passes: int = 0
     yield_horizon_cm: float = 0.0
     yield_max_s: float = 5.0
+    yield_speed_fraction: float = 0.0
+    orca_smoothing: float = 0.0
+    orca_time_horizon_s: float = 0.0
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
@@ -231,6 +243,10 @@ class DPFParams(SafetyParams):
             raise ValueError(
                 f"{owner}.command_smoothing={self.command_smoothing!r} must be in [0, 1)"
             )
+        for name in ("orca_smoothing", "yield_speed_fraction"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 <= value < 1):
+                raise ValueError(f"{owner}.{name}={value!r} must be in [0, 1)")
         _check_positive(
             owner,
             tube_cm=self.tube_cm,
@@ -254,6 +270,7 @@ class DPFParams(SafetyParams):
             block_margin_cm=self.block_margin_cm,
             yield_horizon_cm=self.yield_horizon_cm,
             yield_max_s=self.yield_max_s,
+            orca_time_horizon_s=self.orca_time_horizon_s,
             predict_s=self.predict_s,
             switch_hysteresis_cm=self.switch_hysteresis_cm,
             reevaluate_s=self.reevaluate_s,
@@ -262,6 +279,11 @@ class DPFParams(SafetyParams):
 
 
 # --------------------------------------------------------------------------- local control
+
+def _blend(new: tuple[float, float], previous: tuple[float, float], b: float) -> tuple[float, float]:
+    """First-order filter step: ``(1 - b) * new + b * previous`` (``orca_smoothing``)."""
+    return (1.0 - b) * new[0] + b * previous[0], (1.0 - b) * new[1] + b * previous[1]
+
 
 
 @njit(cache=True, nogil=True)
@@ -393,9 +415,12 @@ class DynamicDPFAgent(Agent):
         if params.local_controller == "orca":
             from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
 
+            orca_params = ORCAParams()
+            if params.orca_time_horizon_s > 0.0:
+                orca_params = ORCAParams(time_horizon_s=params.orca_time_horizon_s)
             with self.offline():
                 self._orca = ORCALocalLayer(
-                    info["map_prior"], self.robot, ORCAParams(), len(observation["obstacles_mask"])
+                    info["map_prior"], self.robot, orca_params, len(observation["obstacles_mask"])
                 )
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         start = np.asarray(observation["position"], dtype=np.float64)
@@ -593,11 +618,15 @@ class DynamicDPFAgent(Agent):
         max_speed = self.robot.max_speed_cm_s
         speed = tracker.speed() * max_speed
         if self._yield_to_crossing(observation, px, py):
-            speed = 0.0
+            speed *= self.params.yield_speed_fraction  # type: ignore[attr-defined]
         want_x, want_y = dx / norm * speed, dy / norm * speed
         if self._orca is not None:
             out = self._orca.command(observation, np.array([want_x, want_y]))
             want_x, want_y = float(out[0]), float(out[1])
+            b = self.params.orca_smoothing  # type: ignore[attr-defined]
+            if b > 0.0 and self._last_command is not None:
+                want_x, want_y = _blend((want_x, want_y), self._last_command, b)
+            self._last_command = (want_x, want_y)
         elif self._safety is not None and observation["obstacles_mask"].any():
             want_x, want_y = self._safety.filter(observation, want_x, want_y)
         return np.array([want_x / max_speed, want_y / max_speed], dtype=np.float32)
@@ -808,6 +837,8 @@ class DPFPlusParams(DPFParams):
     switching: bool = False
     taut_passes: int = 4
     yield_horizon_cm: float = 25.0
+    yield_max_s: float = 2.0
+    orca_time_horizon_s: float = 5.0
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -848,13 +879,30 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        crossing a body's lane next to a block (``dpf-gym explain``). 600x600: 190 -> 194/200
        (20 cm: 194 as well; 40 cm: 183), T 98.3 -> 104.3 s; 300x150: 190 -> 189/200.
 
+    6. ``orca_time_horizon_s=5`` (the ``orca`` agent keeps its 8 s) and ``yield_max_s=2``
+       (was 5): a shorter ORCA horizon against the bodies reacts later and less to bodies
+       still far off, so the narrow 300x150 map sees fewer detours and less command jitter;
+       a shorter longest wait cuts the time spent yielding. 300x150: 189 -> 193/200, T 48.3
+       -> 46.7 s, smoothness 2.61 -> 2.51; 600x600: 194 -> 194/200, T 104.3 -> 103.6 s,
+       smoothness 1.02 -> 1.02. (4 s gave 300x150 192/200, T 46.0, sm 2.32, but 600x600
+       193/200; 3 s: 191 and 193; 6 s: 194 and 193; ``yield_max_s=2`` alone: 192 and 195,
+       sm 2.69 on 300x150.)
+
     The result, against the 200-seed tune baselines: 600x600 194/200 (orca 189, oracle
-    200), T 104.3 s (oracle 97.3), 793.6 cm, smoothness 1.02 rad/m; 300x150 189/200 (orca
-    180, oracle 200), T 48.3 s (oracle 40.3), smoothness 2.61 rad/m.
+    200), T 103.6 s (oracle 97.3), 793.2 cm, smoothness 1.02 rad/m; 300x150 193/200 (orca
+    180, oracle 200), T 46.7 s (oracle 40.3; 1.16x), smoothness 2.51 rad/m: the 300x150
+    goals (T <= 1.10x, smoothness <= 2) are still missed on tune.
 
     Tried and not taken: a larger plan margin (600x600 with switching: 3 cm 182/200, 4 cm
     178/200 against 190), ``switch_hysteresis_cm=60`` (no change), one taut pass instead of
-    four (identical), the tracker without ORCA and ORCA with replanning (50 seeds).
+    four (identical), the tracker without ORCA and ORCA with replanning (50 seeds);
+    ``orca_smoothing`` (a first-order filter on ORCA's output; 300x150, 200 seeds, with 6.:
+    0.3 gave sm 2.41 against 2.32 and the same successes; 60 seeds: 0.8 lost 3 of 56),
+    ``yield_speed_fraction=0.5`` (creep instead of stopping: sm 2.59 against 2.32),
+    ``yield_horizon_cm=0`` with a 4 s horizon (191/200, sm 2.43), ``lookahead_cm=20``
+    (190/200, sm 2.21). ``orca_smoothing`` and ``yield_speed_fraction`` stay at 0 (off).
+    ``command_smoothing`` is the potential-field controller's filter and does not act with
+    ``local_controller="orca"``.
     """
 
     name: ClassVar[str] = "dpf_plus"
