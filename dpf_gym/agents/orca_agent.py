@@ -53,6 +53,7 @@ Departures from the paper, all forced by the benchmark:
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -136,6 +137,33 @@ def _segment_distances(segments: np.ndarray, point: np.ndarray) -> np.ndarray:
     return np.hypot(*(a + t[:, None] * ab - point).T)
 
 
+#: per process: occupancy digest and geometry -> outline segments (a fixed map's outline is
+#: the same every episode; it costs tens of ms on a 600 x 600 grid). A few maps are kept.
+_OUTLINES: dict[tuple, np.ndarray] = {}
+_OUTLINES_SIZE = 4
+
+
+def _map_outline(map_prior: dict[str, Any]) -> np.ndarray:
+    """:func:`outline_segments` of the prior's occupancy, cached per map (read-only array)."""
+    occupancy = np.asarray(map_prior["occupancy"], dtype=bool)
+    resolution = float(map_prior["resolution_cm"])
+    origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
+    key = (
+        hashlib.blake2b(np.packbits(occupancy).tobytes(), digest_size=16).digest(),
+        occupancy.shape,
+        resolution,
+        tuple(origin.tolist()),
+    )
+    segments = _OUTLINES.get(key)
+    if segments is None:
+        segments = outline_segments(occupancy, resolution, origin)
+        segments.setflags(write=False)
+        if len(_OUTLINES) >= _OUTLINES_SIZE:
+            _OUTLINES.pop(next(iter(_OUTLINES)))
+        _OUTLINES[key] = segments
+    return segments
+
+
 class ORCALocalLayer:
     """navground's ORCA as a local layer: a preferred velocity in, a collision-avoiding one
     out, against the perceived bodies (non-reciprocating, see the module docstring) and the
@@ -151,12 +179,7 @@ class ORCALocalLayer:
 
     def __init__(self, map_prior: dict[str, Any], robot: Any, params: ORCAParams, n_tracked: int):
         core = self._core = navground_core()
-        occupancy = np.asarray(map_prior["occupancy"], dtype=bool)
-        self._segments = outline_segments(
-            occupancy,
-            float(map_prior["resolution_cm"]),
-            np.asarray(map_prior["origin_cm"], dtype=np.float64),
-        )
+        self._segments = _map_outline(map_prior)
         self.params = params
         self.robot = robot
         speed = robot.max_speed_cm_s

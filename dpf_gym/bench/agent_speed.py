@@ -48,10 +48,16 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
     """Median times (ms) of D-PF's reset and its parts vs one distance field, 600x600."""
     env = gym.make(PLAN_ENV)
     agent = make_agent("dpf", env.observation_space, env.action_space)
+    try:  # dpf_plus needs navground (the baselines extra)
+        plus = make_agent("dpf_plus", env.observation_space, env.action_space)
+    except ImportError:
+        plus = None
     params = agent.params
     observation, info = env.reset(seed=0)
     agent.reset(observation, info)  # compile / load the kernels
-    field_t, cands_t, net_t, warm_t, cold_t = [], [], [], [], []
+    if plus is not None:
+        plus.reset(observation, info)
+    field_t, cands_t, net_t, warm_t, cold_t, plus_t = [], [], [], [], [], []
     for seed in range(repeats):
         observation, info = env.reset(seed=seed)
         static_map = StaticMap(info["map_prior"], params.margin_cm)
@@ -83,6 +89,10 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
         started = time.perf_counter()
         agent.reset(observation, info)
         warm_t.append(time.perf_counter() - started)
+        if plus is not None:  # its reset, map cached: taut candidates, eq. 6, ORCA layer
+            started = time.perf_counter()
+            plus.reset(observation, info)
+            plus_t.append(time.perf_counter() - started)
         StaticMap.clear_cache()
         started = time.perf_counter()
         agent.reset(observation, info)
@@ -100,6 +110,16 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
         "ratio_warm": statistics.median(w / f for w, f in zip(warm_t, field_t, strict=True)),
         "ratio_cold": statistics.median(c / f for c, f in zip(cold_t, field_t, strict=True)),
         "n_candidates": len(candidates.paths_cm),
+        **(
+            {
+                "dpf_plus_reset_warm_ms": _median_ms(plus_t),
+                "dpf_plus_ratio_warm": statistics.median(
+                    w / f for w, f in zip(plus_t, field_t, strict=True)
+                ),
+            }
+            if plus_t
+            else {}
+        ),
     }
 
 
@@ -135,6 +155,7 @@ def measure_steps(env_id: str, name: str, episodes: int) -> dict[str, float]:
         "steps": int(len(values)),
         "median_ms": float(np.median(values)),
         "p95_ms": float(np.percentile(values, 95)),
+        "p99_ms": float(np.percentile(values, 99)),
         "max_ms": float(values.max()),
         "reset_median_ms": _median_ms(resets),
     }
@@ -166,10 +187,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"ratio {plan['ratio_cold']:.2f} x field"
     )
     print(f"  candidates                {plan['n_candidates']:8d}")
+    if "dpf_plus_ratio_warm" in plan:
+        print(
+            f"  dpf_plus reset, cached    {plan['dpf_plus_reset_warm_ms']:8.1f} ms  "
+            f"ratio {plan['dpf_plus_ratio_warm']:.2f} x field (goal <= 3)"
+        )
 
     steps: dict[str, dict[str, dict[str, float]]] = {}
     print(f"\nPer-step decision time ({args.episodes} episodes per agent and env)")
-    header = f"  {'env':28s} {'agent':9s} {'steps':>6s} {'median':>9s} {'p95':>9s} {'max':>9s} {'reset':>9s}"
+    header = (
+        f"  {'env':28s} {'agent':9s} {'steps':>6s} {'median':>9s} {'p95':>9s} {'p99':>9s} "
+        f"{'max':>9s} {'reset':>9s}"
+    )
     print(header)
     for env_id in ENVS:
         for name in args.agents:
@@ -178,6 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(
                 f"  {env_id:28s} {name:9s} {figures['steps']:6d} "
                 f"{figures['median_ms']:7.3f}ms {figures['p95_ms']:7.3f}ms "
+                f"{figures['p99_ms']:7.3f}ms "
                 f"{figures['max_ms']:7.2f}ms {figures['reset_median_ms']:7.1f}ms"
             )
     if args.json:
