@@ -112,7 +112,8 @@ def main(argv: list[str]) -> int:
         model = run_dir / "model.zip"
         if not (run_dir / "trainer_model.zip").exists() and model.exists():
             shutil.copyfile(model, run_dir / "trainer_model.zip")
-        shutil.copyfile(run_dir / best["model"], model)
+        if (run_dir / best["model"]).resolve() != model.resolve():  # else: the pick stays
+            shutil.copyfile(run_dir / best["model"], model)
         results = config.setdefault("results", {})
         results["tune_selection"] = {
             "procedure": (

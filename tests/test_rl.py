@@ -148,6 +148,19 @@ def test_cli_init_from_refuses_other_env_settings(trained_run: Path, tmp_path, c
     assert "env_kwargs" in capsys.readouterr().err
 
 
+def test_init_from_accepts_other_reward_terms_only(trained_run: Path) -> None:
+    # a reward curriculum: a later stage may weigh collisions more, nothing else may change
+    from dpf_gym.rl.training import TrainConfig, TrainConfigError, _check_init_from
+
+    same = dict(SHORT_EPISODES)
+    harsher = {**same, "collision_penalty": 60.0, "goal_bonus": 5.0}
+    stage = TrainConfig(env_id=STATIC, init_from=str(trained_run), env_kwargs=harsher)
+    assert _check_init_from(stage)["env_kwargs"] == same
+    other_world = {**harsher, "n_beams": 16}
+    with pytest.raises(TrainConfigError, match="only the reward terms"):
+        _check_init_from(TrainConfig(env_id=STATIC, init_from=str(trained_run), env_kwargs=other_world))
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [

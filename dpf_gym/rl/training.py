@@ -465,12 +465,21 @@ def _check_init_from(config: TrainConfig) -> dict[str, Any]:
                 f"init_from: {model_path} was trained with {name}={previous[name]!r}, "
                 f"this run has {name}={getattr(config, name)!r}"
             )
-    if dict(previous.get("env_kwargs", {})) != dict(config.env_kwargs):
+    # reward terms may change between stages (a reward curriculum: the configuration keeps
+    # every stage's in its init_from chain); anything else changes what the policy sees
+    before = {k: v for k, v in previous.get("env_kwargs", {}).items() if k not in REWARD_KEYS}
+    now = {k: v for k, v in config.env_kwargs.items() if k not in REWARD_KEYS}
+    if before != now:
         raise TrainConfigError(
             f"init_from: {model_path} was trained with env_kwargs {previous.get('env_kwargs')}, "
-            f"this run has {dict(config.env_kwargs)}; pass the same --env-kwargs"
+            f"this run has {dict(config.env_kwargs)}; only the reward terms "
+            f"({', '.join(REWARD_KEYS)}) may differ: pass the same other --env-kwargs"
         )
     return previous
+
+
+#: the env options that only shape the reward (:class:`dpf_gym.config.RewardConfig`)
+REWARD_KEYS = ("progress_per_cm", "goal_bonus", "collision_penalty", "time_penalty_per_s")
 
 
 def _versions() -> dict[str, str]:
