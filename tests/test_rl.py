@@ -257,6 +257,23 @@ def test_unshipped_env_id_without_a_general_policy_names_the_ids_that_have_one(
     assert "dpf_gym/Random-v0" in str(error.value) and "general" in str(error.value)
 
 
+def test_rl_agent_runs_torch_on_one_thread_unless_told_otherwise(trained_run: Path) -> None:
+    torch = pytest.importorskip("torch")
+    env = gym.make(STATIC)
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        make_rl_agent(env, model_path=str(trained_run / "model.zip"))
+        assert torch.get_num_threads() == 1  # what training used; the fastest for small MLPs
+        torch.set_num_threads(2)
+        make_rl_agent(env, model_path=str(trained_run / "model.zip"), torch_threads=0)
+        assert torch.get_num_threads() == 2  # 0: left alone
+        with pytest.raises(ValueError, match="torch_threads"):
+            make_rl_agent(env, model_path=str(trained_run / "model.zip"), torch_threads=-1)
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_general_flag_and_a_model_path_together_are_refused(trained_run: Path) -> None:
     env = gym.make(STATIC)
     with pytest.raises(ValueError, match="general=True.*model_path"):

@@ -52,6 +52,11 @@ class RLParams(AgentParams):
             by default with :class:`~dpf_gym.rl.policy.PolicyEnvMismatchError`.
         general: play the shipped general policy even on an id that has a specialised one
             (``rl:general=true``, to set the two side by side); with ``model_path``, refused.
+        torch_threads: torch's intra-op threads, set for the whole process when the agent is
+            built (``torch.set_num_threads``); 0 leaves torch's setting alone. One thread is
+            what training used and is the fastest for these small MLPs: with torch's default
+            (one per core) a step on a busy 2-core machine costs milliseconds instead of a
+            fraction of one (``scripts/bench_rl_inference.py``).
     """
 
     env_id: str | None = None
@@ -60,8 +65,14 @@ class RLParams(AgentParams):
     device: str = "cpu"
     allow_other_env: bool = False
     general: bool = False
+    torch_threads: int = 1
 
     def __post_init__(self) -> None:
+        if not isinstance(self.torch_threads, int) or self.torch_threads < 0:
+            raise ValueError(
+                f"RLParams.torch_threads={self.torch_threads!r} must be an int >= 0 (0: leave "
+                "torch's setting alone)"
+            )
         if self.general and self.model_path is not None:
             raise ValueError(
                 "RLParams: general=True plays the shipped general policy, model_path another "
@@ -103,6 +114,10 @@ class RLAgent(Agent):
                 "model_path (a model zip written by `dpf-gym train`)"
             )
         self.policy = load_policy(model_path, observation_space, device=self.params.device)
+        if self.params.torch_threads > 0:
+            import torch
+
+            torch.set_num_threads(self.params.torch_threads)
         if self.params.env_id is not None and not self.params.allow_other_env:
             self.policy.check_env_id(self.params.env_id)
 
