@@ -130,6 +130,32 @@ def main(argv: list[str]) -> int:
         results["selected_model"] = f"tune selection: {best_label}"
         if best_label.isdigit():
             results["selected_timesteps"] = int(best_label)
+        # the chosen model, played once on the run's report seeds (test split), as the
+        # trainer does for its own pick: what results.final_eval records from now on
+        report_seeds = split_seeds("test", int(config.get("final_eval_episodes", 20)))
+        policy = load_policy(model, space)
+        final, final_per_env = evaluate_over_envs(
+            policy.act,
+            env_ids,
+            report_seeds,
+            env_kwargs=env_kwargs,
+            envs=envs,
+            on_reset=policy.reset,
+        )
+        if "final_eval" in results and "trainer_final_eval" not in results:
+            results["trainer_final_eval"] = {
+                "final_eval": results["final_eval"],
+                **(
+                    {"final_eval_per_env": results["final_eval_per_env"]}
+                    if "final_eval_per_env" in results
+                    else {}
+                ),
+                "note": "the trainer's own pick, before the tune selection",
+            }
+        results["final_eval"] = final.summary()
+        if len(env_ids) > 1:
+            results["final_eval_per_env"] = {k: v.summary() for k, v in final_per_env.items()}
+        print(f"chosen model on {len(report_seeds)} report seeds: {final.success_rate:.1%}")
         config_path.write_text(json.dumps(config, indent=1) + "\n")
         print(f"wrote {model} and {config_path}")
     return 0

@@ -49,7 +49,11 @@ def _candidates(env_id: str, seed: int):
     free = ~inflate(prior["occupancy"], prior["robot_radius_cm"] + MARGIN_CM, 1.0)
     start, goal = obs["position"].astype(float), obs["goal"].astype(float)
     cell = lambda xy: (int(xy[1] // prior["resolution_cm"]), int(xy[0] // prior["resolution_cm"]))  # noqa: E731
-    return prior, free, candidate_paths(free, cell(start), cell(goal), prior, start_cm=start, goal_cm=goal)
+    return (
+        prior,
+        free,
+        candidate_paths(free, cell(start), cell(goal), prior, start_cm=start, goal_cm=goal),
+    )
 
 
 @pytest.mark.parametrize("env_id, seed", [(STATIC, 0), (DYNAMIC_LARGE, 0), (DYNAMIC_LARGE, 1)])

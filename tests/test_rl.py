@@ -158,7 +158,9 @@ def test_init_from_accepts_other_reward_terms_only(trained_run: Path) -> None:
     assert _check_init_from(stage)["env_kwargs"] == same
     other_world = {**harsher, "n_beams": 16}
     with pytest.raises(TrainConfigError, match="only the reward terms"):
-        _check_init_from(TrainConfig(env_id=STATIC, init_from=str(trained_run), env_kwargs=other_world))
+        _check_init_from(
+            TrainConfig(env_id=STATIC, init_from=str(trained_run), env_kwargs=other_world)
+        )
 
 
 @pytest.mark.parametrize(

@@ -280,10 +280,12 @@ class DPFParams(SafetyParams):
 
 # --------------------------------------------------------------------------- local control
 
-def _blend(new: tuple[float, float], previous: tuple[float, float], b: float) -> tuple[float, float]:
+
+def _blend(
+    new: tuple[float, float], previous: tuple[float, float], b: float
+) -> tuple[float, float]:
     """First-order filter step: ``(1 - b) * new + b * previous`` (``orca_smoothing``)."""
     return (1.0 - b) * new[0] + b * previous[0], (1.0 - b) * new[1] + b * previous[1]
-
 
 
 @njit(cache=True, nogil=True)

@@ -595,9 +595,7 @@ class _RouteGuide:
         cost = float(self._field[row, col])
         if not math.isfinite(cost):
             return None, 0.0
-        count, _ = descend_into(
-            self._field, self._free, row, col, self._extra, True, self._buffer
-        )
+        count, _ = descend_into(self._field, self._free, row, col, self._extra, True, self._buffer)
         end = self._buffer[count - 1]
         point = self._origin + (np.array([end[1], end[0]], np.float64) + 0.5) * self._resolution
         if count == 1 or cost == 0.0:  # at the goal's cell: head for the goal itself
