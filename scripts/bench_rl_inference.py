@@ -1,6 +1,6 @@
 """Time the RL agent's per-step cost: observation encoding and policy inference (one torch thread).
 
-``PYTHONPATH=. python scripts/bench_rl_inference.py [--env ID] [--version 3] [--model DIR_OR_ZIP] [--steps N]``
+``PYTHONPATH=. python scripts/bench_rl_inference.py [--env ID] [--version 4] [--model DIR_OR_ZIP] [--steps N]``
 
 Without ``--model`` it times an untrained PPO policy of the training default size
 (``net_arch [128, 128]``) on the encoder's vector: the cost does not depend on the weights.
@@ -23,7 +23,7 @@ from dpf_gym.rl.wrappers import EncoderConfig, ObservationEncoder
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="dpf_gym/Dynamic600x600-v0")
-    parser.add_argument("--version", type=int, default=3, choices=(1, 2, 3))
+    parser.add_argument("--version", type=int, default=4, choices=(1, 2, 3, 4))
     parser.add_argument("--model", default=None, help="a model written by dpf-gym train")
     parser.add_argument("--steps", type=int, default=1000)
     args = parser.parse_args()

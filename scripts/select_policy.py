@@ -157,7 +157,12 @@ def main(argv: list[str]) -> int:
             results["final_eval_per_env"] = {k: v.summary() for k, v in final_per_env.items()}
         print(f"chosen model on {len(report_seeds)} report seeds: {final.success_rate:.1%}")
         config_path.write_text(json.dumps(config, indent=1) + "\n")
-        print(f"wrote {model} and {config_path}")
+        from dpf_gym.rl.plots import plot_learning_curve
+
+        curve = run_dir / "learning_curve.json"
+        if curve.exists():
+            plot_learning_curve(curve, run_dir / "learning_curve.png", config_path)
+        print(f"wrote {model}, {config_path} and the learning curve")
     return 0
 
 

@@ -235,6 +235,32 @@ def test_shipped_policy_reproduces_its_recorded_held_out_evaluation(env_id: str)
     assert json.loads(curve_path.read_text())["evaluations"]
 
 
+def test_shipped_general_policy_replays_its_recorded_report_and_plays_unshipped_ids() -> None:
+    pytest.importorskip("stable_baselines3")
+    from dpf_gym.rl.evaluation import evaluate_over_envs
+    from dpf_gym.rl.policy import load_policy, shipped_general_policy
+
+    model_path = shipped_general_policy()
+    assert model_path is not None and model_path.name == "general_ppo.zip"
+    config = json.loads(model_path.with_suffix(".config.json").read_text())
+    assert config["general"] is True and config["encoder"]["version"] == 4
+    assert config["results"]["tune_selection"]["seeds"]["split"] == "tune"
+    # the rl agent plays it where no specialised policy is shipped, and on env specs
+    for env_id in ("dpf_gym/Dynamic300x150-v0", "dpf_gym/Random-v0"):
+        assert make_rl_agent(gym.make(env_id), env_id=env_id).model_path == str(model_path)
+    assert make_rl_agent(gym.make(STATIC), env_id=STATIC).model_path != str(model_path)
+    # its recorded report (seed i on id i mod n) replays exactly
+    env_ids = config["env_ids"]
+    recorded = config["results"]["final_eval_per_env"]
+    seeds = range(REPORT_SEED_START, REPORT_SEED_START + config["final_eval_episodes"])
+    policy = load_policy(model_path, gym.make(env_ids[0]).observation_space)
+    _, per_env = evaluate_over_envs(
+        policy.act, env_ids, seeds, env_kwargs=config["env_kwargs"], on_reset=policy.reset
+    )
+    for env_id in env_ids:
+        assert dict(per_env[env_id].outcomes) == recorded[env_id]["outcomes"], env_id
+
+
 def test_shipped_static_policy_reaches_the_goal() -> None:
     pytest.importorskip("stable_baselines3")
     from dpf_gym.rl.evaluation import evaluate_on_seeds

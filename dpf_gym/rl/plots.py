@@ -45,16 +45,31 @@ def plot_learning_curve(
             resumed[0], color="tab:orange", linestyle="--", label="continued (--init-from)"
         )
     results = config.get("results", {})
+    tune = results.get("tune_selection", {}).get("candidates", {})
+    picked = [(int(k), 100.0 * v["mean_success_rate"]) for k, v in tune.items() if k.isdigit()]
+    if picked:  # scripts/select_policy.py: every checkpoint on the same tune seeds
+        picked.sort()
+        per_env = results["tune_selection"].get("episodes_per_env")
+        left.plot(
+            [t for t, _ in picked],
+            [r for _, r in picked],
+            "D",
+            color="tab:purple",
+            label=f"checkpoints on tune seeds ({per_env} per world)",
+        )
     title = "learning curve"
     if config:
-        title = f"{config['env_id']}  {config['algo'].upper()}"
+        ids = config.get("env_ids") or [config["env_id"]]
+        worlds = ", ".join(str(i).split("/")[-1] for i in ids)
+        title = f"{worlds}  {config['algo'].upper()}"
+        if config.get("general"):
+            title = f"general policy over {worlds}  {config['algo'].upper()}"
     if results:
         selected = results["selected_timesteps"]
         left.axvline(selected, color="grey", linestyle=":", label=f"selected model (t={selected})")
         final = results["final_eval"]
         title += (
-            f"  |  held-out: {100 * final['success_rate']:.0f}% success "
-            f"over {final['episodes']} seeds"
+            f"\ntest: {100 * final['success_rate']:.0f}% success over {final['episodes']} seeds"
         )
     left.set_title(title, fontsize=9)
     handles = left.get_legend_handles_labels()[0] + right.get_legend_handles_labels()[0]
