@@ -230,3 +230,24 @@ def test_compare_skips_orca_with_a_note_naming_the_extra_when_navground_is_missi
     plan = make_plan(["Static300x150-v0"], ["astar", "orca"], 1, note=notes.append)
     assert plan.agents_by_env["dpf_gym/Static300x150-v0"] == ("astar",)
     assert any("'orca'" in n and "dpf_gym[baselines]" in n for n in notes), notes
+
+
+def test_orca_layer_static_segments_equal_a_test_of_every_segment():
+    # the candidate shortcut (segments near an anchor, renewed after 20 cm) must give exactly
+    # the segments within range that testing all of them gives, all along a long drive
+    pytest.importorskip("navground")
+    from dpf_gym.agents.base import RobotFacts
+    from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams, _segment_distances
+
+    env = gym.make(DYNAMIC_LARGE)
+    _, info = env.reset(seed=1_000_000)
+    layer = ORCALocalLayer(info["map_prior"], RobotFacts.from_info(info), ORCAParams(), 8)
+    rng = np.random.default_rng(0)
+    seen = set()
+    for t in np.linspace(0.0, 1.0, 600):  # corner to corner, 1.4 cm a step, with jitter
+        position = np.array([10.0 + 580.0 * t, 590.0 - 580.0 * t]) + rng.normal(0.0, 1.0, 2)
+        layer._static_obstacles(position)
+        everything = _segment_distances(layer._segments, position) < layer.params.neighbor_range_cm
+        assert layer._segments_near == tuple(np.flatnonzero(everything).tolist())
+        seen.add(layer._segments_near)
+    assert len(seen) > 10  # the drive crossed many different neighbourhoods

@@ -194,13 +194,28 @@ class ORCALocalLayer:
         behavior.orientation = 0.0
         self._behavior = behavior
         self._segments_near: tuple[int, ...] = ()
+        self._anchor: np.ndarray | None = None
+        self._candidates = np.arange(len(self._segments))
         #: steps on which ORCA backed away and a sidestep was tried
         self.sidesteps = 0
 
+    #: slack (cm) of the candidate segments around their anchor point (see _static_obstacles)
+    _CANDIDATE_SLACK_CM = 20.0
+
     def _static_obstacles(self, position: np.ndarray) -> None:
-        near = np.flatnonzero(
-            _segment_distances(self._segments, position) < self.params.neighbor_range_cm
-        )
+        # exact distances only to the candidates: the segments within range + slack of an
+        # anchor point, renewed once the robot is more than the slack away from it. By the
+        # triangle inequality no other segment can be within range, so the set is the one a
+        # test of every segment gives (tested), at a fraction of the cost on a large map.
+        reach = self.params.neighbor_range_cm
+        anchor = self._anchor
+        if anchor is None or np.hypot(*(position - anchor)) > self._CANDIDATE_SLACK_CM:
+            self._anchor = np.array(position, dtype=np.float64)
+            self._candidates = np.flatnonzero(
+                _segment_distances(self._segments, self._anchor) < reach + self._CANDIDATE_SLACK_CM
+            )
+        candidates = self._candidates
+        near = candidates[_segment_distances(self._segments[candidates], position) < reach]
         key = tuple(near.tolist())
         if key != self._segments_near:  # rebuild the list only when it changes
             core = self._core
