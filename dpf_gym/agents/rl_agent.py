@@ -79,6 +79,35 @@ class RLParams(AgentParams):
                 "model; give one of them"
             )
 
+    def model_file(self) -> Any:
+        """The model these parameters play: ``model_path``; else, with ``general``, the
+        shipped general policy; else the policy shipped for ``env_id``
+        (:func:`~dpf_gym.rl.policy.shipped_policy_path`: the specialised one, else the general
+        one). Raises ValueError when neither ``env_id`` nor ``model_path`` is given, and
+        :class:`~dpf_gym.rl.policy.PolicyNotFoundError` when nothing fitting is shipped."""
+        from dpf_gym.rl.policy import (
+            PolicyNotFoundError,
+            shipped_general_policy,
+            shipped_policy_path,
+        )
+
+        if self.model_path is not None:
+            return self.model_path
+        if self.general:
+            model_path = shipped_general_policy()
+            if model_path is None:
+                raise PolicyNotFoundError(
+                    "rl:general=true: no general policy is shipped in dpf_gym/policies/; "
+                    "train one with `dpf-gym train --env A --env B --encoder-version 4`"
+                )
+            return model_path
+        if self.env_id is not None:
+            return shipped_policy_path(self.env_id)
+        raise ValueError(
+            "the rl agent needs env_id (to load the policy shipped for that env) or "
+            "model_path (a model zip written by `dpf-gym train`)"
+        )
+
 
 class RLAgent(Agent):
     """Acts with a trained SB3 policy from the observation alone; plans nothing."""
@@ -90,29 +119,9 @@ class RLAgent(Agent):
         self, observation_space: spaces.Space, action_space: spaces.Space, **params: Any
     ) -> None:
         super().__init__(observation_space, action_space, **params)
-        from dpf_gym.rl.policy import (
-            PolicyNotFoundError,
-            load_policy,
-            shipped_general_policy,
-            shipped_policy_path,
-        )
+        from dpf_gym.rl.policy import load_policy
 
-        if self.params.model_path is not None:
-            model_path = self.params.model_path
-        elif self.params.general:
-            model_path = shipped_general_policy()
-            if model_path is None:
-                raise PolicyNotFoundError(
-                    "rl:general=true: no general policy is shipped in dpf_gym/policies/; "
-                    "train one with `dpf-gym train --env A --env B --encoder-version 3`"
-                )
-        elif self.params.env_id is not None:
-            model_path = shipped_policy_path(self.params.env_id)
-        else:
-            raise ValueError(
-                "the rl agent needs env_id (to load the policy shipped for that env) or "
-                "model_path (a model zip written by `dpf-gym train`)"
-            )
+        model_path = self.params.model_file()
         self.policy = load_policy(model_path, observation_space, device=self.params.device)
         if self.params.torch_threads > 0:
             import torch

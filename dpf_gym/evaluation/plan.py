@@ -299,15 +299,11 @@ def policy_ran(agent: str, env_id: str) -> str | None:
 
     if agent_base_name(agent) != "rl":
         return None
-    from dpf_gym.rl.policy import describe_policy, shipped_general_policy, shipped_policy_path
+    from dpf_gym.agents.rl_agent import RLParams
+    from dpf_gym.rl.policy import describe_policy
 
     _, params = parse_agent_spec(agent)
-    if params.get("model_path"):
-        model_path = params["model_path"]
-    elif params.get("general"):
-        model_path = shipped_general_policy()
-    else:
-        model_path = shipped_policy_path(params.get("env_id", env_id))
+    model_path = RLParams(**{"env_id": env_id, **params}).model_file()
     return describe_policy(model_path)
 
 
