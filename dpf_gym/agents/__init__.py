@@ -47,6 +47,7 @@ __all__ = [
     "AgentSpecError",
     "STAT_KEYS",
     "agent_base_name",
+    "spec_scalar",
     "make_agent",
     "parse_agent_spec",
 ]
@@ -72,7 +73,9 @@ class AgentSpecError(ValueError):
     the agent does not have, or a value its ``Params`` refuses."""
 
 
-def _spec_value(text: str) -> Any:
+def spec_scalar(text: str) -> Any:
+    """A spec value typed: ``true``/``false``, ``none``/``null``, int, float, or else the
+    stripped string (agent specs; env specs add JSON lists on top)."""
     lowered = text.strip().lower()
     if lowered in ("true", "false"):
         return lowered == "true"
@@ -110,7 +113,7 @@ def parse_agent_spec(spec: str) -> tuple[str, dict[str, Any]]:
             )
         if key in params:
             raise AgentSpecError(f"agent spec {spec!r} sets {key!r} twice")
-        params[key] = _spec_value(value)
+        params[key] = spec_scalar(value)
     params_cls = AGENTS[name].Params
     valid = [f.name for f in dataclasses.fields(params_cls)]
     unknown = sorted(set(params) - set(valid))

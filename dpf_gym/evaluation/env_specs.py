@@ -95,23 +95,15 @@ def spec_value(text: str) -> Any:
     Raises:
         ValueError: a value that starts like a JSON list (``[``) but is not valid JSON.
     """
+    from dpf_gym.agents import spec_scalar  # the agent specs' typing, lists on top
+
     text = text.strip()
-    lowered = text.lower()
-    if lowered in ("true", "false"):
-        return lowered == "true"
-    if lowered in ("none", "null"):
-        return None
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
     if text[:1] == "[":
         try:
             return json.loads(text)
         except json.JSONDecodeError as error:
             raise ValueError(f"{text!r} is not valid JSON ({error.msg})") from None
-    return text
+    return spec_scalar(text)
 
 
 def format_spec_value(value: Any) -> str:
