@@ -36,7 +36,7 @@ import numpy as np
 from dpf_gym.agents.base import Agent, AgentParams
 from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
-from dpf_gym.planning.obstacles import first_conflict, stamp_perceived
+from dpf_gym.planning.obstacles import perceived_conflict, stamp_perceived
 from dpf_gym.planning.search import path_to_cm, shortest_path
 from dpf_gym.planning.smoothing import shortcut_path
 
@@ -207,16 +207,11 @@ class SearchAgent(Agent):
         samples, arcs = self._route.ahead(self._tracker.progress_cm, params.block_horizon_cm)
         if len(samples) == 0:
             return False
-        position = observation["position"]
-        index, _body = first_conflict(
+        index, _body = perceived_conflict(
             samples,
             arcs,
-            float(position[0]),
-            float(position[1]),
-            observation["obstacles_rel_pos"],
-            observation["obstacles_vel"],
-            observation["obstacles_radius"],
-            mask,
+            observation["position"],
+            observation,
             self._map.robot_radius_cm,
             params.block_margin_cm,
             self.robot.max_speed_cm_s * params.speed_fraction,

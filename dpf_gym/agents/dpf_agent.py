@@ -82,7 +82,7 @@ from dpf_gym.planning.alternatives import (
     candidate_paths,
 )
 from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
-from dpf_gym.planning.obstacles import first_conflict, stamp_perceived
+from dpf_gym.planning.obstacles import perceived_conflict, stamp_perceived
 from dpf_gym.planning.smoothing import segments_free, taut_path
 
 __all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]  # safe_velocity: re-exported
@@ -646,15 +646,11 @@ class DynamicDPFAgent(Agent):
         if len(samples) < 2:
             self._yield_steps = 0
             return False
-        index, body = first_conflict(
+        index, body = perceived_conflict(
             samples,
             arcs,
-            px,
-            py,
-            observation["obstacles_rel_pos"],
-            observation["obstacles_vel"],
-            observation["obstacles_radius"],
-            mask,
+            (px, py),
+            observation,
             self._map.robot_radius_cm,
             params.block_margin_cm,
             self._speed_cm_s,
@@ -682,16 +678,11 @@ class DynamicDPFAgent(Agent):
         samples, arcs = route.samples.ahead(progress_cm, params.block_horizon_cm)
         if len(samples) == 0:
             return False
-        position = observation["position"]
-        index, _ = first_conflict(
+        index, _ = perceived_conflict(
             samples,
             arcs,
-            float(position[0]),
-            float(position[1]),
-            observation["obstacles_rel_pos"],
-            observation["obstacles_vel"],
-            observation["obstacles_radius"],
-            observation["obstacles_mask"],
+            observation["position"],
+            observation,
             self._map.robot_radius_cm,
             params.block_margin_cm,
             self._speed_cm_s,

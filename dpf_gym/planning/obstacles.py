@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["first_conflict", "stamp_discs", "carve_disc"]
+__all__ = ["first_conflict", "perceived_conflict", "stamp_discs", "carve_disc"]
 
 
 @njit(cache=True, nogil=True)
@@ -157,6 +157,35 @@ def carve_disc(
     window = out[r0 : r1 + 1, c0 : c1 + 1]
     window[inside] = allowed[r0 : r1 + 1, c0 : c1 + 1][inside]
     return out
+
+
+def perceived_conflict(
+    samples_cm: np.ndarray,
+    arc_ahead_cm: np.ndarray,
+    robot_xy: tuple[float, float],
+    observation: dict[str, np.ndarray],
+    robot_radius_cm: float,
+    margin_cm: float,
+    speed_cm_s: float,
+    predict_s: float,
+) -> tuple[int, int]:
+    """:func:`first_conflict` of the perceived bodies of an observation (its ``obstacles_*``
+    arrays) with the path ahead, the robot at ``robot_xy``: ``(sample, body)`` or
+    ``(-1, -1)``."""
+    return first_conflict(
+        samples_cm,
+        arc_ahead_cm,
+        float(robot_xy[0]),
+        float(robot_xy[1]),
+        observation["obstacles_rel_pos"],
+        observation["obstacles_vel"],
+        observation["obstacles_radius"],
+        observation["obstacles_mask"],
+        robot_radius_cm,
+        margin_cm,
+        speed_cm_s,
+        predict_s,
+    )
 
 
 def stamp_perceived(
