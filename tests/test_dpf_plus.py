@@ -18,6 +18,7 @@ import pytest
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent
 from dpf_gym.agents.dpf_agent import DPFParams, DPFPlusParams
+from dpf_gym.config import MovingBodyConfig
 from dpf_gym.evaluation import run_episode
 from dpf_gym.evaluation.runner import agent_reset_info
 from dpf_gym.grid import inflate
@@ -200,3 +201,67 @@ def test_orca_smoothing_filters_the_orca_output():
     second = agent._tracker_command(obs, px, py) * speed
     np.testing.assert_allclose(first, [10.0, 0.0], rtol=1e-6)  # nothing to blend with yet
     np.testing.assert_allclose(second, [5.0, 5.0], rtol=1e-6)  # 0.5 * new + 0.5 * previous
+
+
+# --------------------------------------------------------------------------- switch_after_s
+
+#: a slow body sweeping the 35 cm corridor over the cup (the shortest route), which the
+#: robot cannot pass: D-PF with switching goes under the cup (as in tests/test_agents.py)
+CORRIDOR_BLOCKER = MovingBodyConfig(
+    motion="crossing",
+    radius_cm=8.0,
+    waypoints_cm=((175.0, 124.0), (175.0, 141.0)),
+    speed_cm_s_range=(1.0, 2.0),
+)
+
+
+def _first_switch(env: gym.Env, spec: str, seed: int) -> tuple[int, list[float]]:
+    """Play ``spec``; return the step of its first switch (-1 if none) and the remaining
+    route length (cm) before each step up to it."""
+    agent = make_agent(spec, env.observation_space, env.action_space)
+    observation, info = env.reset(seed=seed)
+    agent.reset(observation, agent_reset_info(info, agent))
+    remaining = []
+    for step in range(1200):
+        remaining.append(agent._route.length_cm - agent._tracker.progress_cm)
+        action, _ = agent.predict(observation)
+        if agent.stats()["switches"]:
+            return step, remaining
+        observation, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    return -1, remaining
+
+
+def test_switch_after_s_does_not_switch_while_the_robot_drives_on():
+    env = gym.make(STATIC, moving_bodies=(CORRIDOR_BLOCKER,))
+    step_now, remaining = _first_switch(env, "dpf_plus:switch_after_s=0", seed=2)
+    assert step_now >= 30
+    assert remaining[step_now - 30] - remaining[step_now] > 0.5 * 8.0 * 3.0  # driving on
+    step_late, _ = _first_switch(env, "dpf_plus:switch_after_s=3", seed=2)
+    assert step_late == -1 or step_late > step_now + 30
+
+
+def test_a_stalled_robot_switches_out_of_the_patrolled_lane():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    # tune seed: eq. 6 picks the shortest candidate through the lane of the box patrolling
+    # x = 110 cm, and the robot gets stuck behind the box (docs/tuning_dpf_plus.md)
+    env = gym.make("dpf_gym/Dynamic300x150-v0")
+    step, remaining = _first_switch(env, "dpf_plus", seed=1_000_045)
+    window = round(DPFPlusParams().switch_after_s / 0.1)  # control period 0.1 s
+    assert step >= window
+    progress = remaining[step - window] - remaining[step]
+    # stalled: less than half the cruising distance (8 cm/s) over the window; one control
+    # step of slack, since ``remaining`` is read before each step's tracker update
+    assert progress < 0.5 * 8.0 * DPFPlusParams().switch_after_s + 0.8, progress
+
+
+def test_dpf_plus_switching_is_off_until_stalled_by_default():
+    params = DPFPlusParams()
+    assert params.switching and params.switch_after_s > 0
+    assert DPFParams().switch_after_s == 0.0  # the paper's rule for dpf
+
+
+def test_bad_switch_after_named():
+    with pytest.raises(ValueError, match="switch_after_s"):
+        DPFParams(switch_after_s=-1.0)

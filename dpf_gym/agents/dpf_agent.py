@@ -60,6 +60,7 @@ within 1% of A*'s length on the static map. Reported figures are on the ``test``
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
@@ -118,6 +119,10 @@ class DPFParams(SafetyParams):
         block_margin_cm: clearance to a body's predicted disc that still counts as blocking.
         predict_s: cap of the constant-velocity prediction of perceived bodies (s).
         switch_hysteresis_cm: how much cheaper an alternative must be to switch.
+        switch_after_s: with ``switching``: re-evaluate the alternatives only while the robot
+            is stalled: over the last ``switch_after_s`` seconds (none of them after a
+            switch) its remaining route shrank by less than half of what its cruising
+            speed covers in that time (0 = whenever blocked, the paper's rule).
         reevaluate_s: least time between two cost re-evaluations while blocked (s).
         replan_after_s: blocked this long without a better alternative: replan (s).
         switching: switch to another candidate when a body blocks the path (the paper's
@@ -147,8 +152,10 @@ class DPFParams(SafetyParams):
             route's direction there) would be in conflict with the robot within this much
             path ahead at full speed (:func:`~dpf_gym.planning.obstacles.first_conflict`,
             ``block_margin_cm``) at least a robot radius ahead, the preferred velocity is
-            zero: the robot waits before the crossing, the local layer still keeping it
-            clear (0 = off).
+            zero: the robot waits before the crossing (0 = off). With ``"orca"`` the waiting
+            robot does not dodge: navground's ORCA bounds its answer by the preferred speed
+            and returns zero for a zero preferred velocity; ``yield_max_s``
+            bounds the wait.
         yield_max_s: longest uninterrupted wait before a crossing; then the robot goes on.
         yield_speed_fraction: while yielding, the preferred speed as a fraction of the
             tracker's (0 = stop, the behaviour of ``yield_horizon_cm`` before this field).
@@ -185,6 +192,7 @@ class DPFParams(SafetyParams):
     block_margin_cm: float = 4.0
     predict_s: float = 2.0
     switch_hysteresis_cm: float = 20.0
+    switch_after_s: float = 0.0
     reevaluate_s: float = 0.5
     replan_after_s: float = 4.0
     command_smoothing: float = 0.5
@@ -273,6 +281,7 @@ class DPFParams(SafetyParams):
             orca_time_horizon_s=self.orca_time_horizon_s,
             predict_s=self.predict_s,
             switch_hysteresis_cm=self.switch_hysteresis_cm,
+            switch_after_s=self.switch_after_s,
             reevaluate_s=self.reevaluate_s,
             replan_after_s=self.replan_after_s,
         )
@@ -437,6 +446,8 @@ class DynamicDPFAgent(Agent):
         self._last_command: tuple[float, float] | None = None
         self._blocked_steps = 0
         self._yield_steps = 0
+        window = int(round(params.switch_after_s / self.robot.control_dt_s)) + 1
+        self._remaining_log: deque[float] = deque(maxlen=window)
         self._last_eval_step = -(10**9)
         self._switch_points: list[np.ndarray] = []
         self._stats["switch_points_cm"] = np.zeros((0, 2))
@@ -499,6 +510,7 @@ class DynamicDPFAgent(Agent):
 
     def _set_route(self, route: _Route, progress_cm: float = 0.0) -> None:
         self._route = route
+        self._remaining_log.clear()
         self._tracker.set_path(route.path_cm, progress_cm)
         self._stats["planned_path_cm"] = route.path_cm.copy()
         self._stats["selected_path"] = route.base
@@ -551,6 +563,7 @@ class DynamicDPFAgent(Agent):
         px, py = float(position[0]), float(position[1])
         tracker = self._tracker
         tracker.update(position)
+        self._remaining_log.append(self._route.length_cm - tracker.progress_cm)
         mask = observation["obstacles_mask"]
         if mask.any() and self._candidates:
             if self._blocked(observation, self._route, tracker.progress_cm):
@@ -671,6 +684,14 @@ class DynamicDPFAgent(Agent):
             self._yield_steps = 0
         return False
 
+    def _stalled(self, window_s: float) -> bool:
+        """``switch_after_s``: the remaining route shrank by less than half the cruising
+        distance over the last ``window_s`` seconds (never within that time of a switch)."""
+        log = self._remaining_log
+        if len(log) < log.maxlen:
+            return False
+        return log[0] - log[-1] < 0.5 * self._speed_cm_s * window_s
+
     def _blocked(
         self, observation: dict[str, np.ndarray], route: _Route, progress_cm: float
     ) -> bool:
@@ -695,6 +716,8 @@ class DynamicDPFAgent(Agent):
         params: DPFParams = self.params  # type: ignore[assignment]
         interval = params.reevaluate_s / self.robot.control_dt_s
         if self._step - self._last_eval_step < interval:
+            return
+        if params.switch_after_s > 0.0 and not self._stalled(params.switch_after_s):
             return
         self._last_eval_step = self._step
         progress = self._tracker.progress_cm
@@ -827,7 +850,8 @@ class DPFPlusParams(DPFParams):
 
     local_controller: Literal["potential_field", "tracker", "orca"] = "orca"
     replan: bool = False
-    switching: bool = False
+    switching: bool = True
+    switch_after_s: float = 5.0
     taut_passes: int = 4
     yield_horizon_cm: float = 25.0
     yield_max_s: float = 2.0
@@ -839,7 +863,7 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
 
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
-    (``dpf_plus:local_controller=potential_field:replan=true:switching=true:taut_passes=0:``
+    (``dpf_plus:local_controller=potential_field:replan=true:switch_after_s=0:taut_passes=0:``
     ``yield_horizon_cm=0`` is ``dpf``). Departures, each measured with
     ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
@@ -861,12 +885,23 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        side-on there and ORCA dragged it along the lane. 600x600 without switching: length
        854 -> 772 cm, T 113.1 -> 98.3 s, 188 -> 190/200; 300x150: 319.5 cm, no change in
        success.
-    4. ``switching=false``: with taut candidates, switching to another candidate when a body
-       blocks the route cost collisions on the 600x600 map (182/200 with, 190/200 without;
-       810 against 772 cm), and on 300x150 it gained 2 episodes (192 against 190/200); ORCA
-       already passes the body locally. The eq. 6 selection at reset (with the bodies
-       perceived then) stays.
-    5. ``yield_horizon_cm=25``: the robot waits (preferred velocity zero, ORCA still acting)
+    4. ``switching`` only while stalled (``switch_after_s=5``): with taut candidates,
+       switching whenever a body blocks the route cost collisions on the 600x600 map
+       (182/200 with, 190/200 without; 810 against 772 cm), where ORCA already passes the
+       body locally; so until the stop below it was off. On the 300x150 map the slow
+       episodes are the ones where eq. 6 picks the shortest candidate at reset, over the
+       pillar and diagonally through the lane of the body patrolling at x = 110 cm, and the
+       robot then follows that body for 20-30 s (tune seeds 1,000,045, 1,000,118, 1,000,162:
+       72-76 s against the oracle's 39 s, which always takes the other candidate, under
+       the bar at y = 37 cm). Re-evaluating the alternatives only when the robot has been
+       stalled for ``switch_after_s`` (its remaining route shrank by less than half its
+       cruising distance) lets it leave that lane and leaves the 600x600 map as it was.
+       With 6., 200 tune seeds: 300x150 193 -> 194/200, T 46.7 -> 46.2 s, smoothness
+       2.51 -> 2.23; 600x600 194 -> 194/200, T 103.6 -> 104.1 s, 793 -> 799 cm.
+       (``switch_after_s=3``: 192/200, T 45.4, sm 2.15 and 194/200; 2 s: 191 and 193.
+       Counting blocked time instead of stalled time, 3 s: 300x150 193/200, T 44.0,
+       sm 1.98, but 600x600 186/200, 834 cm.)
+    5. ``yield_horizon_cm=25``: the robot waits (preferred velocity zero, so ORCA too holds it)
        while a body whose course crosses the route would be in conflict within 25 cm of
        path ahead; 9 of the 10 failures of 4. on the 600x600 map were side impacts while
        crossing a body's lane next to a block (``dpf-gym explain``). 600x600: 190 -> 194/200
@@ -882,8 +917,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        sm 2.69 on 300x150.)
 
     The result, against the 200-seed tune baselines: 600x600 194/200 (orca 189, oracle
-    200), T 103.6 s (oracle 97.3), 793.2 cm, smoothness 1.02 rad/m; 300x150 193/200 (orca
-    180, oracle 200), T 46.7 s (oracle 40.3; 1.16x), smoothness 2.51 rad/m: the 300x150
+    200), T 104.1 s (oracle 97.3), 799.2 cm, smoothness 0.99 rad/m; 300x150 194/200 (orca
+    180, oracle 200), T 46.2 s (oracle 40.3; 1.15x), smoothness 2.23 rad/m: the 300x150
     goals (T <= 1.10x, smoothness <= 2) are still missed on tune.
 
     Tried and not taken: a larger plan margin (600x600 with switching: 3 cm 182/200, 4 cm
