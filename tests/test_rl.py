@@ -89,6 +89,7 @@ def test_cli_training_writes_model_config_statistics_and_curve(trained_run: Path
         assert (trained_run / name).is_file(), name
     config = json.loads((trained_run / "config.json").read_text())
     assert config["env_id"] == STATIC and config["algo"] == "ppo"
+    assert not any(key.startswith("risk_") for key in config)  # no risk shaping, no fields
     assert config["status"] == "done"
     assert config["resolved"]["hyperparameters"]["n_steps"] == 128
     final = config["results"]["final_eval"]
@@ -156,6 +157,11 @@ def test_init_from_accepts_other_reward_terms_only(trained_run: Path) -> None:
     harsher = {**same, "collision_penalty": 60.0, "goal_bonus": 5.0}
     stage = TrainConfig(env_id=STATIC, init_from=str(trained_run), env_kwargs=harsher)
     assert _check_init_from(stage)["env_kwargs"] == same
+    # so may the training-only shaping terms (they are reward terms too)
+    shaped = dataclasses.replace(
+        stage, clearance_penalty=0.5, clearance_margin_cm=8.0, risk_penalty=1.0, risk_margin_cm=4.0
+    )
+    assert _check_init_from(shaped)["env_kwargs"] == same
     other_world = {**harsher, "n_beams": 16}
     with pytest.raises(TrainConfigError, match="only the reward terms"):
         _check_init_from(
@@ -715,6 +721,7 @@ def general_run(tmp_path_factory) -> Path:
     argv += ["--env-kwargs", json.dumps(SHORT_EPISODES), "--eval-freq", "1024"]
     argv += ["--algo-kwargs", json.dumps({"n_steps": 512, "batch_size": 128, "n_epochs": 1})]
     argv += ["--eval-episodes", "2", "--final-eval-episodes", "2", "--no-progress-bar", "--quiet"]
+    argv += ["--risk-penalty", "1.0"]  # training-only shaping: the policy files ignore it
     assert main(argv) == 0
     return out
 
@@ -726,6 +733,12 @@ def test_cli_trains_one_general_policy_over_two_env_ids(general_run: Path) -> No
     assert set(config["worlds"]) == set(config["env_ids"])
     assert config["encoder"]["version"] == 3 and config["encoder"]["patch_cells"] == 32
     assert config["command"].count("--env ") == 2
+    assert "--risk-penalty 1.0 --risk-horizon-s 3.0 --risk-margin-cm 10.0" in config["command"]
+    assert (config["risk_penalty"], config["risk_horizon_s"], config["risk_margin_cm"]) == (
+        1.0,
+        3.0,
+        10.0,
+    )
     assert config["results"]["timesteps_trained"] >= 2048
     per_env = config["results"]["final_eval_per_env"]
     assert [v["first_seed"] for v in per_env.values()] == [REPORT_SEED_START, REPORT_SEED_START + 1]

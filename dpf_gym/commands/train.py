@@ -84,6 +84,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--clearance-margin-cm", type=float, default=5.0, help="gap where the penalty starts"
     )
     parser.add_argument(
+        "--risk-penalty",
+        type=float,
+        default=0.0,
+        help="training-only reward: penalty per step for a moving body predicted (constant "
+        "velocities) to pass within --risk-margin-cm, scaled by how soon (0: off)",
+    )
+    parser.add_argument(
+        "--risk-horizon-s",
+        type=float,
+        default=3.0,
+        help="look-ahead of the risk prediction (s); a close approach due then costs nothing",
+    )
+    parser.add_argument(
+        "--risk-margin-cm",
+        type=float,
+        default=10.0,
+        help="surface gap at the closest approach below which it counts as risky (cm)",
+    )
+    parser.add_argument(
         "--encoder-version",
         type=int,
         default=1,
@@ -116,7 +135,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dpf_gym.rl.training import (
-        TrainConfig,
         TrainConfigError,
         check_out_dir,
         train,
@@ -139,27 +157,7 @@ def run(args: argparse.Namespace) -> int:
             )
         init_from = str(out)
 
-    config = TrainConfig(
-        env_id=env_ids[0],
-        env_ids=tuple(env_ids) if len(env_ids) > 1 else (),
-        algo=args.algo,
-        total_timesteps=args.timesteps,
-        n_envs=args.n_envs,
-        seed=args.seed,
-        vec_env=args.vec_env,
-        env_kwargs=args.env_kwargs,
-        algo_kwargs=args.algo_kwargs,
-        hyperparams_file=args.hyperparams,
-        normalize_reward=not args.no_normalize_reward,
-        clearance_penalty=args.clearance_penalty,
-        clearance_margin_cm=args.clearance_margin_cm,
-        encoder_version=args.encoder_version,
-        eval_freq=args.eval_freq,
-        eval_episodes=args.eval_episodes,
-        final_eval_episodes=args.final_eval_episodes,
-        checkpoint_freq=args.checkpoint_freq,
-        init_from=init_from,
-    )
+    config = config_from_args(args, init_from)
     try:
         validate_config(config)
         check_out_dir(out, config, overwrite=args.overwrite)
@@ -174,3 +172,36 @@ def run(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
     )
     return 0
+
+
+def config_from_args(args: argparse.Namespace, init_from: str | None = None):
+    """The :class:`~dpf_gym.rl.training.TrainConfig` the parsed flags describe (its
+    ``command_line()`` parses back to an equal one); ``init_from`` overrides ``--init-from``
+    (``--resume`` continues ``--out``)."""
+    from dpf_gym.rl.training import TrainConfig
+
+    env_ids = list(args.env)
+    return TrainConfig(
+        env_id=env_ids[0],
+        env_ids=tuple(env_ids) if len(env_ids) > 1 else (),
+        algo=args.algo,
+        total_timesteps=args.timesteps,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        vec_env=args.vec_env,
+        env_kwargs=args.env_kwargs,
+        algo_kwargs=args.algo_kwargs,
+        hyperparams_file=args.hyperparams,
+        normalize_reward=not args.no_normalize_reward,
+        clearance_penalty=args.clearance_penalty,
+        clearance_margin_cm=args.clearance_margin_cm,
+        risk_penalty=args.risk_penalty,
+        risk_horizon_s=args.risk_horizon_s,
+        risk_margin_cm=args.risk_margin_cm,
+        encoder_version=args.encoder_version,
+        eval_freq=args.eval_freq,
+        eval_episodes=args.eval_episodes,
+        final_eval_episodes=args.final_eval_episodes,
+        checkpoint_freq=args.checkpoint_freq,
+        init_from=init_from if init_from is not None else args.init_from,
+    )

@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import math
 import numbers
 import platform
 import shlex
@@ -124,6 +125,12 @@ class TrainConfig:
         clearance_penalty: training-only shaping (:class:`~dpf_gym.rl.wrappers.ClearanceShaping`):
             penalty per step at contact distance; 0 disables it.
         clearance_margin_cm: gap below which the clearance penalty starts.
+        risk_penalty: training-only shaping (:class:`~dpf_gym.rl.wrappers.RiskShaping`):
+            penalty per step for a moving body predicted (constant velocities, the robot's
+            current one) to pass within ``risk_margin_cm`` now; 0 disables it.
+        risk_horizon_s: look-ahead of the risk prediction; a close approach due at the
+            horizon costs nothing, one due now the full penalty.
+        risk_margin_cm: surface gap at the closest approach below which it counts as risky.
         velocity_scale_cm_s: encoder velocity scale; None: the robot's maximum speed.
         encoder_version: observation encoding layout
             (:attr:`~dpf_gym.rl.wrappers.EncoderConfig.version`): 1 (default), 2 (adds
@@ -139,7 +146,9 @@ class TrainConfig:
             model zip): weights, optimiser state and reward statistics are loaded, timesteps
             count on from the model's, ``total_timesteps`` more are trained and the earlier
             learning curve heads the new one. ``algo``, ``env_id``, ``env_kwargs`` and the
-            encoder must match the earlier run; ``algo_kwargs`` apply on top.
+            encoder must match the earlier run, except the reward terms of ``env_kwargs``
+            (:data:`REWARD_KEYS`) and the training-only shaping (``clearance_*``, ``risk_*``),
+            which may change between stages; ``algo_kwargs`` apply on top.
         hyperparams_file: a versioned hyperparameter file (:func:`read_hyperparameter_file`:
             ``{"format": 1, "algo": ..., "hyperparameters": {...}}``, the ``hyperparameters.json``
             every run writes), applied over the defaults; ``algo_kwargs`` apply on top.
@@ -161,6 +170,9 @@ class TrainConfig:
     normalize_reward: bool = True
     clearance_penalty: float = 0.0
     clearance_margin_cm: float = 5.0
+    risk_penalty: float = 0.0
+    risk_horizon_s: float = 3.0
+    risk_margin_cm: float = 10.0
     velocity_scale_cm_s: float | None = None
     encoder_version: int = 1
     eval_freq: int | None = None
@@ -223,6 +235,10 @@ class TrainConfig:
         if self.clearance_penalty:
             parts += ["--clearance-penalty", repr(self.clearance_penalty)]
             parts += ["--clearance-margin-cm", repr(self.clearance_margin_cm)]
+        if self.risk_penalty:
+            parts += ["--risk-penalty", repr(self.risk_penalty)]
+            parts += ["--risk-horizon-s", repr(self.risk_horizon_s)]
+            parts += ["--risk-margin-cm", repr(self.risk_margin_cm)]
         if self.encoder_version != 1:
             parts += ["--encoder-version", str(self.encoder_version)]
         if self.eval_freq is not None:
@@ -371,6 +387,21 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
         raise TrainConfigError(
             f"clearance_margin_cm must be > 0, got {config.clearance_margin_cm!r}"
         )
+    for name, flag, bound in (
+        ("risk_penalty", "--risk-penalty", ">= 0"),
+        ("risk_horizon_s", "--risk-horizon-s", "> 0"),
+        ("risk_margin_cm", "--risk-margin-cm", ">= 0"),
+    ):
+        value = getattr(config, name)
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, numbers.Real)
+            or not math.isfinite(value)
+            or not (value > 0 if bound == "> 0" else value >= 0)
+        ):
+            raise TrainConfigError(
+                f"{name} ({flag}) must be a finite number {bound}, got {value!r}"
+            )
     if config.encoder_version not in ENCODER_VERSIONS:
         raise TrainConfigError(
             f"encoder_version={config.encoder_version!r}; valid: {list(ENCODER_VERSIONS)}"
@@ -466,7 +497,9 @@ def _check_init_from(config: TrainConfig) -> dict[str, Any]:
                 f"this run has {name}={getattr(config, name)!r}"
             )
     # reward terms may change between stages (a reward curriculum: the configuration keeps
-    # every stage's in its init_from chain); anything else changes what the policy sees
+    # every stage's in its init_from chain), and so may the shaping terms (clearance_*,
+    # risk_*: TrainConfig fields, never compared here); anything else changes what the
+    # policy sees
     before = {k: v for k, v in previous.get("env_kwargs", {}).items() if k not in REWARD_KEYS}
     now = {k: v for k, v in config.env_kwargs.items() if k not in REWARD_KEYS}
     if before != now:
@@ -613,6 +646,8 @@ def train(
             # a version-1 run records exactly the fields it did before versions existed
             if not (k == "encoder_version" and v == 1)
             and not (k in ("env_ids", "hyperparams_file") and not v)
+            # a run without risk shaping records exactly the fields it did before it existed
+            and not (k.startswith("risk_") and not config.risk_penalty)
         },
         **({"env_ids": list(env_ids)} if config.env_ids else {}),
         # a version-3 policy is map-general: no env id or world check refuses it
@@ -667,6 +702,9 @@ def train(
             n_envs=config.n_envs,
             clearance_penalty=float(config.clearance_penalty),
             clearance_margin_cm=float(config.clearance_margin_cm),
+            risk_penalty=float(config.risk_penalty),
+            risk_horizon_s=float(config.risk_horizon_s),
+            risk_margin_cm=float(config.risk_margin_cm),
         )
         for rank in range(config.n_envs)
     ]

@@ -112,6 +112,7 @@ __all__ = [
     "FEATURE_BOUND",
     "ClearanceShaping",
     "REPORT_SEED_START",
+    "RiskShaping",
     "TRAIN_SEED_END",
     "EncoderConfig",
     "EnvFactory",
@@ -119,6 +120,7 @@ __all__ = [
     "ObservationEncoder",
     "TrainingSeeds",
     "WorldCycle",
+    "constant_velocity_cpa",
     "observation_signature",
 ]
 
@@ -494,7 +496,8 @@ class ObservationEncoder:
 
         The body keeps its velocity and the robot the hypothesised one; with ``p`` the relative
         position and ``w`` the relative velocity (body minus robot), the closest approach is at
-        ``t = clip(-p.w / |w|^2, 0, H)`` (0 when ``|w|`` is ~0) with centre distance ``|p + w t|``.
+        ``t = clip(-p.w / |w|^2, 0, H)`` (0 when ``|w|`` is ~0) with centre distance ``|p + w t|``
+        (:func:`constant_velocity_cpa`).
         """
         cfg = self.config
         horizon = float(cfg.cpa_horizon_s)
@@ -515,20 +518,40 @@ class ObservationEncoder:
                 np.zeros(2),
             ]
         )  # (3, 2)
-        w = body_vel[:, None, :] - robot_velocities[None, :, :]  # (k, 3, 2)
-        p = rel[:, None, :]  # (k, 1, 2)
-        ww = np.sum(w * w, axis=-1)
-        pw = np.sum(p * w, axis=-1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(ww > 1e-9, -pw / np.where(ww > 1e-9, ww, 1.0), 0.0)
-        t = np.clip(t, 0.0, horizon)
-        closest = p + w * t[..., None]
-        distance = np.sqrt(np.sum(closest * closest, axis=-1))
+        t, distance = constant_velocity_cpa(rel, body_vel, robot_velocities, horizon)  # (k, 3)
         gap = np.clip((distance - radius[:, None]) / cfg.obstacle_range_cm, -1.0, 1.0)
         tau = t / horizon
         features = np.stack([tau, gap], axis=-1)  # (k, 3, 2)
         features[~mask] = 1.0
         return features.ravel()
+
+
+def constant_velocity_cpa(
+    rel_pos: np.ndarray, body_vel: np.ndarray, robot_velocities: np.ndarray, horizon_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-velocity closest approach of ``k`` bodies to a robot, for ``m`` robot
+    velocities: ``(t, distance)``, both ``(k, m)``.
+
+    ``rel_pos`` ``(k, 2)``: body centres relative to the robot; ``body_vel`` ``(k, 2)``;
+    ``robot_velocities`` ``(m, 2)``. With ``p`` the relative position and ``w`` the relative
+    velocity (body minus robot), the closest approach is at ``t = clip(-p.w / |w|^2, 0,
+    horizon_s)`` (0 when ``|w|`` is ~0: a body moving away is closest now) and ``distance =
+    |p + w t|`` is the centre distance then. Plain numpy, no per-body loop (used by the
+    encoder's closest-approach rows and by :class:`RiskShaping`).
+    """
+    rel_pos = np.asarray(rel_pos, dtype=np.float64)
+    w = (
+        np.asarray(body_vel, dtype=np.float64)[:, None, :]
+        - np.asarray(robot_velocities, dtype=np.float64)[None, :, :]
+    )  # (k, m, 2)
+    p = rel_pos[:, None, :]  # (k, 1, 2)
+    ww = np.sum(w * w, axis=-1)
+    pw = np.sum(p * w, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ww > 1e-9, -pw / np.where(ww > 1e-9, ww, 1.0), 0.0)
+    t = np.clip(t, 0.0, float(horizon_s))
+    closest = p + w * t[..., None]
+    return t, np.sqrt(np.sum(closest * closest, axis=-1))
 
 
 class _RouteGuide:
@@ -730,6 +753,68 @@ class ClearanceShaping(gym.Wrapper):
         return observation, reward + term, terminated, truncated, info
 
 
+class RiskShaping(gym.Wrapper):
+    """Training-only reward term: a penalty for a predicted close approach to a moving body.
+
+    Per step, for every tracked body of the observation (``obstacles_mask``), the closest
+    approach at constant velocities (the body's ``obstacles_vel``, the robot's current
+    ``velocity``; :func:`constant_velocity_cpa` capped at ``horizon_s``) gives a time ``t`` and
+    a surface gap ``gap_cm = distance - body radius - robot radius``; the term is
+
+        ``-penalty * max over bodies of [gap_cm < margin_cm] * (1 - t / horizon_s)``
+
+    so a collision course due now costs the full penalty, one due at the horizon nothing, and a
+    body moving away (closest now) costs only while it is within the margin already. It is
+    added to the env reward and reported as ``info["reward_terms"]["risk"]``. The robot's own
+    velocity enters the prediction, so slowing down or turning away (yielding) removes the
+    penalty where keeping full speed does not. Inference never sees it (like
+    :class:`ClearanceShaping`).
+    """
+
+    def __init__(
+        self, env: gym.Env, penalty: float, horizon_s: float = 3.0, margin_cm: float = 10.0
+    ) -> None:
+        super().__init__(env)
+        if not (math.isfinite(penalty) and penalty >= 0):
+            raise ValueError(f"risk shaping needs a finite penalty >= 0, got {penalty}")
+        if not (math.isfinite(horizon_s) and horizon_s > 0):
+            raise ValueError(f"risk shaping needs a finite horizon_s > 0, got {horizon_s}")
+        if not (math.isfinite(margin_cm) and margin_cm >= 0):
+            raise ValueError(f"risk shaping needs a finite margin_cm >= 0, got {margin_cm}")
+        self.penalty = float(penalty)
+        self.horizon_s = float(horizon_s)
+        self.margin_cm = float(margin_cm)
+        self._radius_cm = 0.0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        observation, info = self.env.reset(seed=seed, options=options)
+        self._radius_cm = float(info["map_prior"]["robot_radius_cm"])
+        return observation, info
+
+    def risk(self, observation: Mapping[str, np.ndarray]) -> float:
+        """The term's weight in [0, 1] for one Dict observation (before ``-penalty``)."""
+        mask = np.asarray(observation["obstacles_mask"], dtype=np.float64) > 0.5
+        if not mask.any():
+            return 0.0
+        t, distance = constant_velocity_cpa(
+            np.asarray(observation["obstacles_rel_pos"])[mask],
+            np.asarray(observation["obstacles_vel"])[mask],
+            np.asarray(observation["velocity"], dtype=np.float64)[None, :],
+            self.horizon_s,
+        )  # (tracked, 1)
+        radius = np.asarray(observation["obstacles_radius"], dtype=np.float64)[mask]
+        gap_cm = distance[:, 0] - radius - self._radius_cm
+        weight = np.where(gap_cm < self.margin_cm, 1.0 - t[:, 0] / self.horizon_s, 0.0)
+        return float(np.max(weight))
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        term = -self.penalty * self.risk(observation) + 0.0  # + 0.0: no -0.0 in the info
+        info = dict(info)
+        info["reward_terms"] = {**info.get("reward_terms", {}), "risk": term}
+        return observation, reward + term, terminated, truncated, info
+
+
 class WorldCycle(gym.Env):
     """Several dpf_gym envs behind one: episode ``k`` plays on ``envs[(offset + k) % n]``.
 
@@ -794,6 +879,9 @@ class EnvFactory:
     n_envs: int = 1
     clearance_penalty: float = 0.0
     clearance_margin_cm: float = 5.0
+    risk_penalty: float = 0.0
+    risk_horizon_s: float = 3.0
+    risk_margin_cm: float = 10.0
     monitor: bool = True
 
     def __call__(self) -> gym.Env:
@@ -806,6 +894,8 @@ class EnvFactory:
             env = WorldCycle(envs, offset=self.rank)
         if self.clearance_penalty > 0:
             env = ClearanceShaping(env, self.clearance_penalty, self.clearance_margin_cm)
+        if self.risk_penalty > 0:
+            env = RiskShaping(env, self.risk_penalty, self.risk_horizon_s, self.risk_margin_cm)
         env = TrainingSeeds(env, self.base_seed, self.rank, self.n_envs)
         env = FlatObservation(env, ObservationEncoder(self.encoder))
         if self.monitor:
