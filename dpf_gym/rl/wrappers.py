@@ -229,6 +229,12 @@ class EncoderConfig:
             "lidar_range_cm",
             "obstacle_range_cm",
             "velocity_scale_cm_s",
+            "cpa_horizon_s",
+            "distance_scale_cm",
+            "robot_radius_scale_cm",
+            "control_dt_scale_s",
+            "patch_resolution_cm",
+            "route_lookahead_cm",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -241,19 +247,6 @@ class EncoderConfig:
             raise ValueError(
                 f"EncoderConfig.version={self.version!r}: valid versions {list(ENCODER_VERSIONS)}"
             )
-        value = self.cpa_horizon_s
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"EncoderConfig.cpa_horizon_s={value!r}: must be a finite number > 0")
-        for name in (
-            "distance_scale_cm",
-            "robot_radius_scale_cm",
-            "control_dt_scale_s",
-            "patch_resolution_cm",
-            "route_lookahead_cm",
-        ):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"EncoderConfig.{name}={value!r}: must be a finite number > 0")
         value = self.patch_cells
         if not (isinstance(value, int) and value >= 2 and value % 2 == 0):
             raise ValueError(f"EncoderConfig.patch_cells={value!r}: must be an even integer >= 2")
