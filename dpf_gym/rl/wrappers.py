@@ -711,7 +711,34 @@ class TrainingSeeds(gym.Wrapper):
         return observation, reward, terminated, truncated, info
 
 
-class ClearanceShaping(gym.Wrapper):
+class _ShapingTerm(gym.Wrapper):
+    """A training-only reward term: ``term(observation)`` after every step, added to the
+    reward and reported as ``info["reward_terms"][key]``; the robot radius comes from the
+    reset's ``map_prior``."""
+
+    key: str = ""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self._radius_cm = 0.0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        observation, info = self.env.reset(seed=seed, options=options)
+        self._radius_cm = float(info["map_prior"]["robot_radius_cm"])
+        return observation, info
+
+    def term(self, observation: Mapping[str, np.ndarray]) -> float:
+        raise NotImplementedError
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        term = self.term(observation) + 0.0  # + 0.0: no -0.0 in the info
+        info = dict(info)
+        info["reward_terms"] = {**info.get("reward_terms", {}), self.key: term}
+        return observation, reward + term, terminated, truncated, info
+
+
+class ClearanceShaping(_ShapingTerm):
     """Training-only reward term: a penalty for passing close to any obstacle.
 
     Per step, ``-penalty * clip((margin_cm - gap_cm) / margin_cm, 0, 1)`` where ``gap_cm`` is
@@ -720,6 +747,8 @@ class ClearanceShaping(gym.Wrapper):
     ``info["reward_terms"]["clearance"]``. Inference never sees rewards, so the RL agent needs
     nothing of it; it only teaches the policy to keep a margin instead of cutting corners.
     """
+
+    key = "clearance"
 
     def __init__(self, env: gym.Env, penalty: float, margin_cm: float) -> None:
         super().__init__(env)
@@ -730,23 +759,13 @@ class ClearanceShaping(gym.Wrapper):
             )
         self.penalty = float(penalty)
         self.margin_cm = float(margin_cm)
-        self._radius_cm = 0.0
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        observation, info = self.env.reset(seed=seed, options=options)
-        self._radius_cm = float(info["map_prior"]["robot_radius_cm"])
-        return observation, info
-
-    def step(self, action):
-        observation, reward, terminated, truncated, info = self.env.step(action)
+    def term(self, observation: Mapping[str, np.ndarray]) -> float:
         gap_cm = float(np.min(observation["lidar"])) - self._radius_cm
-        term = -self.penalty * min(max((self.margin_cm - gap_cm) / self.margin_cm, 0.0), 1.0)
-        info = dict(info)
-        info["reward_terms"] = {**info.get("reward_terms", {}), "clearance": term}
-        return observation, reward + term, terminated, truncated, info
+        return -self.penalty * min(max((self.margin_cm - gap_cm) / self.margin_cm, 0.0), 1.0)
 
 
-class RiskShaping(gym.Wrapper):
+class RiskShaping(_ShapingTerm):
     """Training-only reward term: a penalty for a predicted close approach to a moving body.
 
     Per step, for every tracked body of the observation (``obstacles_mask``), the closest
@@ -764,6 +783,8 @@ class RiskShaping(gym.Wrapper):
     :class:`ClearanceShaping`).
     """
 
+    key = "risk"
+
     def __init__(
         self, env: gym.Env, penalty: float, horizon_s: float = 3.0, margin_cm: float = 10.0
     ) -> None:
@@ -777,12 +798,6 @@ class RiskShaping(gym.Wrapper):
         self.penalty = float(penalty)
         self.horizon_s = float(horizon_s)
         self.margin_cm = float(margin_cm)
-        self._radius_cm = 0.0
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        observation, info = self.env.reset(seed=seed, options=options)
-        self._radius_cm = float(info["map_prior"]["robot_radius_cm"])
-        return observation, info
 
     def risk(self, observation: Mapping[str, np.ndarray]) -> float:
         """The term's weight in [0, 1] for one Dict observation (before ``-penalty``)."""
@@ -800,12 +815,8 @@ class RiskShaping(gym.Wrapper):
         weight = np.where(gap_cm < self.margin_cm, 1.0 - t[:, 0] / self.horizon_s, 0.0)
         return float(np.max(weight))
 
-    def step(self, action):
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        term = -self.penalty * self.risk(observation) + 0.0  # + 0.0: no -0.0 in the info
-        info = dict(info)
-        info["reward_terms"] = {**info.get("reward_terms", {}), "risk": term}
-        return observation, reward + term, terminated, truncated, info
+    def term(self, observation: Mapping[str, np.ndarray]) -> float:
+        return -self.penalty * self.risk(observation)
 
 
 class WorldCycle(gym.Env):
