@@ -9,6 +9,7 @@ unchanged); ``dpf_plus`` drives taut ones and still reaches the goal on the stat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -235,11 +236,15 @@ def _first_switch(env: gym.Env, spec: str, seed: int) -> tuple[int, list[float]]
 
 def test_switch_after_s_does_not_switch_while_the_robot_drives_on():
     env = gym.make(STATIC, moving_bodies=(CORRIDOR_BLOCKER,))
-    step_now, remaining = _first_switch(env, "dpf_plus:switch_after_s=0", seed=2)
+    step_now, remaining = _first_switch(env, "dpf_plus:switch_cost=eq6:switch_after_s=0", seed=2)
     assert step_now >= 30
     assert remaining[step_now - 30] - remaining[step_now] > 0.5 * 8.0 * 3.0  # driving on
-    step_late, _ = _first_switch(env, "dpf_plus:switch_after_s=3", seed=2)
+    step_late, _ = _first_switch(env, "dpf_plus:switch_cost=eq6:switch_after_s=3", seed=2)
     assert step_late == -1 or step_late > step_now + 30
+
+
+#: dpf_plus before switch_cost="time": eq. 6 costs, switching only once stalled for 5 s
+STALL_RULE = "dpf_plus:switch_cost=eq6:switch_after_s=5"
 
 
 def test_a_stalled_robot_switches_out_of_the_patrolled_lane():
@@ -247,21 +252,48 @@ def test_a_stalled_robot_switches_out_of_the_patrolled_lane():
     # tune seed: eq. 6 picks the shortest candidate through the lane of the box patrolling
     # x = 110 cm, and the robot gets stuck behind the box (docs/tuning_dpf_plus.md)
     env = gym.make("dpf_gym/Dynamic300x150-v0")
-    step, remaining = _first_switch(env, "dpf_plus", seed=1_000_045)
-    window = round(DPFPlusParams().switch_after_s / 0.1)  # control period 0.1 s
+    step, remaining = _first_switch(env, STALL_RULE, seed=1_000_045)
+    window = round(5.0 / 0.1)  # control period 0.1 s
     assert step >= window
     progress = remaining[step - window] - remaining[step]
     # stalled: less than half the cruising distance (8 cm/s) over the window; one control
     # step of slack, since ``remaining`` is read before each step's tracker update
-    assert progress < 0.5 * 8.0 * DPFPlusParams().switch_after_s + 0.8, progress
+    assert progress < 0.5 * 8.0 * 5.0 + 0.8, progress
 
 
-def test_dpf_plus_switching_is_off_until_stalled_by_default():
+def test_the_time_cost_switches_before_the_robot_stalls():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    # the same seed: the box is seen heading for the robot's crossing while the robot still
+    # drives at full speed; the predicted wait beats the detour, so the switch comes first
+    env = gym.make("dpf_gym/Dynamic300x150-v0")
+    step, remaining = _first_switch(env, "dpf_plus", seed=1_000_045)
+    late, _ = _first_switch(env, STALL_RULE, seed=1_000_045)
+    assert 0 <= step < late
+    assert remaining[max(step - 10, 0)] - remaining[step] > 0.5 * 8.0 * 1.0  # still driving
+
+
+def test_dpf_plus_defaults_and_ablation():
     params = DPFPlusParams()
-    assert params.switching and params.switch_after_s > 0
-    assert DPFParams().switch_after_s == 0.0  # the paper's rule for dpf
+    assert params.switching and params.switch_cost == "time" and params.switch_after_s == 0
+    assert DPFParams().switch_cost == "eq6" and DPFParams().switch_after_s == 0.0  # the paper's
+    # the documented ablation spec of every departure gives back dpf's parameters exactly
+    spec = (
+        "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
+        "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0"
+    )
+    env = gym.make(STATIC)
+    agent = make_agent(spec, env.observation_space, env.action_space)
+    assert dataclasses.asdict(agent.params) == dataclasses.asdict(DPFParams())
 
 
 def test_bad_switch_after_named():
     with pytest.raises(ValueError, match="switch_after_s"):
         DPFParams(switch_after_s=-1.0)
+
+
+@pytest.mark.parametrize(
+    "field, value", [("switch_cost", "fastest"), ("wait_horizon_s", 0.0), ("wait_horizon_s", -1.0)]
+)
+def test_bad_switch_cost_named(field, value):
+    with pytest.raises(ValueError, match=field):
+        DPFParams(**{field: value})

@@ -46,7 +46,9 @@ alternative is better the robot stays, slowing or waiting under the safety filte
 path is still blocked after ``replan_after_s`` it replans with the perceived bodies stamped
 into the grid as temporary obstacles (A* from where it stands): one replan. Switches over a
 path-net link are counted apart from direct joins (``switches_link``). ``switching=False``
-and ``replan=False`` ablate the two mechanisms.
+and ``replan=False`` ablate the two mechanisms. ``switch_cost="time"`` (``dpf_plus``; not the
+paper's) compares the routes by length plus the predicted wait for the bodies instead of
+eq. 6, and then takes a blocked alternative too when its wait is short enough.
 
 ``nodes_expanded`` counts the cells closed by the two Dijkstra fields and by the replans.
 
@@ -83,12 +85,13 @@ from dpf_gym.planning.alternatives import (
     candidate_paths,
 )
 from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
-from dpf_gym.planning.obstacles import perceived_conflict, stamp_perceived
+from dpf_gym.planning.obstacles import perceived_conflict, perceived_wait, stamp_perceived
 from dpf_gym.planning.smoothing import segments_free, taut_path
 
 __all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]  # safe_velocity: re-exported
 
 _SAMPLE_SPACING_CM = 4.0
+_WAIT_STEP_S = 0.5  # resolution of the predicted wait of switch_cost="time"
 
 
 @dataclass(frozen=True)
@@ -123,6 +126,17 @@ class DPFParams(SafetyParams):
             is stalled: over the last ``switch_after_s`` seconds (none of them after a
             switch) its remaining route shrank by less than half of what its cruising
             speed covers in that time (0 = whenever blocked, the paper's rule).
+        switch_cost: what a switch compares, the rest of the current route against every
+            alternative joined from where the robot stands: ``"eq6"`` (the paper's eq. 6:
+            length + static ``f_obs`` + the moving bodies' ``f_obs``, and an alternative a
+            body blocks is not taken) or ``"time"`` (length + the predicted wait times the
+            cruising speed, :func:`~dpf_gym.planning.obstacles.wait_to_clear` over
+            ``block_horizon_cm`` ahead: the cost of waiting for a body against the cost of
+            a detour, in cm of travel; the connections are chosen by length alone). The
+            selection at reset is eq. 6 under both.
+        wait_horizon_s: with ``switch_cost="time"``: how far ahead in time the bodies'
+            constant-velocity prediction is looked at; it bounds the predicted wait (see
+            :func:`~dpf_gym.planning.obstacles.wait_to_clear`).
         reevaluate_s: least time between two cost re-evaluations while blocked (s).
         replan_after_s: blocked this long without a better alternative: replan (s).
         switching: switch to another candidate when a body blocks the path (the paper's
@@ -206,6 +220,8 @@ class DPFParams(SafetyParams):
     replan: bool = True
     safety_filter: bool = True
     local_controller: Literal["potential_field", "tracker", "orca"] = "potential_field"
+    switch_cost: Literal["eq6", "time"] = "eq6"
+    wait_horizon_s: float = 15.0
 
     def candidate_kwargs(self) -> dict[str, float]:
         """The :func:`~dpf_gym.planning.candidate_paths` options these parameters set."""
@@ -228,6 +244,11 @@ class DPFParams(SafetyParams):
     def __post_init__(self) -> None:
         owner = type(self).__name__
         check_safety_params(self)
+        if self.switch_cost not in ("eq6", "time"):
+            raise ValueError(
+                f"{owner}.switch_cost={self.switch_cost!r} must be 'eq6' (the paper's cost) "
+                "or 'time' (remaining length plus the predicted wait at cruising speed)"
+            )
         if self.local_controller not in ("potential_field", "tracker", "orca"):
             raise ValueError(
                 f"{owner}.local_controller={self.local_controller!r} must be "
@@ -269,6 +290,7 @@ class DPFParams(SafetyParams):
             local_static_d0_cm=self.local_static_d0_cm,
             lookahead_cm=self.lookahead_cm,
             block_horizon_cm=self.block_horizon_cm,
+            wait_horizon_s=self.wait_horizon_s,
         )
         _check_non_negative(
             owner,
@@ -555,6 +577,34 @@ class DynamicDPFAgent(Agent):
         moving = self._moving_cost(samples, arcs, observation)
         return (route.length_cm - progress_cm) + route.static_cost_from(progress_cm) + moving
 
+    def _time_cost(
+        self, route: _Route, progress_cm: float, observation: dict[str, np.ndarray]
+    ) -> float:
+        """``switch_cost="time"``: the rest of a route in cm of travel at cruising speed: its
+        length plus the predicted wait (:func:`~dpf_gym.planning.obstacles.wait_to_clear`:
+        the shortest wait after which the perceived bodies, at constant velocity, leave the
+        next ``block_horizon_cm`` of it clear, looked at over ``wait_horizon_s``) times the
+        speed."""
+        params: DPFParams = self.params  # type: ignore[assignment]
+        length = route.length_cm - progress_cm
+        if not observation["obstacles_mask"].any():
+            return length
+        samples, arcs = route.samples.ahead(progress_cm, params.block_horizon_cm)
+        if len(samples) == 0:
+            return length
+        wait = perceived_wait(
+            samples,
+            arcs,
+            observation["position"],
+            observation,
+            self._map.robot_radius_cm,
+            params.block_margin_cm,
+            self._speed_cm_s,
+            params.wait_horizon_s,
+            _WAIT_STEP_S,
+        )
+        return length + wait * self._speed_cm_s
+
     # -- per step ------------------------------------------------------------------------
     def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
         params: DPFParams = self.params  # type: ignore[assignment]
@@ -721,13 +771,15 @@ class DynamicDPFAgent(Agent):
             return
         self._last_eval_step = self._step
         progress = self._tracker.progress_cm
-        stay = self._route_cost(self._route, progress, observation)
+        timed = params.switch_cost == "time"
+        cost_of = self._time_cost if timed else self._route_cost
+        stay = cost_of(self._route, progress, observation)
         best_cost, best_route, best_point, best_kind = math.inf, None, None, None
         options = self._switch_options(observation) if params.switching else ()
         for option, point, kind in options:
-            if self._blocked(observation, option, 0.0):
-                continue
-            cost = self._route_cost(option, 0.0, observation)
+            if not timed and self._blocked(observation, option, 0.0):
+                continue  # "time" counts the option's own wait instead
+            cost = cost_of(option, 0.0, observation)
             if cost < best_cost:
                 best_cost, best_route, best_point, best_kind = cost, option, point, kind
         if best_route is not None and best_cost < stay - params.switch_hysteresis_cm:
@@ -754,6 +806,7 @@ class DynamicDPFAgent(Agent):
         position = np.asarray(observation["position"], dtype=np.float64)
         route = self._route
         progress = self._tracker.progress_cm
+        timed = params.switch_cost == "time"  # connections by length alone
         base = route.base
         base_arc = progress + route.base_shift if progress >= route.join_arc else None
         for j, target in enumerate(self._routes):
@@ -775,7 +828,7 @@ class DynamicDPFAgent(Agent):
                     cost = (
                         lead
                         + (target.length_cm - net.to_arc_cm[k])
-                        + target.static_cost_from(float(net.to_arc_cm[k]))
+                        + (0.0 if timed else target.static_cost_from(float(net.to_arc_cm[k])))
                     )
                     if cost < best[0]:
                         best = (cost, ("link", k), net.from_cm[k])
@@ -795,7 +848,7 @@ class DynamicDPFAgent(Agent):
                     cost = (
                         float(distance[k])
                         + (target.length_cm - arcs[k])
-                        + target.static_cost_from(float(arcs[k]))
+                        + (0.0 if timed else target.static_cost_from(float(arcs[k])))
                     )
                     if cost < best[0]:
                         best = (cost, ("direct", k), position)
@@ -851,7 +904,7 @@ class DPFPlusParams(DPFParams):
     local_controller: Literal["potential_field", "tracker", "orca"] = "orca"
     replan: bool = False
     switching: bool = True
-    switch_after_s: float = 5.0
+    switch_cost: Literal["eq6", "time"] = "time"
     taut_passes: int = 4
     yield_horizon_cm: float = 25.0
     yield_max_s: float = 2.0
@@ -863,8 +916,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
 
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
-    (``dpf_plus:local_controller=potential_field:replan=true:switch_after_s=0:taut_passes=0:``
-    ``yield_horizon_cm=0`` is ``dpf``). Departures, each measured with
+    (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
+    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0`` is ``dpf``). Departures, each measured with
     ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -885,7 +938,7 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        side-on there and ORCA dragged it along the lane. 600x600 without switching: length
        854 -> 772 cm, T 113.1 -> 98.3 s, 188 -> 190/200; 300x150: 319.5 cm, no change in
        success.
-    4. ``switching`` only while stalled (``switch_after_s=5``): with taut candidates,
+    4. (superseded by 7.) ``switching`` only while stalled (``switch_after_s=5``): with taut candidates,
        switching whenever a body blocks the route cost collisions on the 600x600 map
        (182/200 with, 190/200 without; 810 against 772 cm), where ORCA already passes the
        body locally; so until the stop below it was off. On the 300x150 map the slow
@@ -916,10 +969,32 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        193/200; 3 s: 191 and 193; 6 s: 194 and 193; ``yield_max_s=2`` alone: 192 and 195,
        sm 2.69 on 300x150.)
 
+    7. ``switch_cost="time"`` (with ``switch_after_s=0``, instead of 4.'s stall rule): a
+       switch compares the rest of the route and every alternative by length plus the
+       predicted wait for the perceived bodies (:func:`~dpf_gym.planning.obstacles.wait_to_clear`,
+       constant velocity over ``wait_horizon_s=15``) at cruising speed, whenever a body
+       blocks the route (every ``reevaluate_s``). Under eq. 6 a blocking body costs its
+       stretch about 100 cm per cm whatever its speed, so every switch rule built on it
+       either left too early (a body that would pass in a second) or, with 4., too late:
+       on 300x150 the robot saw the patrolling box heading for its crossing 5-7 s before it
+       stalled. The static ``f_obs`` is left out of the comparison: ORCA keeps the
+       clearance, and counted in cm it made the narrow route under the bar about 130 cm
+       dearer than the open one (first 100 tune seeds on 300x150, with the static term
+       kept and eq. 6's moving term replaced by the wait: 95/100, T 48.9 s, smoothness 3.16;
+       without it: 97/100, 44.3 s, 1.96). 200 tune seeds: 300x150 194 -> 194/200, T 46.2 -> 44.8 s,
+       smoothness 2.23 -> 2.16, 327 -> 319 cm; 600x600 194 -> 194/200, T 104.1 -> 103.6 s.
+       (``wait_horizon_s`` 10 and 25: 196 and 194/200, T 45.9 and 44.9; hysteresis 10 and
+       40 cm: 195/200 both, T 45.2; ``block_horizon_cm`` 80: 194, T 47.0; the neighbours
+       retuned with 7.: ``orca_time_horizon_s`` 4 and 6: 193 and 194/200, T 44.0 and 45.1;
+       ``yield_horizon_cm`` 15 and 35: 193 and 195, sm 2.35 and 2.11. None is better on
+       both maps, so the defaults stay.)
+
     The result, against the 200-seed tune baselines: 600x600 194/200 (orca 189, oracle
-    200), T 104.1 s (oracle 97.3), 799.2 cm, smoothness 0.99 rad/m; 300x150 194/200 (orca
-    180, oracle 200), T 46.2 s (oracle 40.3; 1.15x), smoothness 2.23 rad/m: the 300x150
-    goals (T <= 1.10x, smoothness <= 2) are still missed on tune.
+    200), T 103.6 s (oracle 97.3), 793 cm, smoothness 1.01 rad/m; 300x150 194/200 (orca
+    180, oracle 200), T 44.8 s (oracle 40.3; 1.11x), smoothness 2.16 rad/m (median 1.39;
+    the oracle's mean is 1.44): the 300x150 goals (T <= 1.10x, smoothness <= 2) are still
+    missed on tune, by the tail of episodes where a body reverses inside the robot's lane
+    (constant velocity cannot foresee it) and ORCA backs the robot away, zig-zagging.
 
     Tried and not taken: a larger plan margin (600x600 with switching: 3 cm 182/200, 4 cm
     178/200 against 190), ``switch_hysteresis_cm=60`` (no change), one taut pass instead of

@@ -19,7 +19,7 @@ from dpf_gym.planning.alternatives import (
     path_overlap,
 )
 from dpf_gym.planning.fields import StaticField, repulsive_potential, static_field
-from dpf_gym.planning.obstacles import carve_disc, first_conflict, stamp_discs
+from dpf_gym.planning.obstacles import carve_disc, first_conflict, stamp_discs, wait_to_clear
 from dpf_gym.planning.search import (
     METHODS,
     PathResult,
@@ -52,6 +52,7 @@ __all__ = [
     "repulsive_potential",
     # obstacles
     "first_conflict",
+    "wait_to_clear",
     "stamp_discs",
     "carve_disc",
     # alternatives and the path-net

@@ -6,6 +6,9 @@
   prediction capped at ``predict_s``; the tracker's velocity estimate, never a future
   trajectory), and a conflict is a predicted centre distance below the sum of the radii
   plus a margin.
+* :func:`wait_to_clear` is the shortest wait before setting off along the path ahead after
+  which no perceived body, at constant velocity, is in conflict with it (the same test):
+  the predicted delay that ``dpf_plus`` weighs against a detour when a body blocks its route.
 * :func:`stamp_discs` writes bodies into a copy of a free grid as temporary obstacles
   (discs, optionally swept along a short constant-velocity prediction), for replanning.
 * :func:`carve_disc` frees the cells around a point that the base grid allows, so a search
@@ -19,7 +22,14 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["first_conflict", "perceived_conflict", "stamp_discs", "carve_disc"]
+__all__ = [
+    "first_conflict",
+    "perceived_conflict",
+    "wait_to_clear",
+    "perceived_wait",
+    "stamp_discs",
+    "carve_disc",
+]
 
 
 @njit(cache=True, nogil=True)
@@ -63,6 +73,66 @@ def first_conflict(
             if (samples_cm[i, 0] - bx) ** 2 + (samples_cm[i, 1] - by) ** 2 < limit * limit:
                 return i, k
     return -1, -1
+
+
+@njit(cache=True, nogil=True)
+def wait_to_clear(
+    samples_cm: np.ndarray,
+    arc_ahead_cm: np.ndarray,
+    robot_x: float,
+    robot_y: float,
+    rel_pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
+    mask: np.ndarray,
+    robot_radius_cm: float,
+    margin_cm: float,
+    speed_cm_s: float,
+    horizon_s: float,
+    step_s: float,
+) -> float:
+    """Shortest wait before setting off along the path ahead after which no perceived body
+    is in conflict with it (the test of :func:`first_conflict`).
+
+    The robot waits ``d`` seconds where it stands, then drives at ``speed_cm_s``: it reaches
+    the sample ``a`` cm ahead at ``d + a / speed``. Each body keeps its current velocity
+    (no cap: the prediction is looked at up to ``horizon_s`` from now), and samples reached
+    after ``horizon_s`` are not checked. Waits are tried from 0 in steps of ``step_s``. So a
+    wait is at most ``horizon_s`` minus the travel time to the first conflict: a body that
+    never leaves the path is waited for until the robot would meet it after the horizon,
+    and one that sits on the robot itself gets ``horizon_s``.
+
+    Args:
+        samples_cm, arc_ahead_cm, robot_x, robot_y, rel_pos, vel, radius, mask,
+        robot_radius_cm, margin_cm, speed_cm_s: as in :func:`first_conflict`.
+        horizon_s: how far ahead in time the prediction is trusted (> 0).
+        step_s: resolution of the wait (> 0).
+
+    Returns:
+        The wait in seconds, in ``[0, horizon_s]``.
+    """
+    d = 0.0
+    while d < horizon_s:
+        clear = True
+        for i in range(samples_cm.shape[0]):
+            t = d + arc_ahead_cm[i] / speed_cm_s
+            if t > horizon_s:
+                break
+            for k in range(mask.shape[0]):
+                if mask[k] < 0.5:
+                    continue
+                bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
+                by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
+                limit = radius[k] + robot_radius_cm + margin_cm
+                if (samples_cm[i, 0] - bx) ** 2 + (samples_cm[i, 1] - by) ** 2 < limit * limit:
+                    clear = False
+                    break
+            if not clear:
+                break
+        if clear:
+            return d
+        d += step_s
+    return horizon_s
 
 
 @njit(cache=True, nogil=True)
@@ -185,6 +255,38 @@ def perceived_conflict(
         margin_cm,
         speed_cm_s,
         predict_s,
+    )
+
+
+def perceived_wait(
+    samples_cm: np.ndarray,
+    arc_ahead_cm: np.ndarray,
+    robot_xy: tuple[float, float],
+    observation: dict[str, np.ndarray],
+    robot_radius_cm: float,
+    margin_cm: float,
+    speed_cm_s: float,
+    horizon_s: float,
+    step_s: float,
+) -> float:
+    """:func:`wait_to_clear` against the perceived bodies of an observation (its
+    ``obstacles_*`` arrays), the robot at ``robot_xy``."""
+    return float(
+        wait_to_clear(
+            samples_cm,
+            arc_ahead_cm,
+            float(robot_xy[0]),
+            float(robot_xy[1]),
+            observation["obstacles_rel_pos"],
+            observation["obstacles_vel"],
+            observation["obstacles_radius"],
+            observation["obstacles_mask"],
+            robot_radius_cm,
+            margin_cm,
+            speed_cm_s,
+            horizon_s,
+            step_s,
+        )
     )
 
 
