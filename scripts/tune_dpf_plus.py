@@ -6,6 +6,9 @@ spec, successes, collisions, stuck episodes and, over the successes, the mean tr
 
     python scripts/tune_dpf_plus.py dpf_gym/Dynamic600x600-v0 50 dpf dpf_plus \
         dpf_plus:replan=false dpf_plus:switching=false:replan=false
+
+ENV may be an env spec with options, as for ``dpf-gym compare --env``
+(``"dpf_gym/Random-v0:n_moving=6"``).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import dpf_gym  # noqa: F401
+from dpf_gym.evaluation.env_specs import parse_env_spec
 from dpf_gym.evaluation.runner import run_episode
 from dpf_gym.seeds import split_seeds
 
@@ -31,8 +35,10 @@ def _mean(records, name: str) -> float:
 def main(argv: list[str]) -> None:
     if len(argv) < 3:
         raise SystemExit(__doc__)
-    env_id, n, specs = argv[0], int(argv[1]), argv[2:]
-    env = gym.make(env_id)
+    env_spec, n, specs = parse_env_spec(argv[0]), int(argv[1]), argv[2:]
+    env_id = env_spec.name
+    env = gym.make(env_spec.env_id, **env_spec.kwargs)
+    print(f"# {env_id}, the first {n} tune seeds", flush=True)
     for spec in specs:
         records = [run_episode(env_id, spec, s, env=env) for s in split_seeds("tune", n)]
         ok = [r for r in records if r.outcome == "success"]
