@@ -64,15 +64,28 @@ def first_conflict(
     """
     for i in range(samples_cm.shape[0]):
         t = min(arc_ahead_cm[i] / speed_cm_s, predict_s)
-        for k in range(mask.shape[0]):
-            if mask[k] < 0.5:
-                continue
-            bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
-            by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
-            limit = radius[k] + robot_radius_cm + margin_cm
-            if (samples_cm[i, 0] - bx) ** 2 + (samples_cm[i, 1] - by) ** 2 < limit * limit:
-                return i, k
+        k = _body_at(
+            samples_cm[i, 0], samples_cm[i, 1], t, robot_x, robot_y, rel_pos, vel, radius, mask,
+            robot_radius_cm + margin_cm,
+        )  # fmt: skip
+        if k >= 0:
+            return i, k
     return -1, -1
+
+
+@njit(cache=True, nogil=True)
+def _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance_cm):
+    """The first perceived body whose constant-velocity position at ``t`` is closer to
+    ``(x, y)`` than its radius plus ``clearance_cm``, or -1."""
+    for k in range(mask.shape[0]):
+        if mask[k] < 0.5:
+            continue
+        bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
+        by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
+        limit = radius[k] + clearance_cm
+        if (x - bx) ** 2 + (y - by) ** 2 < limit * limit:
+            return k
+    return -1
 
 
 @njit(cache=True, nogil=True)
@@ -111,6 +124,7 @@ def wait_to_clear(
     Returns:
         The wait in seconds, in ``[0, horizon_s]``.
     """
+    clearance = robot_radius_cm + margin_cm
     d = 0.0
     while d < horizon_s:
         clear = True
@@ -118,16 +132,9 @@ def wait_to_clear(
             t = d + arc_ahead_cm[i] / speed_cm_s
             if t > horizon_s:
                 break
-            for k in range(mask.shape[0]):
-                if mask[k] < 0.5:
-                    continue
-                bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
-                by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
-                limit = radius[k] + robot_radius_cm + margin_cm
-                if (samples_cm[i, 0] - bx) ** 2 + (samples_cm[i, 1] - by) ** 2 < limit * limit:
-                    clear = False
-                    break
-            if not clear:
+            x, y = samples_cm[i, 0], samples_cm[i, 1]
+            if _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance) >= 0:
+                clear = False
                 break
         if clear:
             return d
