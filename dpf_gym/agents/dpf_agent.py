@@ -917,8 +917,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
-    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0`` is ``dpf``). Departures, each measured with
-    ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
+    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0`` is ``dpf``). Departures, each
+    measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
     1. ``local_controller="orca"``: the selected route is executed by the shared
@@ -938,8 +938,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        side-on there and ORCA dragged it along the lane. 600x600 without switching: length
        854 -> 772 cm, T 113.1 -> 98.3 s, 188 -> 190/200; 300x150: 319.5 cm, no change in
        success.
-    4. (superseded by 7.) ``switching`` only while stalled (``switch_after_s=5``): with taut candidates,
-       switching whenever a body blocks the route cost collisions on the 600x600 map
+    4. (superseded by 7.) ``switching`` only while stalled (``switch_after_s=5``): with taut
+       candidates, switching whenever a body blocks the route cost collisions on the 600x600 map
        (182/200 with, 190/200 without; 810 against 772 cm), where ORCA already passes the
        body locally; so until the stop below it was off. On the 300x150 map the slow
        episodes are the ones where eq. 6 picks the shortest candidate at reset, over the
