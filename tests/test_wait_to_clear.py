@@ -91,3 +91,13 @@ def test_a_parked_body_is_waited_for_until_it_is_past_the_horizon():
     assert _wait(samples, arcs, rel, vel, radius, mask) == pytest.approx(expected)
     rel[0] = (0.0, 0.0)  # parked on the robot: no wait moves the conflict past the horizon
     assert _wait(samples, arcs, rel, vel, radius, mask) == HORIZON
+
+
+@pytest.mark.parametrize("step_s, speed", [(0.0, SPEED), (-0.5, SPEED), (STEP, 0.0)])
+def test_a_zero_step_or_speed_is_refused_not_looped_on(step_s, speed):
+    samples, arcs = _path()
+    rel, vel, radius, mask = _bodies([(40.0, 0.0)], [(0.0, 0.0)], [8.0])
+    with pytest.raises(ValueError, match="step_s and speed_cm_s must be > 0"):
+        wait_to_clear(
+            samples, arcs, 0.0, 0.0, rel, vel, radius, mask, ROBOT_R, MARGIN, speed, HORIZON, step_s
+        )

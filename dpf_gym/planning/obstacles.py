@@ -124,6 +124,8 @@ def wait_to_clear(
     Returns:
         The wait in seconds, in ``[0, horizon_s]``.
     """
+    if not (step_s > 0.0 and speed_cm_s > 0.0):
+        raise ValueError("wait_to_clear: step_s and speed_cm_s must be > 0 (a wait grid, a speed)")
     clearance = robot_radius_cm + margin_cm
     d = 0.0
     while d < horizon_s:
