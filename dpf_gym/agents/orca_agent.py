@@ -195,6 +195,8 @@ class ORCALocalLayer:
         self._behavior = behavior
         self._segments_near: tuple[int, ...] = ()
         self._anchor: np.ndarray | None = None
+        self._near_at: np.ndarray | None = None
+        self._near_slack = 0.0
         self._candidates = np.arange(len(self._segments))
         #: steps on which ORCA backed away and a sidestep was tried
         self.sidesteps = 0
@@ -214,8 +216,18 @@ class ORCALocalLayer:
             self._candidates = np.flatnonzero(
                 _segment_distances(self._segments, self._anchor) < reach + self._CANDIDATE_SLACK_CM
             )
+            self._near_at = None  # a new candidate set: compute the near set afresh
+        # the near set changes only when some segment crosses the range: each distance
+        # moves by at most the robot's displacement, so while the robot is closer to where
+        # the set was last computed than every candidate's distance is to the range, the
+        # set is the same (exactly; tested) and nothing needs computing
+        if self._near_at is not None and np.hypot(*(position - self._near_at)) < self._near_slack:
+            return
         candidates = self._candidates
-        near = candidates[_segment_distances(self._segments[candidates], position) < reach]
+        distances = _segment_distances(self._segments[candidates], position)
+        near = candidates[distances < reach]
+        self._near_at = np.array(position, dtype=np.float64)
+        self._near_slack = float(np.min(np.abs(distances - reach))) if len(distances) else np.inf
         key = tuple(near.tolist())
         if key != self._segments_near:  # rebuild the list only when it changes
             core = self._core
