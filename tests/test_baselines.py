@@ -95,6 +95,7 @@ def test_dpf_with_the_orca_layer_without_extra_names_it(monkeypatch):
     "spec, field",
     [
         ("orca:time_horizon_s=0", "time_horizon_s"),
+        ("orca:fallback_horizon_fraction=2", "fallback_horizon_fraction"),
         ("dwa:n_side=4", "n_side"),
         ("dwa:accel_cm_s2=-1", "accel_cm_s2"),
         ("dstar_lite:repair=sometimes", "repair"),
@@ -251,3 +252,80 @@ def test_orca_layer_static_segments_equal_a_test_of_every_segment():
         assert layer._segments_near == tuple(np.flatnonzero(everything).tolist())
         seen.add(layer._segments_near)
     assert len(seen) > 10  # the drive crossed many different neighbourhoods
+
+
+def _layer_and_observation(fraction: float, bodies, velocity=(0.0, 0.0)):
+    """An ORCA layer in open ground of the 600x600 map and an observation with ``bodies``
+    (relative position, velocity, radius) around a robot at (300, 300)."""
+    from dpf_gym.agents.base import RobotFacts
+    from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
+
+    env = gym.make(DYNAMIC_LARGE)
+    obs, info = env.reset(seed=1_000_000)
+    params = ORCAParams(fallback_horizon_fraction=fraction)
+    layer = ORCALocalLayer(
+        info["map_prior"], RobotFacts.from_info(info), params, len(obs["obstacles_mask"])
+    )
+    observation = {key: np.zeros_like(value) for key, value in obs.items()}
+    observation["position"][:] = (300.0, 300.0)
+    observation["velocity"][:] = velocity
+    for k, (rel, vel, radius) in enumerate(bodies):
+        observation["obstacles_rel_pos"][k] = rel
+        observation["obstacles_vel"][k] = vel
+        observation["obstacles_radius"][k] = radius
+        observation["obstacles_mask"][k] = 1.0
+    return layer, observation
+
+
+#: four bodies closing in from four sides at 6 cm/s, 20 cm of gap each: no velocity keeps
+#: all four off for ORCA's 8 s, every velocity does for 2 s
+SQUEEZE = [
+    ((0.0, -40.0), (0.0, 6.0), 8.0),
+    ((0.0, 40.0), (0.0, -6.0), 8.0),
+    ((-40.0, 0.0), (6.0, 0.0), 8.0),
+    ((40.0, 0.0), (-6.0, 0.0), 8.0),
+]
+
+
+def test_orca_fallback_horizon_drives_on_when_the_program_is_infeasible():
+    pytest.importorskip("navground")
+    preferred = np.array([5.6, 5.6])
+    # off: RVO2's least-penetration answer, the same whatever the preferred velocity
+    layer, observation = _layer_and_observation(1.0, SQUEEZE)
+    stay = layer.command(observation, preferred)
+    assert layer._infeasible(stay)  # the scenario does make ORCA's program infeasible
+    assert np.allclose(stay, layer.command(observation, np.array([-8.0, 0.0])), atol=1e-6)
+    assert layer.fallbacks == 0
+    # on: solved again over a quarter of the horizon (2 s), where the program has room
+    layer, observation = _layer_and_observation(0.25, SQUEEZE)
+    velocity = layer.command(observation, preferred)
+    assert layer.fallbacks == 1
+    assert float(velocity @ preferred) > 0.5 * float(preferred @ preferred)  # it drives on
+    # independently of ORCA: at constant velocity no body comes within the radii (robot
+    # radius + margin, body radius + body margin) during those 2 s
+    params, robot = layer.params, layer.robot
+    for rel, body_velocity, radius in SQUEEZE:
+        reach = robot.radius_cm + params.margin_cm + radius + params.body_margin_cm
+        times = np.linspace(0.0, params.time_horizon_s * 0.25, 201)
+        gaps = np.hypot(*(np.array(rel)[:, None] + np.outer(np.subtract(body_velocity, velocity), times)))
+        assert gaps.min() >= reach - 1e-6
+
+
+def test_orca_fallback_changes_nothing_while_the_program_is_feasible():
+    pytest.importorskip("navground")
+    bodies = [((0.0, 60.0), (0.0, -6.0), 8.0), ((70.0, 10.0), (-3.0, 0.0), 8.0)]
+    for preferred in ([8.0, 0.0], [0.0, 8.0], [-5.6, 5.6]):
+        answers = []
+        for fraction in (1.0, 0.25):
+            layer, observation = _layer_and_observation(fraction, bodies, velocity=(2.0, 1.0))
+            answers.append(layer.command(observation, np.array(preferred)))
+            assert layer.fallbacks == 0
+        assert np.array_equal(answers[0], answers[1])
+
+
+@pytest.mark.parametrize("value", [0, -0.5, 1.5, "half"])
+def test_orca_fallback_fraction_out_of_range_names_the_field(value):
+    from dpf_gym.agents.orca_agent import ORCAParams
+
+    with pytest.raises(ValueError, match="fallback_horizon_fraction"):
+        ORCAParams(fallback_horizon_fraction=value)

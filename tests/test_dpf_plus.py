@@ -160,6 +160,9 @@ def test_blend_is_a_convex_combination_of_previous_and_new():
         ("yield_speed_fraction", 1.0),
         ("yield_speed_fraction", -0.5),
         ("orca_time_horizon_s", -1.0),
+        ("orca_body_margin_cm", -1.0),
+        ("orca_fallback_horizon_fraction", 0.0),
+        ("orca_fallback_horizon_fraction", 1.5),
     ],
 )
 def test_bad_orca_and_yield_fields_named(field, value):
@@ -186,6 +189,21 @@ def test_orca_time_horizon_reaches_the_orca_layer_only_for_dpf_plus():
     short = _reset("dpf_plus:orca_time_horizon_s=3", DYNAMIC_LARGE, 0)
     assert short._orca.params.time_horizon_s == 3.0
     assert short._orca._behavior.time_horizon == pytest.approx(1.5)
+
+
+def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    from dpf_gym.agents.orca_agent import ORCAParams
+
+    default = _reset("dpf_plus", DYNAMIC_LARGE, 0)._orca.params
+    assert default.body_margin_cm == ORCAParams().body_margin_cm
+    assert default.fallback_horizon_fraction == ORCAParams().fallback_horizon_fraction
+    # the ablation of departure 8: the layer as it was before the fallback and the 2 cm
+    before = _reset(
+        "dpf_plus:orca_body_margin_cm=1:orca_fallback_horizon_fraction=1", DYNAMIC_LARGE, 0
+    )._orca.params
+    assert (before.body_margin_cm, before.fallback_horizon_fraction) == (1.0, 1.0)
+    assert before.time_horizon_s == 5.0  # dpf_plus's own horizon is kept
 
 
 def test_orca_smoothing_filters_the_orca_output():

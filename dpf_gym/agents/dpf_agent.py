@@ -180,6 +180,13 @@ class DPFParams(SafetyParams):
         orca_time_horizon_s: with ``local_controller="orca"``: ORCA's horizon against the
             perceived bodies (0 = the ``orca`` agent's default,
             :attr:`~dpf_gym.agents.orca_agent.ORCAParams.time_horizon_s`).
+        orca_body_margin_cm: with ``local_controller="orca"``: the clearance ORCA adds to
+            each perceived body's radius (``None`` = the ``orca`` agent's default,
+            :attr:`~dpf_gym.agents.orca_agent.ORCAParams.body_margin_cm`).
+        orca_fallback_horizon_fraction: with ``local_controller="orca"``: the fraction of
+            ORCA's horizon used when its program is infeasible (``None`` = the ``orca``
+            agent's default, :attr:`~dpf_gym.agents.orca_agent.ORCAParams.fallback_horizon_fraction`;
+            1 = off).
 
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
@@ -216,6 +223,8 @@ class DPFParams(SafetyParams):
     yield_speed_fraction: float = 0.0
     orca_smoothing: float = 0.0
     orca_time_horizon_s: float = 0.0
+    orca_body_margin_cm: float | None = None
+    orca_fallback_horizon_fraction: float | None = None
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
@@ -271,6 +280,18 @@ class DPFParams(SafetyParams):
         if not 0 <= self.command_smoothing < 1:
             raise ValueError(
                 f"{owner}.command_smoothing={self.command_smoothing!r} must be in [0, 1)"
+            )
+        margin = self.orca_body_margin_cm
+        if margin is not None and not (isinstance(margin, (int, float)) and margin >= 0):
+            raise ValueError(
+                f"{owner}.orca_body_margin_cm={margin!r} must be >= 0 (or none: the orca "
+                "agent's default)"
+            )
+        fraction = self.orca_fallback_horizon_fraction
+        if fraction is not None and not (isinstance(fraction, (int, float)) and 0 < fraction <= 1):
+            raise ValueError(
+                f"{owner}.orca_fallback_horizon_fraction={fraction!r} must be in (0, 1] "
+                "(1 = off; none: the orca agent's default)"
             )
         for name in ("orca_smoothing", "yield_speed_fraction"):
             value = getattr(self, name)
@@ -448,9 +469,14 @@ class DynamicDPFAgent(Agent):
         if params.local_controller == "orca":
             from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
 
-            orca_params = ORCAParams()
+            overrides: dict[str, float] = {}
             if params.orca_time_horizon_s > 0.0:
-                orca_params = ORCAParams(time_horizon_s=params.orca_time_horizon_s)
+                overrides["time_horizon_s"] = params.orca_time_horizon_s
+            if params.orca_body_margin_cm is not None:
+                overrides["body_margin_cm"] = params.orca_body_margin_cm
+            if params.orca_fallback_horizon_fraction is not None:
+                overrides["fallback_horizon_fraction"] = params.orca_fallback_horizon_fraction
+            orca_params = ORCAParams(**overrides)
             with self.offline():
                 self._orca = ORCALocalLayer(
                     info["map_prior"], self.robot, orca_params, len(observation["obstacles_mask"])

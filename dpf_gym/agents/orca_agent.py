@@ -42,6 +42,14 @@ Departures from the paper, all forced by the benchmark:
   when ORCA's velocity points backwards from the preferred one, ORCA is also asked with the
   preferred velocity turned by ``sidestep_deg`` to either side, and the answer that makes
   the most progress along the preferred direction is sent (``sidestep_deg=0``: pure ORCA).
+* **Infeasible programs.** When no velocity keeps every perceived body off for the horizon
+  (ORCA's linear program has no solution; seen as an answer that violates one of its own
+  half-planes), RVO2 answers the velocity of least penetration, which does not depend on
+  the preferred one: squeezed between two bodies and a block, the robot flees along a
+  body's track for seconds (300x150 tune seed 1,000,135: 15 s, 35 cm back). Bodies here do
+  not reciprocate and mostly pass, so the program is solved again over
+  ``fallback_horizon_fraction`` of the horizon, where it has room and the preferred
+  velocity counts again (``1``: RVO2's answer). The static blocks keep their own horizon.
 * A global A* path supplies the preferred velocity (the paper's agents head straight for
   their goals). With ``replan="on_block"`` (the A* agent's shared replanning,
   :class:`~dpf_gym.agents.astar_agent.SearchAgent`) a perceived body that blocks the path
@@ -98,6 +106,10 @@ class ORCAParams(SearchParams):
         neighbor_range_cm: static segments and bodies farther than this are ignored (cm).
         sidestep_deg: when ORCA's velocity points backwards from the preferred one, also
             try the preferred velocity turned by this angle to either side (0: off).
+        fallback_horizon_fraction: when no velocity keeps every perceived body off for
+            ``time_horizon_s`` (ORCA's linear program is infeasible: its answer violates
+            one of its own half-planes), solve again with the bodies' horizon times this
+            fraction (1: off, RVO2's least-penetration answer is kept).
 
     ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
     shared safety filter stays off (``safety_filter`` must be false).
@@ -107,9 +119,10 @@ class ORCAParams(SearchParams):
 
     time_horizon_s: float = 8.0
     static_time_horizon_s: float = 1.0
-    body_margin_cm: float = 1.0
+    body_margin_cm: float = 2.0
     neighbor_range_cm: float = 150.0
     sidestep_deg: float = 60.0
+    fallback_horizon_fraction: float = 0.015625
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -128,6 +141,12 @@ class ORCAParams(SearchParams):
         _check_non_negative(owner, body_margin_cm=self.body_margin_cm)
         if not (isinstance(self.sidestep_deg, (int, float)) and 0 <= self.sidestep_deg < 180):
             raise ValueError(f"{owner}.sidestep_deg={self.sidestep_deg!r} must be in [0, 180)")
+        fraction = self.fallback_horizon_fraction
+        if not (isinstance(fraction, (int, float)) and 0 < fraction <= 1):
+            raise ValueError(
+                f"{owner}.fallback_horizon_fraction={fraction!r} must be in (0, 1] "
+                "(1 turns the fallback off)"
+            )
 
 
 def _segment_distances(segments: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -200,6 +219,8 @@ class ORCALocalLayer:
         self._candidates = np.arange(len(self._segments))
         #: steps on which ORCA backed away and a sidestep was tried
         self.sidesteps = 0
+        #: steps on which ORCA's program was infeasible and the shorter horizon was used
+        self.fallbacks = 0
 
     #: slack (cm) of the candidate segments around their anchor point (see _static_obstacles)
     _CANDIDATE_SLACK_CM = 20.0
@@ -260,8 +281,31 @@ class ORCALocalLayer:
                 )
             )
         behavior.environment_state.neighbors = neighbors
+        if not neighbors:
+            return self._orca(preferred)
         chosen = self._orca(preferred)
-        if neighbors and params.sidestep_deg > 0 and float(chosen @ preferred) < 0.0:
+        fraction = params.fallback_horizon_fraction
+        # an answer equal to the preferred velocity satisfies every half-plane (RVO2 keeps
+        # the preferred velocity exactly when it is permitted): skip the test on those steps
+        unchanged = chosen[0] == preferred[0] and chosen[1] == preferred[1]
+        if fraction < 1.0 and not unchanged and self._infeasible(chosen):
+            # no velocity keeps every body off for the horizon: RVO2 then answers the
+            # least-penetration velocity, whatever the preferred one (squeezed between two
+            # bodies and a wall, it flees along a body's track). Over a shorter horizon
+            # the program has room again, and the preferred velocity counts.
+            self.fallbacks += 1
+            horizon = behavior.time_horizon
+            behavior.time_horizon = horizon * fraction
+            try:
+                return self._sidestep(self._orca(preferred), preferred)
+            finally:
+                behavior.time_horizon = horizon
+        return self._sidestep(chosen, preferred)
+
+    def _sidestep(self, chosen: np.ndarray, preferred: np.ndarray) -> np.ndarray:
+        """The symmetry breaking of the module docstring (``sidestep_deg``)."""
+        params = self.params
+        if params.sidestep_deg > 0 and float(chosen @ preferred) < 0.0:
             # ORCA backs away from a body in its way: try the preferred velocity turned to
             # either side and keep the result that makes the most progress along the plan
             for sign in (-1.0, 1.0):
@@ -274,6 +318,18 @@ class ORCALocalLayer:
                     chosen = candidate
             self.sidesteps += 1
         return chosen
+
+    def _infeasible(self, velocity: np.ndarray) -> bool:
+        """Whether ``velocity`` (ORCA's last answer) violates one of ORCA's half-planes by
+        more than 1e-3 cm/s, i.e. the last linear program had no solution (RVO2 keeps the
+        permitted side of each line on the left of its direction)."""
+        vx, vy = float(velocity[0]), float(velocity[1])
+        for line in self._behavior.lines:
+            dx, dy = line.direction.tolist()
+            px, py = line.point.tolist()
+            if dx * (py - vy) - dy * (px - vx) > 1e-3:
+                return True
+        return False
 
     def _orca(self, preferred: np.ndarray) -> np.ndarray:
         """navground's ORCA velocity (cm/s) for a preferred velocity (cm/s)."""
