@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pymunk
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from dpf_gym.bench.tunnelling import (
@@ -218,6 +218,20 @@ def test_no_accepted_config_lets_a_body_into_a_block(
     width, height = config.world.width_cm, config.world.height_cm
     robot_xy: list = []
     record_substeps(world, robot_xy)
+    # the bound is on what the robot's own drive sinks it in: a moving body (kinematic,
+    # infinite mass) that squeezes the robot against a block or the edge can push it in
+    # (documented at check_physics_step; by default the episode ends at that contact), so
+    # the robot's positions count only until it first touches the moving body
+    n_static = len(boxes)
+    squeezed_from: list[int] = []
+    recorded_step = world._space.step
+
+    def step_and_watch(step_dt: float) -> None:
+        recorded_step(step_dt)
+        if not squeezed_from and any(key >= n_static for key in world._touching):
+            squeezed_from.append(len(robot_xy) - 1)
+
+    world._space.step = step_and_watch
     push = max(20, math.ceil(1.0 / dt))  # long enough for the overlap to settle
     approach = 4
     for action in ((1.0, 0.0), (0.0, -1.0), (1.0, -1.0)):
@@ -236,9 +250,14 @@ def test_no_accepted_config_lets_a_body_into_a_block(
                     overlap = _square_overlap(x, y, body_half, boxes)
                 assert overlap <= 1e-7, (x, y, overlap)
     limit = MAX_OVERLAP_FRACTION * radius + 1e-6
-    for x, y in robot_xy:
+    driven = robot_xy[: squeezed_from[0]] if squeezed_from else robot_xy
+    for x, y in driven:
         assert 0.0 < x < width and 0.0 < y < height
         assert signed_overlap_cm(x, y, radius, boxes) <= limit, (x, y)
-    # the robot did push into the block, the edge and the corner (the test is not vacuous)
-    assert max(signed_overlap_cm(x, y, radius, boxes) for x, y in robot_xy) > 0.0
+    # the robot did push into the block, the edge or the corner (the test is not vacuous),
+    # unless the body reached it first (rare: then the example says nothing of the bound)
+    pushed = bool(driven) and max(signed_overlap_cm(x, y, radius, boxes) for x, y in driven) > 0.0
+    assume(pushed or bool(squeezed_from))
+    if not squeezed_from:
+        assert pushed
     env.close()

@@ -1015,12 +1015,23 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        ``yield_horizon_cm`` 15 and 35: 193 and 195, sm 2.35 and 2.11. None is better on
        both maps, so the defaults stay.)
 
-    The result, against the 200-seed tune baselines: 600x600 194/200 (orca 189, oracle
+    8. The shared ORCA layer's ``fallback_horizon_fraction=1/64`` and ``body_margin_cm=2``
+       (the ``orca`` agent's defaults, which ``dpf_plus`` inherits; chosen for both agents
+       on the same seeds, 400 tune seeds per map): when no velocity keeps every body off
+       for the horizon, RVO2 answers the least-penetration velocity whatever the preferred
+       one, and the robot fled along a body's track for seconds; the program is then
+       solved again over 1/64 of the horizon. 300x150 391 -> 396/400, T 44.9 -> 45.4 s,
+       smoothness 2.31 -> 2.43; 600x600 386 -> 396/400, T 103.2 -> 103.8 s (the ``orca``
+       agent: 369 -> 377 and 380 -> 395). Ablation:
+       ``dpf_plus:orca_body_margin_cm=1:orca_fallback_horizon_fraction=1``.
+
+    The result, against the 200-seed tune baselines (before 8.): 600x600 194/200 (orca 189, oracle
     200), T 103.6 s (oracle 97.3), 793 cm, smoothness 1.01 rad/m; 300x150 194/200 (orca
     180, oracle 200), T 44.8 s (oracle 40.3; 1.11x), smoothness 2.16 rad/m (median 1.39;
     the oracle's mean is 1.44): the 300x150 goals (T <= 1.10x, smoothness <= 2) are still
     missed on tune, by the tail of episodes where a body reverses inside the robot's lane
-    (constant velocity cannot foresee it) and ORCA backs the robot away, zig-zagging.
+    (constant velocity cannot foresee it) and ORCA backs the robot away, zig-zagging; 8.
+    adds successes on both maps and moves time and smoothness slightly further off.
 
     Tried and not taken: a larger plan margin (600x600 with switching: 3 cm 182/200, 4 cm
     178/200 against 190), ``switch_hysteresis_cm=60`` (no change), one taut pass instead of

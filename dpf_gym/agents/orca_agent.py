@@ -114,7 +114,9 @@ class ORCAParams(SearchParams):
     ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
     shared safety filter stays off (``safety_filter`` must be false).
 
-    Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md).
+    Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md;
+    ``body_margin_cm`` and ``fallback_horizon_fraction`` on 400 tune seeds per map for this
+    agent and ``dpf_plus``'s layer alike, docs/tuning_dpf_plus.md, section 12g).
     """
 
     time_horizon_s: float = 8.0
