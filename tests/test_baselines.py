@@ -307,7 +307,9 @@ def test_orca_fallback_horizon_drives_on_when_the_program_is_infeasible():
     for rel, body_velocity, radius in SQUEEZE:
         reach = robot.radius_cm + params.margin_cm + radius + params.body_margin_cm
         times = np.linspace(0.0, params.time_horizon_s * 0.25, 201)
-        gaps = np.hypot(*(np.array(rel)[:, None] + np.outer(np.subtract(body_velocity, velocity), times)))
+        gaps = np.hypot(
+            *(np.array(rel)[:, None] + np.outer(np.subtract(body_velocity, velocity), times))
+        )
         assert gaps.min() >= reach - 1e-6
 
 

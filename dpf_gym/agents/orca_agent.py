@@ -45,11 +45,14 @@ Departures from the paper, all forced by the benchmark:
 * **Infeasible programs.** When no velocity keeps every perceived body off for the horizon
   (ORCA's linear program has no solution; seen as an answer that violates one of its own
   half-planes), RVO2 answers the velocity of least penetration, which does not depend on
-  the preferred one: squeezed between two bodies and a block, the robot flees along a
-  body's track for seconds (300x150 tune seed 1,000,135: 15 s, 35 cm back). Bodies here do
+  the preferred one (logged on 300x150 tune seed 1,000,135: squeezed between two bodies and
+  a pillar, the preferred velocity and both sidesteps got the same answer). Bodies here do
   not reciprocate and mostly pass, so the program is solved again over
   ``fallback_horizon_fraction`` of the horizon, where it has room and the preferred
   velocity counts again (``1``: RVO2's answer). The static blocks keep their own horizon.
+  On the tune split it turned collisions into successes for both agents (docs/tuning_dpf_plus.md,
+  12g); it does not stop a robot backing away in front of a body once the program is
+  feasible again (that seed drives as long with it as without).
 * A global A* path supplies the preferred velocity (the paper's agents head straight for
   their goals). With ``replan="on_block"`` (the A* agent's shared replanning,
   :class:`~dpf_gym.agents.astar_agent.SearchAgent`) a perceived body that blocks the path
