@@ -325,6 +325,70 @@ def test_orca_fallback_changes_nothing_while_the_program_is_feasible():
         assert np.array_equal(answers[0], answers[1])
 
 
+def _head_on_drive(tolerance: float, steps: int = 150):
+    """A robot already backing away at 4 cm/s, a body 30 cm ahead coming straight at it at
+    6 cm/s, the preferred velocity straight at the body (the plan runs through it): the
+    ORCA layer's answers integrated at the control period in open ground of the 600x600 map.
+    Returns the closest centre distance, the robot's reach (its radius plus the body's), the
+    step the body passed the robot (or None), and the sides (sign of the lateral speed) of
+    the answers that moved sideways."""
+    from dpf_gym.agents.base import RobotFacts
+    from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
+
+    env = gym.make(DYNAMIC_LARGE)
+    obs, info = env.reset(seed=1_000_000)
+    robot = RobotFacts.from_info(info)
+    layer = ORCALocalLayer(
+        info["map_prior"],
+        robot,
+        ORCAParams(sidestep_tolerance=tolerance),
+        len(obs["obstacles_mask"]),
+    )
+    observation = {key: np.zeros_like(value) for key, value in obs.items()}
+    position, velocity = np.array([170.0, 190.0]), np.array([-4.0, 0.0])
+    body, body_velocity = position + (30.0, 0.0), np.array([-6.0, 0.0])
+    closest, passed, sides = np.inf, None, []
+    for step in range(steps):
+        observation["position"][:] = position
+        observation["velocity"][:] = velocity
+        observation["obstacles_rel_pos"][0] = body - position
+        observation["obstacles_vel"][0] = body_velocity
+        observation["obstacles_radius"][0] = 8.0
+        observation["obstacles_mask"][0] = 1.0
+        velocity = layer.command(observation, np.array([8.0, 0.0]))
+        if abs(velocity[1]) > 0.5:
+            sides.append(np.sign(velocity[1]))
+        position = position + velocity * robot.control_dt_s
+        body = body + body_velocity * robot.control_dt_s
+        closest = min(closest, float(np.hypot(*(body - position))))
+        if passed is None and body[0] < position[0]:
+            passed = step
+    return closest, robot.radius_cm + 8.0, passed, sides
+
+
+def test_orca_sidestep_tolerance_slides_out_of_a_head_on_track_instead_of_backing_away():
+    pytest.importorskip("navground")
+    # off: ORCA's pure retreat and both sidesteps make the same progress, the retreat is
+    # kept, and the robot backs away in front of the body for the whole 15 s
+    closest, reach, passed, _ = _head_on_drive(0.0)
+    assert passed is None
+    assert closest >= reach
+    # on: the faster of the tied answers slides out of the body's track, on one side only,
+    # and the body passes within 5 s without touching the robot
+    closest, reach, passed, sides = _head_on_drive(0.1)
+    assert passed is not None and passed < 50
+    assert closest >= reach
+    assert sides and len(set(sides)) == 1
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.5, "some"])
+def test_orca_sidestep_tolerance_out_of_range_names_the_field(value):
+    from dpf_gym.agents.orca_agent import ORCAParams
+
+    with pytest.raises(ValueError, match="sidestep_tolerance"):
+        ORCAParams(sidestep_tolerance=value)
+
+
 @pytest.mark.parametrize("value", [0, -0.5, 1.5, "half"])
 def test_orca_fallback_fraction_out_of_range_names_the_field(value):
     from dpf_gym.agents.orca_agent import ORCAParams

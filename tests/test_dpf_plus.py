@@ -163,6 +163,8 @@ def test_blend_is_a_convex_combination_of_previous_and_new():
         ("orca_body_margin_cm", -1.0),
         ("orca_fallback_horizon_fraction", 0.0),
         ("orca_fallback_horizon_fraction", 1.5),
+        ("orca_sidestep_tolerance", -0.1),
+        ("orca_sidestep_tolerance", 2.0),
     ],
 )
 def test_bad_orca_and_yield_fields_named(field, value):
@@ -204,6 +206,9 @@ def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents
     )._orca.params
     assert (before.body_margin_cm, before.fallback_horizon_fraction) == (1.0, 1.0)
     assert before.time_horizon_s == 5.0  # dpf_plus's own horizon is kept
+    assert default.sidestep_tolerance == ORCAParams().sidestep_tolerance
+    tied = _reset("dpf_plus:orca_sidestep_tolerance=0.01", DYNAMIC_LARGE, 0)._orca.params
+    assert tied.sidestep_tolerance == 0.01
 
 
 def test_orca_smoothing_filters_the_orca_output():

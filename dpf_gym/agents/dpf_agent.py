@@ -187,6 +187,9 @@ class DPFParams(SafetyParams):
             ORCA's horizon used when its program is infeasible (``None`` = the ``orca``
             agent's default, :attr:`~dpf_gym.agents.orca_agent.ORCAParams.fallback_horizon_fraction`;
             1 = off).
+        orca_sidestep_tolerance: with ``local_controller="orca"``: how ORCA's sidestep is
+            chosen (``None`` = the ``orca`` agent's default,
+            :attr:`~dpf_gym.agents.orca_agent.ORCAParams.sidestep_tolerance`).
 
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
@@ -225,6 +228,7 @@ class DPFParams(SafetyParams):
     orca_time_horizon_s: float = 0.0
     orca_body_margin_cm: float | None = None
     orca_fallback_horizon_fraction: float | None = None
+    orca_sidestep_tolerance: float | None = None
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
@@ -292,6 +296,14 @@ class DPFParams(SafetyParams):
             raise ValueError(
                 f"{owner}.orca_fallback_horizon_fraction={fraction!r} must be in (0, 1] "
                 "(1 = off; none: the orca agent's default)"
+            )
+        tolerance = self.orca_sidestep_tolerance
+        if tolerance is not None and not (
+            isinstance(tolerance, (int, float)) and 0 <= tolerance <= 1
+        ):
+            raise ValueError(
+                f"{owner}.orca_sidestep_tolerance={tolerance!r} must be in [0, 1] (none: the "
+                "orca agent's default)"
             )
         for name in ("orca_smoothing", "yield_speed_fraction"):
             value = getattr(self, name)
@@ -476,6 +488,8 @@ class DynamicDPFAgent(Agent):
                 overrides["body_margin_cm"] = params.orca_body_margin_cm
             if params.orca_fallback_horizon_fraction is not None:
                 overrides["fallback_horizon_fraction"] = params.orca_fallback_horizon_fraction
+            if params.orca_sidestep_tolerance is not None:
+                overrides["sidestep_tolerance"] = params.orca_sidestep_tolerance
             orca_params = ORCAParams(**overrides)
             with self.offline():
                 self._orca = ORCALocalLayer(

@@ -42,6 +42,13 @@ Departures from the paper, all forced by the benchmark:
   when ORCA's velocity points backwards from the preferred one, ORCA is also asked with the
   preferred velocity turned by ``sidestep_deg`` to either side, and the answer that makes
   the most progress along the preferred direction is sent (``sidestep_deg=0``: pure ORCA).
+  Close to the body the half-plane faces straight back along the path, and the retreat and
+  a sidestep's retreat-and-slide then make exactly the same progress, so the retreat is
+  kept; ``sidestep_tolerance`` counts answers within that fraction of the preferred speed
+  as tied and sends the fastest, on the side taken last (a test drives it out of a
+  head-on track). Off by default: on 400 tune seeds per map it gained 0-2 episodes of 800
+  for either agent at 0.001-0.03 and turned ``dpf_plus`` more on 300x150
+  (docs/tuning_dpf_plus.md, 12h).
 * **Infeasible programs.** When no velocity keeps every perceived body off for the horizon
   (ORCA's linear program has no solution; seen as an answer that violates one of its own
   half-planes), RVO2 answers the velocity of least penetration, which does not depend on
@@ -113,6 +120,10 @@ class ORCAParams(SearchParams):
             ``time_horizon_s`` (ORCA's linear program is infeasible: its answer violates
             one of its own half-planes), solve again with the bodies' horizon times this
             fraction (1: off, RVO2's least-penetration answer is kept).
+        sidestep_tolerance: how the sidestep is chosen, as a fraction of the preferred
+            speed: every answer (ORCA's own and the two sidesteps) whose progress along the
+            preferred direction is within this of the best one counts as a tie, and the
+            fastest of them is sent (0: the most progress alone, ties kept in that order).
 
     ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
     shared safety filter stays off (``safety_filter`` must be false).
@@ -128,6 +139,7 @@ class ORCAParams(SearchParams):
     neighbor_range_cm: float = 150.0
     sidestep_deg: float = 60.0
     fallback_horizon_fraction: float = 0.015625
+    sidestep_tolerance: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -151,6 +163,12 @@ class ORCAParams(SearchParams):
             raise ValueError(
                 f"{owner}.fallback_horizon_fraction={fraction!r} must be in (0, 1] "
                 "(1 turns the fallback off)"
+            )
+        tolerance = self.sidestep_tolerance
+        if not (isinstance(tolerance, (int, float)) and 0 <= tolerance <= 1):
+            raise ValueError(
+                f"{owner}.sidestep_tolerance={tolerance!r} must be in [0, 1] (a fraction of "
+                "the preferred speed; 0: the most progress alone)"
             )
 
 
@@ -226,6 +244,9 @@ class ORCALocalLayer:
         self.sidesteps = 0
         #: steps on which ORCA's program was infeasible and the shorter horizon was used
         self.fallbacks = 0
+        #: the side (+1 left of the preferred velocity, -1 right, 0 none yet) of the last
+        #: sidestep chosen under ``sidestep_tolerance``
+        self._side = 0.0
 
     #: slack (cm) of the candidate segments around their anchor point (see _static_obstacles)
     _CANDIDATE_SLACK_CM = 20.0
@@ -307,21 +328,53 @@ class ORCALocalLayer:
                 behavior.time_horizon = horizon
         return self._sidestep(chosen, preferred)
 
+    #: answers within this fraction of the preferred speed of the fastest count as equally
+    #: fast when ``sidestep_tolerance`` picks a side
+    _SIDE_SLACK = 0.05
+
     def _sidestep(self, chosen: np.ndarray, preferred: np.ndarray) -> np.ndarray:
-        """The symmetry breaking of the module docstring (``sidestep_deg``)."""
+        """The symmetry breaking of the module docstring (``sidestep_deg``,
+        ``sidestep_tolerance``)."""
         params = self.params
         if params.sidestep_deg > 0 and float(chosen @ preferred) < 0.0:
             # ORCA backs away from a body in its way: try the preferred velocity turned to
             # either side and keep the result that makes the most progress along the plan
+            answers = [chosen]
             for sign in (-1.0, 1.0):
                 angle = np.radians(sign * params.sidestep_deg)
                 rotation = np.array(
                     [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
                 )
-                candidate = self._orca(rotation @ preferred)
-                if float(candidate @ preferred) > float(chosen @ preferred) + 1e-9:
-                    chosen = candidate
+                answers.append(self._orca(rotation @ preferred))
             self.sidesteps += 1
+            progress = [float(answer @ preferred) for answer in answers]
+            tolerance = params.sidestep_tolerance
+            if tolerance == 0.0:
+                best = 0
+                for k in (1, 2):
+                    if progress[k] > progress[best] + 1e-9:
+                        best = k
+                return answers[best]
+            # near the body ORCA's half-plane faces straight back along the plan, and the
+            # pure retreat and a sidestep's retreat-and-slide make the same progress: the
+            # fastest of the near-ties slides out of the body's track instead of backing
+            # away in front of it; among about equally fast ones (within 5% of the preferred
+            # speed) the one on the side taken last, so that the robot does not weave
+            norm = float(np.hypot(*preferred))
+            floor = max(progress) - tolerance * norm * norm
+            eligible = [k for k in range(3) if progress[k] >= floor - 1e-9]
+            speed = {k: float(np.hypot(*answers[k])) for k in eligible}
+            fastest = max(speed.values())
+            contenders = [k for k in eligible if speed[k] >= fastest - self._SIDE_SLACK * norm]
+            unit = preferred / norm
+
+            def lateral(k: int) -> float:
+                return float(unit[0] * answers[k][1] - unit[1] * answers[k][0])
+
+            best = max(contenders, key=lambda k: (self._side * lateral(k), -k))
+            if abs(lateral(best)) > 1e-6:
+                self._side = 1.0 if lateral(best) > 0 else -1.0
+            return answers[best]
         return chosen
 
     def _infeasible(self, velocity: np.ndarray) -> bool:
