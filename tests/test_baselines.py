@@ -254,20 +254,28 @@ def test_orca_layer_static_segments_equal_a_test_of_every_segment():
     assert len(seen) > 10  # the drive crossed many different neighbourhoods
 
 
-def _layer_and_observation(fraction: float, bodies, velocity=(0.0, 0.0)):
-    """An ORCA layer in open ground of the 600x600 map and an observation with ``bodies``
-    (relative position, velocity, radius) around a robot at (300, 300)."""
+#: a point of open ground on the 600x600 map: nothing static within 50 cm
+OPEN_GROUND = (170.0, 190.0)
+
+
+def _layer_and_observation(fraction: float, bodies, velocity=(0.0, 0.0), **params):
+    """An ORCA layer (``fallback_horizon_fraction=fraction`` and ``params``) and an
+    observation with ``bodies`` (relative position, velocity, radius) around a robot at
+    :data:`OPEN_GROUND` of the 600x600 map. Also returns the robot's facts."""
     from dpf_gym.agents.base import RobotFacts
     from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
 
     env = gym.make(DYNAMIC_LARGE)
     obs, info = env.reset(seed=1_000_000)
-    params = ORCAParams(fallback_horizon_fraction=fraction)
+    assert not _occupied_near(info["map_prior"], OPEN_GROUND, 50.0)
     layer = ORCALocalLayer(
-        info["map_prior"], RobotFacts.from_info(info), params, len(obs["obstacles_mask"])
+        info["map_prior"],
+        RobotFacts.from_info(info),
+        ORCAParams(fallback_horizon_fraction=fraction, **params),
+        len(obs["obstacles_mask"]),
     )
     observation = {key: np.zeros_like(value) for key, value in obs.items()}
-    observation["position"][:] = (300.0, 300.0)
+    observation["position"][:] = OPEN_GROUND
     observation["velocity"][:] = velocity
     for k, (rel, vel, radius) in enumerate(bodies):
         observation["obstacles_rel_pos"][k] = rel
@@ -275,6 +283,15 @@ def _layer_and_observation(fraction: float, bodies, velocity=(0.0, 0.0)):
         observation["obstacles_radius"][k] = radius
         observation["obstacles_mask"][k] = 1.0
     return layer, observation
+
+
+def _occupied_near(map_prior, point, radius_cm: float) -> bool:
+    occupancy = np.asarray(map_prior["occupancy"], dtype=bool)
+    resolution = float(map_prior["resolution_cm"])
+    rows, cols = np.nonzero(occupancy)
+    x = (cols + 0.5) * resolution + float(map_prior["origin_cm"][0])
+    y = (rows + 0.5) * resolution + float(map_prior["origin_cm"][1])
+    return bool(np.any(np.hypot(x - point[0], y - point[1]) < radius_cm))
 
 
 #: four bodies closing in from four sides at 6 cm/s, 20 cm of gap each: no velocity keeps
@@ -328,33 +345,28 @@ def test_orca_fallback_changes_nothing_while_the_program_is_feasible():
 def _head_on_drive(tolerance: float, steps: int = 150):
     """A robot already backing away at 4 cm/s, a body 30 cm ahead coming straight at it at
     6 cm/s, the preferred velocity straight at the body (the plan runs through it): the
-    ORCA layer's answers integrated at the control period in open ground of the 600x600 map.
+    ORCA layer's answers integrated at the control period in open ground of the 600x600 map
+    (the drive stays within 50 cm of :data:`OPEN_GROUND` until the body has passed).
     Returns the closest centre distance, the robot's reach (its radius plus the body's), the
     step the body passed the robot (or None), and the sides (sign of the lateral speed) of
     the answers that moved sideways."""
-    from dpf_gym.agents.base import RobotFacts
-    from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
+    from dpf_gym.agents.orca_agent import ORCAParams
 
-    env = gym.make(DYNAMIC_LARGE)
-    obs, info = env.reset(seed=1_000_000)
-    robot = RobotFacts.from_info(info)
-    layer = ORCALocalLayer(
-        info["map_prior"],
-        robot,
-        ORCAParams(sidestep_tolerance=tolerance),
-        len(obs["obstacles_mask"]),
+    layer, observation = _layer_and_observation(
+        ORCAParams().fallback_horizon_fraction,
+        [((30.0, 0.0), (-6.0, 0.0), 8.0)],
+        velocity=(-4.0, 0.0),
+        sidestep_tolerance=tolerance,
     )
-    observation = {key: np.zeros_like(value) for key, value in obs.items()}
-    position, velocity = np.array([170.0, 190.0]), np.array([-4.0, 0.0])
+    robot = layer.robot
+    position = np.array(OPEN_GROUND)
+    velocity = np.array([-4.0, 0.0])
     body, body_velocity = position + (30.0, 0.0), np.array([-6.0, 0.0])
     closest, passed, sides = np.inf, None, []
     for step in range(steps):
         observation["position"][:] = position
         observation["velocity"][:] = velocity
         observation["obstacles_rel_pos"][0] = body - position
-        observation["obstacles_vel"][0] = body_velocity
-        observation["obstacles_radius"][0] = 8.0
-        observation["obstacles_mask"][0] = 1.0
         velocity = layer.command(observation, np.array([8.0, 0.0]))
         if abs(velocity[1]) > 0.5:
             sides.append(np.sign(velocity[1]))
