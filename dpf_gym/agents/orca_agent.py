@@ -47,8 +47,8 @@ Departures from the paper, all forced by the benchmark:
   kept; ``sidestep_tolerance`` counts answers within that fraction of the preferred speed
   as tied and sends the fastest, on the side taken last (a test drives it out of a
   head-on track). Off by default: on 400 tune seeds per map it gained 0-2 episodes of 800
-  for either agent at 0.001-0.03 and turned ``dpf_plus`` more on 300x150
-  (docs/tuning_dpf_plus.md, 12h).
+  for either agent at 0.001-0.03 (1-2 of 2400 at 0.01 on 1200 seeds), and it made
+  ``dpf_plus`` turn more on 300x150 (docs/tuning_dpf_plus.md, 12h).
 * **Infeasible programs.** When no velocity keeps every perceived body off for the horizon
   (ORCA's linear program has no solution; seen as an answer that violates one of its own
   half-planes), RVO2 answers the velocity of least penetration, which does not depend on
@@ -123,7 +123,8 @@ class ORCAParams(SearchParams):
         sidestep_tolerance: how the sidestep is chosen, as a fraction of the preferred
             speed: every answer (ORCA's own and the two sidesteps) whose progress along the
             preferred direction is within this of the best one counts as a tie, and the
-            fastest of them is sent (0: the most progress alone, ties kept in that order).
+            fastest of them is sent, among about equally fast ones the one on the side
+            taken last (0: the most progress alone, ties kept in that order).
 
     ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
     shared safety filter stays off (``safety_filter`` must be false).
