@@ -295,6 +295,47 @@ def test_the_time_cost_switches_before_the_robot_stalls():
     assert remaining[max(step - 10, 0)] - remaining[step] > 0.5 * 8.0 * 1.0  # still driving
 
 
+def _direct_joins(spec: str, seed: int = 1_000_107, fraction: float = 0.35):
+    """The direct-join switch options of ``spec`` on 300x150 with the robot put at
+    ``fraction`` of its selected candidate's samples: (first segment, free on the agent's
+    safe grid) per option."""
+    from dpf_gym.planning.smoothing import segments_free
+
+    env = gym.make("dpf_gym/Dynamic300x150-v0")
+    agent = make_agent(spec, env.observation_space, env.action_space)
+    obs, info = env.reset(seed=seed)
+    agent.reset(obs, agent_reset_info(info, agent))
+    samples = agent._route.samples.samples_cm
+    observation = {key: value.copy() for key, value in obs.items()}
+    observation["position"][:] = samples[int(fraction * len(samples))]
+    agent._tracker.update(observation["position"])
+    out = []
+    for option, _point, kind in agent._switch_options(observation):
+        if kind != "direct":
+            continue
+        a, b = option.path_cm[0], option.path_cm[1]
+        free = segments_free(agent._map.safe_free, a[None, :], b[None, :], agent._map.prior)
+        out.append((float(np.hypot(*(b - a))), bool(free[0])))
+    return out
+
+
+def test_join_range_reaches_candidates_beyond_the_longest_link():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    # the robot on the lower candidate, 59 cm from the upper one at its nearest
+    short = _direct_joins("dpf_plus:join_range_cm=0")  # 0: max_link_cm's 60 cm
+    assert short and all(length <= 60.0 + 1e-6 and free for length, free in short)
+    assert DPFPlusParams().join_range_cm == 150.0 and DPFParams().join_range_cm == 0.0
+    long = _direct_joins("dpf_plus")
+    assert long and all(length <= 150.0 + 1e-6 and free for length, free in long)
+    assert max(length for length, _ in long) > 60.0  # a join the 60 cm range cannot offer
+
+
+@pytest.mark.parametrize("value", [-1.0, "far"])
+def test_bad_join_range_named(value):
+    with pytest.raises((ValueError, TypeError), match="join_range_cm"):
+        DPFParams(join_range_cm=value)
+
+
 def test_dpf_plus_defaults_and_ablation():
     params = DPFPlusParams()
     assert params.switching and params.switch_cost == "time" and params.switch_after_s == 0
@@ -302,7 +343,7 @@ def test_dpf_plus_defaults_and_ablation():
     # the documented ablation spec of every departure gives back dpf's parameters exactly
     spec = (
         "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
-        "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0"
+        "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0"
     )
     env = gym.make(STATIC)
     agent = make_agent(spec, env.observation_space, env.action_space)

@@ -106,7 +106,10 @@ class DPFParams(SafetyParams):
         tube_cm: distance within which two paths count as overlapping.
         via_spacing_cm: spacing of the via-node lattice.
         link_spacing_cm: spacing of path-net link start points along each path.
-        max_link_cm: longest path-net link (and longest direct join when switching).
+        max_link_cm: longest path-net link (and longest direct join when switching, unless
+            ``join_range_cm`` is set).
+        join_range_cm: longest direct join from the robot to another candidate when
+            switching (0 = ``max_link_cm``).
         k_rep_cm2: repulsion gain (cm^2) of the potential in eq. 6 and of the local field.
         d0_cm: influence distance of moving bodies (surface clearance).
         static_d0_cm: influence distance of static blocks in eq. 6's ``f_obs``.
@@ -202,6 +205,7 @@ class DPFParams(SafetyParams):
     via_spacing_cm: float = 15.0
     link_spacing_cm: float = 20.0
     max_link_cm: float = 60.0
+    join_range_cm: float = 0.0
     k_rep_cm2: float = 50.0
     d0_cm: float = 30.0
     static_d0_cm: float = 10.0
@@ -327,6 +331,7 @@ class DPFParams(SafetyParams):
         )
         _check_non_negative(
             owner,
+            join_range_cm=self.join_range_cm,
             margin_cm=self.margin_cm,
             k_rep_cm2=self.k_rep_cm2,
             slowdown_radius_cm=self.slowdown_radius_cm,
@@ -876,7 +881,7 @@ class DynamicDPFAgent(Agent):
             samples = target.samples.samples_cm
             arcs = target.samples.arc_cm
             distance = np.hypot(samples[:, 0] - position[0], samples[:, 1] - position[1])
-            near = np.flatnonzero(distance <= params.max_link_cm)
+            near = np.flatnonzero(distance <= (params.join_range_cm or params.max_link_cm))
             if len(near):
                 free_mask = segments_free(
                     self._map.safe_free,
@@ -949,6 +954,7 @@ class DPFPlusParams(DPFParams):
     yield_horizon_cm: float = 25.0
     yield_max_s: float = 2.0
     orca_time_horizon_s: float = 5.0
+    join_range_cm: float = 150.0
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -957,7 +963,7 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
-    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0`` is ``dpf``). Departures, each
+    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0`` is ``dpf``). Departures, each
     measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -1038,6 +1044,18 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        smoothness 2.31 -> 2.43; 600x600 386 -> 396/400, T 103.2 -> 103.8 s (the ``orca``
        agent: 369 -> 377 and 380 -> 395). Ablation:
        ``dpf_plus:orca_body_margin_cm=1:orca_fallback_horizon_fraction=1``.
+
+    9. ``join_range_cm=150`` (was ``max_link_cm``'s 60): when a body blocks the route, a
+       switch may also join another candidate by a straight free segment of up to 150 cm
+       from where the robot stands (path-net links keep their 60 cm, so the reset is
+       unchanged). On 300x150, once the robot was past the path-net's links the other
+       candidate was out of reach, and it followed a slow body along the top corridor for
+       half a minute. 1200 tune seeds per map: 300x150 1176 -> 1186/1200, T 45.4 -> 45.4 s,
+       smoothness 2.41 -> 2.37; 600x600 1185 -> 1184/1200, T 104.2 -> 104.1 s (120 cm:
+       1185 and 1184; 200 cm: 1187 and 1184, one more episode in 2400, not taken for the
+       wider search on every re-evaluation; ``max_link_cm=150``, longer links too: the same
+       1186 on 300x150). Static300x150, Random-v0 and the dense-block family, 200 tune
+       seeds each: the same successes. Ablation: ``dpf_plus:join_range_cm=0``.
 
     The result, against the 200-seed tune baselines (before 8.): 600x600 194/200 (orca 189, oracle
     200), T 103.6 s (oracle 97.3), 793 cm, smoothness 1.01 rad/m; 300x150 194/200 (orca
