@@ -1050,7 +1050,7 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        from where the robot stands (path-net links keep their 60 cm, so the reset is
        unchanged). On 300x150, once the robot was past the path-net's links the other
        candidate was out of reach, and it followed a slow body along the top corridor for
-       half a minute. 1200 tune seeds per map: 300x150 1176 -> 1186/1200, T 45.4 -> 45.4 s,
+       half a minute. 1200 tune seeds per map: 300x150 1176 -> 1186/1200 (stuck 8 -> 1), T 45.4 -> 45.4 s,
        smoothness 2.41 -> 2.37; 600x600 1185 -> 1184/1200, T 104.2 -> 104.1 s (120 cm:
        1185 and 1184; 200 cm: 1187 and 1184, one more episode in 2400, not taken for the
        wider search on every re-evaluation; ``max_link_cm=150``, longer links too: the same
