@@ -289,26 +289,17 @@ class DPFParams(SafetyParams):
             raise ValueError(
                 f"{owner}.command_smoothing={self.command_smoothing!r} must be in [0, 1)"
             )
-        margin = self.orca_body_margin_cm
-        if margin is not None and not (isinstance(margin, (int, float)) and margin >= 0):
-            raise ValueError(
-                f"{owner}.orca_body_margin_cm={margin!r} must be >= 0 (or none: the orca "
-                "agent's default)"
-            )
-        fraction = self.orca_fallback_horizon_fraction
-        if fraction is not None and not (isinstance(fraction, (int, float)) and 0 < fraction <= 1):
-            raise ValueError(
-                f"{owner}.orca_fallback_horizon_fraction={fraction!r} must be in (0, 1] "
-                "(1 = off; none: the orca agent's default)"
-            )
-        tolerance = self.orca_sidestep_tolerance
-        if tolerance is not None and not (
-            isinstance(tolerance, (int, float)) and 0 <= tolerance <= 1
+        # the ORCA layer's fields: None means the orca agent's default
+        for name, valid, bounds in (
+            ("orca_body_margin_cm", lambda v: v >= 0, ">= 0"),
+            ("orca_fallback_horizon_fraction", lambda v: 0 < v <= 1, "in (0, 1] (1 = off)"),
+            ("orca_sidestep_tolerance", lambda v: 0 <= v <= 1, "in [0, 1]"),
         ):
-            raise ValueError(
-                f"{owner}.orca_sidestep_tolerance={tolerance!r} must be in [0, 1] (none: the "
-                "orca agent's default)"
-            )
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and valid(value)):
+                raise ValueError(
+                    f"{owner}.{name}={value!r} must be {bounds} (or none: the orca agent's default)"
+                )
         for name in ("orca_smoothing", "yield_speed_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < 1):
