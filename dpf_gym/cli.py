@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     "sweep",
     "explain",
     "train",
+    "imitate",
     "movingai",
     "bench",
 )

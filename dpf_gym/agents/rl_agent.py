@@ -52,6 +52,9 @@ class RLParams(AgentParams):
             by default with :class:`~dpf_gym.rl.policy.PolicyEnvMismatchError`.
         general: play the shipped general policy even on an id that has a specialised one
             (``rl:general=true``, to set the two side by side); with ``model_path``, refused.
+        policy: play the shipped policy of this stem (``rl:policy=general_ppo``: a file
+            ``dpf_gym/policies/STEM.zip``), whatever the env id; an unknown stem is refused
+            with the shipped ones listed; with ``model_path`` or ``general``, refused.
         torch_threads: torch's intra-op threads, set for the whole process when the agent is
             built (``torch.set_num_threads``); 0 leaves torch's setting alone. One thread is
             what training used and is the fastest for these small MLPs: with torch's default
@@ -65,6 +68,7 @@ class RLParams(AgentParams):
     device: str = "cpu"
     allow_other_env: bool = False
     general: bool = False
+    policy: str | None = None
     torch_threads: int = 1
 
     def __post_init__(self) -> None:
@@ -78,6 +82,11 @@ class RLParams(AgentParams):
                 "RLParams: general=True plays the shipped general policy, model_path another "
                 "model; give one of them"
             )
+        if self.policy is not None and (self.general or self.model_path is not None):
+            raise ValueError(
+                f"RLParams: policy={self.policy!r} names a shipped policy; general=True and "
+                "model_path pick another: give one of them"
+            )
 
     def model_file(self) -> Any:
         """The model these parameters play: ``model_path``; else, with ``general``, the
@@ -88,9 +97,12 @@ class RLParams(AgentParams):
         from dpf_gym.rl.policy import (
             PolicyNotFoundError,
             shipped_general_policy,
+            shipped_policy_by_stem,
             shipped_policy_path,
         )
 
+        if self.policy is not None:
+            return shipped_policy_by_stem(self.policy)
         if self.model_path is not None:
             return self.model_path
         if self.general:

@@ -61,12 +61,17 @@ def plot_learning_curve(
     if config:
         ids = config.get("env_ids") or [config["env_id"]]
         worlds = ", ".join(str(i).split("/")[-1] for i in ids)
-        title = f"{worlds}  {config['algo'].upper()}"
+        method = config["algo"].upper()
+        if config.get("trainer") == "dagger":  # dpf-gym imitate: x counts labelled steps
+            method = f"DAgger from {config.get('expert')}"
+            left.set_xlabel("labelled steps (aggregated over rounds)")
+        title = f"{worlds}  {method}"
         if config.get("general"):
-            title = f"general policy over {worlds}  {config['algo'].upper()}"
+            title = f"general policy over {worlds}  {method}"
     if results:
         selected = results["selected_timesteps"]
         left.axvline(selected, color="grey", linestyle=":", label=f"selected model (t={selected})")
+    if results.get("final_eval"):
         final = results["final_eval"]
         title += (
             f"\ntest: {100 * final['success_rate']:.0f}% success over {final['episodes']} seeds"

@@ -37,6 +37,7 @@ __all__ = [
     "require_sb3",
     "describe_policy",
     "shipped_general_policy",
+    "shipped_policy_by_stem",
     "shipped_policies",
     "shipped_policy_path",
 ]
@@ -178,13 +179,30 @@ def shipped_policies(policy_dir: str | Path | None = None) -> dict[str, Path]:
     }
 
 
+#: the stem of the general policy the ``rl`` agent plays when several general ones are shipped
+DEFAULT_GENERAL_POLICY = "general_dagger"
+
+
 def shipped_general_policy(policy_dir: str | Path | None = None) -> Path | None:
-    """The shipped map-general policy (encoder version 3, trained over several worlds), or
-    None when none is shipped. With several, the first by file name."""
-    for config, model_path in _shipped_configs(policy_dir):
-        if config.get("general", False):
+    """The shipped map-general policy (encoder version 3 or 4, trained over several worlds),
+    or None when none is shipped. With several, :data:`DEFAULT_GENERAL_POLICY` when it is
+    among them, else the first by file name (``rl:policy=STEM`` plays another)."""
+    general = [path for config, path in _shipped_configs(policy_dir) if config.get("general")]
+    for model_path in general:
+        if model_path.name == f"{DEFAULT_GENERAL_POLICY}.zip":
             return model_path
-    return None
+    return general[0] if general else None
+
+
+def shipped_policy_by_stem(stem: str, policy_dir: str | Path | None = None) -> Path:
+    """The shipped model ``STEM.zip``; :class:`PolicyNotFoundError` listing the shipped stems
+    when there is none."""
+    shipped = {path.name[: -len(".zip")]: path for _, path in _shipped_configs(policy_dir)}
+    if stem not in shipped:
+        raise PolicyNotFoundError(
+            f"rl:policy={stem!r}: no such shipped policy; shipped: {sorted(shipped)}"
+        )
+    return shipped[stem]
 
 
 def shipped_policy_path(env_id: str, policy_dir: str | Path | None = None) -> Path:
@@ -218,6 +236,8 @@ def describe_policy(model_path: str | Path) -> str:
         stem = f"{model_path.parent.name}/model"
     ids = config.get("env_ids") or [config["env_id"]]
     short = ", ".join(str(i).split("/")[-1] for i in ids)
+    if config.get("trainer") == "dagger":  # dpf-gym imitate
+        return f"{stem} (general: DAgger from {config.get('expert')}, trained on {short})"
     if config.get("general", False):
         return f"{stem} (general: trained on {short})"
     return f"{stem} (specialised: trained on {short} only)"

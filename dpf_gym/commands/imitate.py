@@ -1,0 +1,147 @@
+"""``dpf-gym imitate --env ID [--env ID ...] --expert dpf_plus``: teach a map-general policy
+by DAgger from a planner (see :mod:`dpf_gym.rl.imitation`).
+
+Writes into ``--out DIR`` a PPO model zip that ``rl:model_path=DIR/model.zip`` plays, with
+``config.json``, ``hyperparameters.json``, ``learning_curve.json`` and ``.png``, and one zip
+per round in ``rounds/``. Prints one line per round (selection success on tune seeds) and the
+selected model's success on test seeds. Exit status: 0 done, 2 bad input (reported before
+any episode is played).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+HELP = (
+    "teach a map-general policy by DAgger from a planner such as dpf_plus (SB3 model; needs "
+    "`pip install dpf_gym[rl]`)"
+)
+
+
+def _widths(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated layer widths like 256,256, got {text!r}"
+        ) from None
+
+
+def _json_object(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from dpf_gym.rl.imitation import ImitationConfig
+
+    d = ImitationConfig(env_ids=("x",))
+    parser.add_argument(
+        "--env", required=True, action="append", help="a world to learn in; repeat for several"
+    )
+    parser.add_argument("--expert", default=d.expert, help=f"teacher agent (default {d.expert})")
+    parser.add_argument(
+        "--rounds", type=int, default=d.rounds, help="DAgger rounds after round 0 (0: cloning)"
+    )
+    parser.add_argument(
+        "--expert-episodes",
+        type=int,
+        default=d.expert_episodes,
+        help="round 0's expert-driven episodes per world",
+    )
+    parser.add_argument(
+        "--round-episodes",
+        type=int,
+        default=d.round_episodes,
+        help="student-driven, expert-labelled episodes per world in each later round",
+    )
+    parser.add_argument("--epochs", type=int, default=d.epochs, help="passes over the data")
+    parser.add_argument(
+        "--learning-rate", type=float, default=d.learning_rate, help="Adam's first step size"
+    )
+    parser.add_argument(
+        "--final-learning-rate",
+        type=float,
+        default=None,
+        help="step size at the end of each round's fit (cosine annealing; default: constant)",
+    )
+    parser.add_argument("--batch-size", type=int, default=d.batch_size)
+    parser.add_argument(
+        "--net-arch", type=_widths, default=d.net_arch, help="hidden widths, e.g. 256,256"
+    )
+    parser.add_argument(
+        "--selection-episodes",
+        type=int,
+        default=d.selection_episodes,
+        help="tune episodes per world after each round",
+    )
+    parser.add_argument(
+        "--report-episodes",
+        type=int,
+        default=d.report_episodes,
+        help="test episodes per world for the selected model (0: none)",
+    )
+    parser.add_argument("--seed", type=int, default=d.seed, help="base seed (train split)")
+    parser.add_argument("--encoder-version", type=int, default=d.encoder_version)
+    parser.add_argument("--env-kwargs", type=_json_object, default={}, help="gym.make overrides")
+    parser.add_argument("--workers", type=int, default=d.workers, help="processes playing episodes")
+    parser.add_argument(
+        "--torch-threads", type=int, default=d.torch_threads, help="torch threads while fitting"
+    )
+    parser.add_argument("--out", type=Path, default=None, help="output folder")
+    parser.add_argument("--overwrite", action="store_true", help="replace the run in --out")
+    parser.add_argument("--quiet", action="store_true", help="no per-round lines")
+
+
+def config_from_args(args: argparse.Namespace):
+    """The :class:`~dpf_gym.rl.imitation.ImitationConfig` the parsed flags describe."""
+    from dpf_gym.rl.imitation import ImitationConfig
+
+    return ImitationConfig(
+        env_ids=tuple(args.env),
+        expert=args.expert,
+        rounds=args.rounds,
+        expert_episodes=args.expert_episodes,
+        round_episodes=args.round_episodes,
+        epochs=args.epochs,
+        learning_rate=args.learning_rate,
+        final_learning_rate=args.final_learning_rate,
+        batch_size=args.batch_size,
+        net_arch=tuple(args.net_arch),
+        selection_episodes=args.selection_episodes,
+        report_episodes=args.report_episodes,
+        seed=args.seed,
+        encoder_version=args.encoder_version,
+        env_kwargs=args.env_kwargs,
+        workers=args.workers,
+        torch_threads=args.torch_threads,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from dpf_gym.rl.imitation import ImitationConfigError, imitate, validate
+
+    config = config_from_args(args)
+    out = args.out
+    if out is None:
+        out = Path("runs") / f"dagger-{config.expert.split(':')[0]}-s{config.seed}"
+    try:
+        validate(config)
+        if (Path(out) / "config.json").exists() and not args.overwrite:
+            raise ImitationConfigError(
+                f"--out {out} holds an earlier run (config.json); pass --overwrite to replace "
+                "it, or choose another --out"
+            )
+    except (ImitationConfigError, ImportError) as error:
+        print(f"dpf-gym imitate: error: {error}", file=sys.stderr)
+        return 2
+    imitate(config, out, verbose=0 if args.quiet else 1, overwrite=args.overwrite)
+    return 0

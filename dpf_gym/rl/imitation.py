@@ -1,0 +1,667 @@
+"""Imitation of a planner by DAgger (``dpf-gym imitate``): a map-general policy taught by
+``dpf_plus``, saved as an SB3 PPO model that the ``rl`` agent plays like any other.
+
+Why: six million PPO steps over four worlds on 2 cores left the general policy at 21% on
+Dynamic300x150 and 64% on Dynamic600x600 (README, issue 16): it never learnt to yield to a
+crossing body from a reward that pays progress far more than it charges one collision at the
+end of an episode. A planner that yields already exists; CrowdNav trains its RL policies the
+same way (imitation first, from ORCA demonstrations). Plain behaviour cloning of ``dpf_plus``
+reached 12% on Dynamic600x600 (tune seeds): the student drifts into states the expert never
+visits. DAgger (Ross, Gordon and Bagnell, AISTATS 2011) fixes that by letting the student
+drive and asking the expert what it would have done there.
+
+## The algorithm
+
+Round 0: the expert drives ``expert_episodes`` episodes per world; every step records the
+student's encoded observation (:class:`~dpf_gym.rl.wrappers.ObservationEncoder`, the same
+encoder the ``rl`` agent applies) and the expert's action. Rounds 1..R: the student (the
+deterministic policy mean, clipped like SB3's ``predict``) drives ``round_episodes`` episodes
+per world while the expert, fed the same observations, labels every step; the data are
+aggregated. After every round the actor (MLP ``net_arch`` with tanh, then the action layer)
+is fitted to all the data by mean squared error on the policy mean, ``epochs`` passes of Adam
+with minibatches of ``batch_size``, continuing from the previous round's weights, and played
+on the selection seeds; the round with the best mean success over the worlds (ties: the later
+round) is the selected model. The value head is left untrained: the model is a PPO model so
+that it loads, plays and can be fine-tuned with the same tools, but nothing here optimises a
+reward.
+
+The expert is any non-privileged agent (``make_agent`` name or spec). It sees exactly what
+it sees in ``compare`` (the observation and ``map_prior``/``robot`` at reset): a privileged
+expert (the oracle) is refused, since its labels would depend on the bodies' future, which no
+observation carries.
+
+## Seeds
+
+* Demonstrations: episode ``j`` of the run (counted over rounds, worlds interleaved: episode
+  ``j`` plays world ``j mod n``) resets with ``(seed + j) mod TRAIN_SEED_END``; train split.
+* Selection after each round: seed ``EVAL_SEED_START + i`` on world ``i mod n``; tune split.
+* Report of the selected model: seed ``REPORT_SEED_START + i`` on world ``i mod n``; test
+  split, played by the saved zip through :func:`~dpf_gym.rl.policy.load_policy`, exactly as
+  the ``rl`` agent plays it.
+
+Episodes run in a process pool (``workers``); the results are gathered in episode order and
+the student is a numpy copy of the actor, so the data, and with the same ``torch_threads``
+the fitted weights, are the same for every worker count.
+
+## Writes (``--out DIR``)
+
+``model.zip`` (the selected round), ``rounds/round_R.zip``, ``config.json`` (configuration,
+expert, seeds, per-round results, wall time, report), ``hyperparameters.json``
+(``"algo": "dagger"``), ``learning_curve.json`` (+ ``.png``: x is the number of labelled
+steps). The aggregated data live in memory only (about 1.6 kB a step); an interrupted run
+keeps its finished rounds' zips and ``config.json`` up to the last finished round, and is
+started again from scratch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import numbers
+import platform
+import shlex
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dpf_gym.rl.wrappers import (
+    ENCODER_VERSIONS,
+    EVAL_SEED_START,
+    REPORT_SEED_START,
+    TRAIN_SEED_END,
+    EncoderConfig,
+    ObservationEncoder,
+    observation_signature,
+)
+
+__all__ = ["ImitationConfig", "ImitationConfigError", "NumpyActor", "imitate"]
+
+#: the ``hyperparameters.json`` format written here (``"algo": "dagger"``)
+HYPERPARAMETER_FILE_FORMAT = 1
+
+
+class ImitationConfigError(ValueError):
+    """An invalid imitation configuration (reported before any work starts)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ImitationConfig:
+    """Everything one ``dpf-gym imitate`` run depends on (saved in ``config.json``).
+
+    Attributes:
+        env_ids: the worlds (registered ids), played in turn, episode by episode.
+        expert: the teacher, a non-privileged agent name or spec (``dpf_plus``).
+        rounds: DAgger rounds after round 0 (0: behaviour cloning only).
+        expert_episodes: round 0's episodes per world, driven by the expert.
+        round_episodes: each later round's episodes per world, driven by the student.
+        epochs: passes over all the aggregated data after each round.
+        learning_rate: Adam's step size at the start of each round's fit.
+        final_learning_rate: the step size at the end of each round's fit, reached by cosine
+            annealing over its minibatches (``torch.optim.lr_scheduler.CosineAnnealingLR``);
+            None (the default): ``learning_rate``, a constant step.
+        batch_size: minibatch size.
+        net_arch: hidden layer widths of the actor (and of the untrained critic).
+        selection_episodes: tune episodes per world after each round.
+        report_episodes: test episodes per world for the selected model.
+        seed: base of the demonstration seeds (train split) and of torch's initialisation.
+        encoder_version: the observation layout (3 or 4: map-general).
+        env_kwargs: ``gym.make`` overrides, the same for every world.
+        workers: processes that play episodes (results do not depend on it).
+        torch_threads: torch's threads while fitting (the weights depend on it).
+    """
+
+    env_ids: tuple[str, ...]
+    expert: str = "dpf_plus"
+    rounds: int = 8
+    expert_episodes: int = 250
+    round_episodes: int = 100
+    epochs: int = 8
+    learning_rate: float = 1e-3
+    final_learning_rate: float | None = None
+    batch_size: int = 512
+    net_arch: tuple[int, ...] = (256, 256)
+    selection_episodes: int = 25
+    report_episodes: int = 25
+    seed: int = 0
+    encoder_version: int = 4
+    env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    workers: int = 2
+    torch_threads: int = 2
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """The fitting and data settings, as written to ``hyperparameters.json``."""
+        return {
+            "expert": self.expert,
+            "rounds": self.rounds,
+            "expert_episodes": self.expert_episodes,
+            "round_episodes": self.round_episodes,
+            "epochs": self.epochs,
+            "learning_rate": self.learning_rate,
+            "final_learning_rate": self.final_learning_rate,
+            "learning_rate_schedule": "cosine annealing over each round's fit",
+            "batch_size": self.batch_size,
+            "net_arch": list(self.net_arch),
+            "activation_fn": "tanh",
+            "loss": "mean squared error of the policy mean",
+        }
+
+    def command_line(self) -> str:
+        """The ``dpf-gym imitate`` command that reproduces this run (without ``--out``)."""
+        parts = ["dpf-gym", "imitate"]
+        for env_id in self.env_ids:
+            parts += ["--env", env_id]
+        defaults = ImitationConfig(env_ids=self.env_ids)
+        for field in dataclasses.fields(self):
+            if field.name in ("env_ids", "workers"):
+                continue
+            value = getattr(self, field.name)
+            if value == getattr(defaults, field.name):
+                continue
+            flag = "--" + field.name.replace("_", "-")
+            if field.name == "net_arch":
+                value = ",".join(str(v) for v in value)
+            elif field.name == "env_kwargs":
+                value = json.dumps(dict(value), sort_keys=True)
+            parts += [flag, str(value)]
+        return shlex.join(parts)
+
+
+def _count(name: str, value: Any, minimum: int = 1) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise ImitationConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def validate(config: ImitationConfig) -> tuple[Any, Any]:
+    """Check ``config`` (makes each env once; plays nothing). Returns the first world's
+    observation and action spaces.
+
+    Raises:
+        ImitationConfigError: naming the bad field and what is allowed.
+    """
+    import gymnasium as gym
+    from gymnasium.envs.registration import registry
+
+    import dpf_gym
+    from dpf_gym.agents import AGENTS, agent_base_name, make_agent
+
+    if not config.env_ids:
+        raise ImitationConfigError("env_ids is empty: give at least one --env")
+    if len(set(config.env_ids)) != len(config.env_ids):
+        raise ImitationConfigError(f"env ids repeat: {list(config.env_ids)}; give each once")
+    for env_id in config.env_ids:
+        if env_id not in registry:
+            raise ImitationConfigError(
+                f"unknown env id {env_id!r}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+            )
+    for name in ("expert_episodes", "epochs", "batch_size", "selection_episodes"):
+        _count(name, getattr(config, name))
+    for name in ("report_episodes", "rounds", "round_episodes"):
+        _count(name, getattr(config, name), minimum=0)
+    if config.rounds > 0:
+        _count("round_episodes (needed when rounds > 0)", config.round_episodes)
+    _count("workers", config.workers)
+    _count("torch_threads", config.torch_threads)
+    if isinstance(config.seed, bool) or not isinstance(config.seed, numbers.Integral):
+        raise ImitationConfigError(f"seed must be an integer, got {config.seed!r}")
+    if not 0 <= config.seed < TRAIN_SEED_END:
+        raise ImitationConfigError(
+            f"seed {config.seed} is outside the training seed range [0, {TRAIN_SEED_END})"
+        )
+    for name in ("learning_rate", "final_learning_rate"):
+        rate = getattr(config, name)
+        if rate is None and name == "final_learning_rate":
+            continue
+        if (
+            isinstance(rate, bool)
+            or not isinstance(rate, numbers.Real)
+            or not (math.isfinite(rate) and rate > 0)
+        ):
+            raise ImitationConfigError(f"{name} must be a finite number > 0, got {rate!r}")
+    if config.final_learning_rate is not None and config.final_learning_rate > config.learning_rate:
+        raise ImitationConfigError(
+            f"final_learning_rate {config.final_learning_rate} exceeds learning_rate "
+            f"{config.learning_rate}; the step size anneals down, not up"
+        )
+    if not config.net_arch or any(
+        isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 1 for w in config.net_arch
+    ):
+        raise ImitationConfigError(
+            f"net_arch must be one or more positive layer widths, got {config.net_arch!r}"
+        )
+    if config.encoder_version not in ENCODER_VERSIONS or config.encoder_version < 3:
+        raise ImitationConfigError(
+            f"encoder_version {config.encoder_version!r}: imitation over worlds needs a "
+            "map-general encoder, 3 or 4"
+        )
+    if agent_base_name(config.expert) not in AGENTS:
+        raise ImitationConfigError(
+            f"unknown expert {config.expert!r}; valid agents: {sorted(AGENTS)}"
+        )
+    spaces = None
+    for env_id in config.env_ids:
+        try:
+            env = gym.make(env_id, **dict(config.env_kwargs))
+        except (TypeError, ValueError) as error:
+            raise ImitationConfigError(f"env_kwargs for {env_id}: {error}") from error
+        try:
+            if spaces is None:
+                spaces = (env.observation_space, env.action_space)
+            elif observation_signature(env.observation_space) != observation_signature(spaces[0]):
+                raise ImitationConfigError(
+                    f"{env_id}'s observation shapes differ from {config.env_ids[0]}'s; one "
+                    "policy needs one observation layout"
+                )
+            try:
+                expert = make_agent(config.expert, env.observation_space, env.action_space)
+            except (TypeError, ValueError) as error:
+                raise ImitationConfigError(f"expert {config.expert!r}: {error}") from error
+            if getattr(expert, "privileged", False):
+                raise ImitationConfigError(
+                    f"expert {config.expert!r} is privileged (it reads the bodies' future); "
+                    "its labels would depend on what no observation carries. Use a "
+                    "non-privileged agent such as dpf_plus or orca"
+                )
+        finally:
+            env.close()
+    return spaces
+
+
+class NumpyActor:
+    """The deterministic action of an SB3 ``MlpPolicy`` (tanh layers, then the action layer,
+    clipped to [-1, 1] as ``predict`` clips it), in numpy: what the pool's workers drive with,
+    without torch in every worker."""
+
+    def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
+        self.layers = [(np.asarray(w, np.float32), np.asarray(b, np.float32)) for w, b in layers]
+
+    @classmethod
+    def from_policy(cls, policy: Any) -> NumpyActor:
+        """Copy the actor of an SB3 ``ActorCriticPolicy`` with an ``MlpExtractor``."""
+        linear = [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")]
+        linear.append(policy.action_net)
+        return cls(
+            [(m.weight.detach().cpu().numpy(), m.bias.detach().cpu().numpy()) for m in linear]
+        )
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        h = np.asarray(x, np.float32)
+        for w, b in self.layers[:-1]:
+            h = np.tanh(h @ w.T + b)
+        w, b = self.layers[-1]
+        return np.clip(h @ w.T + b, -1.0, 1.0).astype(np.float32)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Job:
+    env_id: str
+    seed: int
+    expert: str | None  # None: no labels (a selection episode)
+    actor: NumpyActor | None  # None: the expert drives
+    encoder: EncoderConfig
+    env_kwargs: Mapping[str, Any]
+
+
+def _play(job: _Job) -> tuple[str, float, np.ndarray, np.ndarray]:
+    """One episode: (outcome, return, encoded observations, expert actions)."""
+    import gymnasium as gym
+
+    import dpf_gym  # noqa: F401  (registers the ids in a worker)
+    from dpf_gym.agents import make_agent
+    from dpf_gym.evaluation.runner import agent_reset_info
+
+    env = gym.make(job.env_id, **dict(job.env_kwargs))
+    try:
+        encoder = ObservationEncoder(job.encoder)
+        expert = (
+            None
+            if job.expert is None
+            else make_agent(job.expert, env.observation_space, env.action_space)
+        )
+        observation, info = env.reset(seed=int(job.seed))
+        encoder.reset(agent_reset_info(info))
+        if expert is not None:
+            expert.reset(observation, agent_reset_info(info, expert))
+        features, labels, total = [], [], 0.0
+        while True:
+            x = encoder.encode(observation)
+            if expert is not None:
+                label, _ = expert.predict(observation, deterministic=True)
+                label = np.asarray(label, np.float32).reshape(2)
+                features.append(x)
+                labels.append(label)
+            action = label if job.actor is None else job.actor(x)
+            observation, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                outcome = info["metrics"]["outcome"] if terminated else "timeout"
+                break
+    finally:
+        env.close()
+    width = ObservationEncoder(job.encoder).size
+    return (
+        outcome,
+        total,
+        np.asarray(features, np.float32).reshape(-1, width),
+        np.asarray(labels, np.float32).reshape(-1, 2),
+    )
+
+
+def _episodes(pool: Any, jobs: list[_Job]) -> list[tuple[str, float, np.ndarray, np.ndarray]]:
+    if pool is None:
+        return [_play(job) for job in jobs]
+    return pool.map(_play, jobs, chunksize=1)
+
+
+def _success(results: Sequence[tuple], env_ids: Sequence[str]) -> dict[str, Any]:
+    """Per-world and mean success of results whose job ``i`` played ``env_ids[i % n]``."""
+    n = len(env_ids)
+    per_env = {}
+    for k, env_id in enumerate(env_ids):
+        outcomes: dict[str, int] = {}
+        for result in results[k::n]:
+            outcomes[result[0]] = outcomes.get(result[0], 0) + 1
+        count = max(sum(outcomes.values()), 1)
+        per_env[env_id] = {
+            "episodes": sum(outcomes.values()),
+            "success_rate": outcomes.get("success", 0) / count,
+            "outcomes": dict(sorted(outcomes.items())),
+        }
+    return {
+        "success_rate": float(np.mean([v["success_rate"] for v in per_env.values()])),
+        "mean_return": float(np.mean([r[1] for r in results])) if results else 0.0,
+        "per_env": per_env,
+    }
+
+
+def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: ImitationConfig, rng: Any) -> float:
+    """``epochs`` passes of Adam on the policy mean's squared error, the step size annealed
+    from ``learning_rate`` to ``final_learning_rate``; the last pass's loss."""
+    import torch
+
+    parameters = list(policy.mlp_extractor.policy_net.parameters()) + list(
+        policy.action_net.parameters()
+    )
+    optimiser = torch.optim.Adam(parameters, lr=float(config.learning_rate))
+    features, labels = torch.as_tensor(x), torch.as_tensor(y)
+    n = len(features)
+    batches = config.epochs * math.ceil(n / config.batch_size)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(
+        optimiser,
+        T_max=max(batches, 1),
+        eta_min=float(
+            config.learning_rate
+            if config.final_learning_rate is None
+            else config.final_learning_rate
+        ),
+    )
+    loss_sum = 0.0
+    for _ in range(config.epochs):
+        order = torch.randperm(n, generator=rng)
+        loss_sum = 0.0
+        for start in range(0, n, config.batch_size):
+            index = order[start : start + config.batch_size]
+            latent = policy.mlp_extractor.policy_net(features[index])
+            loss = ((policy.action_net(latent) - labels[index]) ** 2).sum(dim=1).mean()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            schedule.step()
+            loss_sum += loss.item() * len(index)
+    return loss_sum / max(n, 1)
+
+
+def imitate(
+    config: ImitationConfig, out_dir: str | Path, verbose: int = 1, overwrite: bool = False
+) -> dict[str, Any]:
+    """Run DAgger (module docstring) and write the run to ``out_dir``; returns the record
+    written to ``config.json``.
+
+    Raises:
+        ImitationConfigError: invalid configuration, or ``out_dir`` holds a run (before any
+            work starts).
+        ImportError: stable-baselines3 or torch is not installed (``dpf_gym[rl]``).
+    """
+    from dpf_gym.rl.policy import require_sb3
+
+    observation_space, _ = validate(config)
+    require_sb3()
+    out_dir = Path(out_dir)
+    if (out_dir / "config.json").exists() and not overwrite:
+        raise ImitationConfigError(
+            f"--out {out_dir} holds an earlier run (config.json); pass --overwrite to replace "
+            "it, or choose another --out"
+        )
+    from dpf_gym.outputs import prepare_folder
+
+    prepare_folder(out_dir, "--out")
+    import multiprocessing
+
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from dpf_gym.rl.evaluation import evaluate_over_envs
+    from dpf_gym.rl.policy import load_policy
+    from dpf_gym.rl.training import _cpu_count, _versions
+    from dpf_gym.rl.wrappers import FlatObservation
+
+    env = gym.make(config.env_ids[0], **dict(config.env_kwargs))
+    _, info = env.reset(seed=EVAL_SEED_START)
+    encoder_config = EncoderConfig.from_space(
+        observation_space,
+        velocity_scale_cm_s=float(info["robot"]["max_speed_cm_s"]),
+        version=config.encoder_version,
+        robot=info["robot"],
+    )
+    env.close()
+    torch.set_num_threads(config.torch_threads)
+    torch.manual_seed(config.seed)
+    encoder = ObservationEncoder(encoder_config)
+    # the PPO constructor needs an env for its spaces; it never steps it
+    holder = DummyVecEnv(
+        [lambda: FlatObservation(gym.make(config.env_ids[0], **dict(config.env_kwargs)), encoder)]
+    )
+    model = PPO(
+        "MlpPolicy",
+        holder,
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+        policy_kwargs={
+            "net_arch": list(config.net_arch),
+            "activation_fn": torch.nn.Tanh,
+            "log_std_init": -1.0,
+        },
+    )
+    holder.close()
+    rng = torch.Generator().manual_seed(config.seed)
+    n = len(config.env_ids)
+    kwargs = dict(config.env_kwargs)
+    record: dict[str, Any] = {
+        "format": 1,
+        "env_id": config.env_ids[0],
+        "env_ids": list(config.env_ids),
+        "algo": "ppo",
+        "trainer": "dagger",
+        "general": True,
+        "expert": config.expert,
+        "imitation": {
+            **{k: v for k, v in dataclasses.asdict(config).items() if k != "env_ids"},
+            "net_arch": list(config.net_arch),
+            "env_kwargs": kwargs,
+        },
+        "env_kwargs": kwargs,
+        "command": config.command_line(),
+        "encoder": encoder_config.to_dict(),
+        "observation_signature": observation_signature(observation_space),
+        "world": None,
+        "worlds": {env_id: _world(env_id, kwargs) for env_id in config.env_ids},
+        "seeds": {
+            "training": (
+                f"demonstration episode j (over rounds, world j mod {n}) resets with "
+                f"(seed + j) mod {TRAIN_SEED_END}"
+            ),
+            "selection": {"first": EVAL_SEED_START, "episodes": config.selection_episodes * n},
+            "report": {"first": REPORT_SEED_START, "episodes": config.report_episodes * n},
+        },
+        "versions": _versions(),
+        "machine": {"platform": platform.platform(), "cpu_count": _cpu_count()},
+        "status": "training",
+        "rounds": [],
+    }
+    config_path = out_dir / "config.json"
+    curve_path = out_dir / "learning_curve.json"
+    (out_dir / "hyperparameters.json").write_text(
+        json.dumps(
+            {
+                "format": HYPERPARAMETER_FILE_FORMAT,
+                "algo": "dagger",
+                "hyperparameters": config.hyperparameters(),
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+    (out_dir / "rounds").mkdir(exist_ok=True)
+
+    def jobs(first_episode: int, per_env: int, actor: NumpyActor | None) -> list[_Job]:
+        return [
+            _Job(
+                config.env_ids[j % n],
+                (config.seed + first_episode + j) % TRAIN_SEED_END,
+                config.expert,
+                actor,
+                encoder_config,
+                kwargs,
+            )
+            for j in range(per_env * n)
+        ]
+
+    def seeded(first_seed: int, per_env: int, actor: NumpyActor) -> list[_Job]:
+        return [
+            _Job(config.env_ids[i % n], first_seed + i, None, actor, encoder_config, kwargs)
+            for i in range(per_env * n)
+        ]
+
+    started = time.perf_counter()
+    pool = multiprocessing.Pool(config.workers) if config.workers > 1 else None
+    features: list[np.ndarray] = []
+    labels: list[np.ndarray] = []
+    curve: list[dict[str, Any]] = []
+    best: tuple[float, int] | None = None
+    episode = 0
+    try:
+        actor: NumpyActor | None = None
+        for round_index in range(config.rounds + 1):
+            t0 = time.perf_counter()
+            per_env = config.expert_episodes if round_index == 0 else config.round_episodes
+            results = _episodes(pool, jobs(episode, per_env, actor))
+            episode += per_env * n
+            driver = _success(results, config.env_ids)
+            features += [r[2] for r in results]
+            labels += [r[3] for r in results]
+            x, y = np.concatenate(features), np.concatenate(labels)
+            loss = _fit(model.policy, x, y, config, rng)
+            actor = NumpyActor.from_policy(model.policy)
+            selection = _success(
+                _episodes(pool, seeded(EVAL_SEED_START, config.selection_episodes, actor)),
+                config.env_ids,
+            )
+            model.save(out_dir / "rounds" / f"round_{round_index}.zip")
+            score = (selection["success_rate"], round_index)
+            if best is None or score >= best:
+                best = score
+            entry = {
+                "round": round_index,
+                "driver": "expert" if round_index == 0 else "student",
+                "driver_success": driver["per_env"],
+                "labelled_steps": int(len(x)),
+                "loss": round(loss, 6),
+                "selection": selection,
+                "wall_time_s": round(time.perf_counter() - t0, 1),
+            }
+            record["rounds"].append(entry)
+            curve.append(
+                {
+                    "timesteps": int(len(x)),
+                    "round": round_index,
+                    "wall_time_s": round(time.perf_counter() - started, 1),
+                    "episodes": config.selection_episodes * n,
+                    "first_seed": EVAL_SEED_START,
+                    "success_rate": selection["success_rate"],
+                    "mean_return": selection["mean_return"],
+                }
+            )
+            curve_path.write_text(json.dumps({"evaluations": curve}, indent=2) + "\n")
+            config_path.write_text(json.dumps(record, indent=2) + "\n")
+            if verbose:
+                rates = " ".join(
+                    f"{k.split('/')[-1]} {100 * v['success_rate']:.0f}%"
+                    for k, v in selection["per_env"].items()
+                )
+                print(
+                    f"round {round_index}: {len(x)} labelled steps, loss {loss:.4f}, "
+                    f"selection {100 * selection['success_rate']:.1f}% ({rates}), "
+                    f"{entry['wall_time_s']:.0f} s",
+                    flush=True,
+                )
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    wall_time = time.perf_counter() - started
+    assert best is not None
+    selected = best[1]
+    import shutil
+
+    shutil.copyfile(out_dir / "rounds" / f"round_{selected}.zip", out_dir / "model.zip")
+    record["status"] = "done"
+    record["results"] = {
+        "training_wall_time_s": round(wall_time, 1),
+        "timesteps_trained": int(sum(len(f) for f in features)),
+        "selected_model": "best selection success (ties: the later round)",
+        "selected_round": selected,
+        "selected_timesteps": int(record["rounds"][selected]["labelled_steps"]),
+        "selection_eval": record["rounds"][selected]["selection"],
+    }
+    config_path.write_text(json.dumps(record, indent=2) + "\n")
+    if config.report_episodes > 0:
+        policy = load_policy(out_dir / "model.zip", observation_space)
+        seeds = [REPORT_SEED_START + i for i in range(config.report_episodes * n)]
+        final, per_env = evaluate_over_envs(
+            policy.act, config.env_ids, seeds, env_kwargs=kwargs, on_reset=policy.reset
+        )
+        record["results"]["final_eval"] = final.summary()
+        record["results"]["final_eval_per_env"] = {k: v.summary() for k, v in per_env.items()}
+        config_path.write_text(json.dumps(record, indent=2) + "\n")
+        if verbose:
+            print(
+                f"selected round {selected}; on {len(seeds)} test seeds "
+                f"({REPORT_SEED_START}..{seeds[-1]}): success {final.success_rate:.1%} "
+                f"{final.outcomes}; {wall_time:.0f} s",
+                flush=True,
+            )
+    from dpf_gym.rl.plots import plot_learning_curve
+
+    plot_learning_curve(curve_path, out_dir / "learning_curve.png", config_path)
+    return record
+
+
+def _world(env_id: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The fingerprint of ``env_id``'s world (:func:`~dpf_gym.rl.policy.world_fingerprint`)."""
+    import gymnasium as gym
+
+    from dpf_gym.rl.policy import world_fingerprint
+
+    env = gym.make(env_id, **dict(env_kwargs))
+    try:
+        _, info = env.reset(seed=EVAL_SEED_START)
+        varies = env.unwrapped.config.world.random is not None
+        return world_fingerprint(info["map_prior"], layout_varies=varies)
+    finally:
+        env.close()

@@ -1,0 +1,194 @@
+"""DAgger from a planner (``dpf-gym imitate``, :mod:`dpf_gym.rl.imitation`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dpf_gym  # noqa: F401  (registers the ids)
+from dpf_gym.cli import main
+from dpf_gym.rl.wrappers import (
+    EVAL_SEED_START,
+    REPORT_SEED_START,
+    EncoderConfig,
+    ObservationEncoder,
+)
+
+STATIC = "dpf_gym/Static300x150-v0"
+DYNAMIC = "dpf_gym/Dynamic300x150-v0"
+#: two worlds, a few short episodes, one DAgger round: every stage, nothing learnt
+TINY = [
+    "--env", STATIC, "--env", DYNAMIC, "--rounds", "1", "--expert-episodes", "2",
+    "--round-episodes", "1", "--epochs", "2", "--selection-episodes", "1",
+    "--report-episodes", "1", "--torch-threads", "1", "--quiet",
+    "--env-kwargs", json.dumps({"max_episode_steps": 150}),
+]  # fmt: skip
+
+
+def _run(out: Path, workers: int) -> Path:
+    assert main(["imitate", *TINY, "--workers", str(workers), "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    pytest.importorskip("stable_baselines3")
+    return _run(tmp_path_factory.mktemp("dagger") / "one_worker", workers=1)
+
+
+def test_run_writes_a_general_model_its_record_and_curve(tiny_run: Path) -> None:
+    config = json.loads((tiny_run / "config.json").read_text())
+    assert config["status"] == "done" and config["trainer"] == "dagger"
+    assert config["general"] is True and config["expert"] == "dpf_plus"
+    assert config["env_ids"] == [STATIC, DYNAMIC]
+    assert [r["driver"] for r in config["rounds"]] == ["expert", "student"]
+    # round 1 aggregates: more labelled steps than round 0
+    assert config["rounds"][1]["labelled_steps"] > config["rounds"][0]["labelled_steps"] > 0
+    assert config["seeds"]["selection"]["first"] == EVAL_SEED_START
+    per_env = config["results"]["final_eval_per_env"]
+    assert [v["first_seed"] for v in per_env.values()] == [REPORT_SEED_START, REPORT_SEED_START + 1]
+    assert (tiny_run / "model.zip").is_file() and (tiny_run / "rounds" / "round_1.zip").is_file()
+    hyper = json.loads((tiny_run / "hyperparameters.json").read_text())
+    assert hyper["algo"] == "dagger" and hyper["hyperparameters"]["rounds"] == 1
+    curve = json.loads((tiny_run / "learning_curve.json").read_text())["evaluations"]
+    assert [p["round"] for p in curve] == [0, 1] and (tiny_run / "learning_curve.png").is_file()
+    assert config["command"].startswith("dpf-gym imitate --env")
+
+
+def test_imitated_model_plays_as_the_rl_agent_and_compare_names_it(
+    tiny_run: Path, tmp_path
+) -> None:
+    from dpf_gym.evaluation.runner import run_episode
+
+    spec = f"rl:model_path={tiny_run / 'model.zip'}"
+    record = run_episode("dpf_gym/Random-v0", spec, EVAL_SEED_START)  # a world it never saw
+    assert record.steps > 0
+    out = tmp_path / "results"
+    argv = ["compare", "--env", "Dynamic300x150-v0", "--agents", f"astar,{spec}"]
+    argv += ["--episodes", "1"]
+    assert main([*argv, "--out", str(out), "--no-figures", "--quiet"]) == 0
+    assert "DAgger from dpf_plus" in (out / "report.md").read_text()
+
+
+def test_same_seed_gives_the_same_weights_and_data_for_any_worker_count(
+    tiny_run: Path, tmp_path
+) -> None:
+    torch = pytest.importorskip("torch")
+    from stable_baselines3 import PPO
+
+    other = _run(tmp_path / "two_workers", workers=2)
+    one = PPO.load(tiny_run / "model.zip", device="cpu").policy.state_dict()
+    two = PPO.load(other / "model.zip", device="cpu").policy.state_dict()
+    assert one.keys() == two.keys()
+    for key in one:
+        assert torch.equal(one[key], two[key]), key
+
+    def rounds(run: Path) -> list[dict]:
+        return [
+            {k: v for k, v in r.items() if k != "wall_time_s"}
+            for r in json.loads((run / "config.json").read_text())["rounds"]
+        ]
+
+    assert rounds(tiny_run) == rounds(other)
+
+
+def test_the_student_drives_and_the_expert_labels() -> None:
+    from dpf_gym.rl.imitation import NumpyActor, _Job, _play
+
+    env = gym.make(STATIC)
+    _, info = env.reset(seed=EVAL_SEED_START)
+    encoder = EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
+    width = ObservationEncoder(encoder).size
+    standing = NumpyActor([(np.zeros((2, width)), np.zeros(2))])
+    job = _Job(STATIC, EVAL_SEED_START, "dpf_plus", standing, encoder, {"max_episode_steps": 40})
+    outcome, _, features, labels = _play(job)
+    assert outcome != "success" and len(features) == len(labels) == 40
+    # the robot stood still (the student drove), so its encoded velocity (version 4: after
+    # goal direction, goal distance, route direction and route distance) stays zero ...
+    assert np.abs(features[:, 6:8]).max() == 0.0
+    # ... while the expert, asked at every step, says go at full speed
+    assert np.linalg.norm(labels, axis=1).min() > 0.9
+
+
+def test_numpy_actor_acts_as_sb3_predict() -> None:
+    torch = pytest.importorskip("torch")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from dpf_gym.rl.imitation import NumpyActor
+    from dpf_gym.rl.wrappers import FlatObservation
+
+    env = gym.make(STATIC)
+    _, info = env.reset(seed=0)
+    encoder = ObservationEncoder(
+        EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
+    )
+    holder = DummyVecEnv([lambda: FlatObservation(gym.make(STATIC), encoder)])
+    kwargs = {"net_arch": [32, 16], "activation_fn": torch.nn.Tanh}
+    model = PPO("MlpPolicy", holder, seed=3, policy_kwargs=kwargs, device="cpu")
+    actor = NumpyActor.from_policy(model.policy)
+    x = np.random.default_rng(0).normal(0.0, 2.0, (64, encoder.size)).astype(np.float32)
+    expected, _ = model.predict(x, deterministic=True)
+    np.testing.assert_allclose(actor(x), expected, atol=1e-5)
+
+
+def test_cloning_the_planner_drives_the_static_map(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "static"
+    argv = ["imitate", "--env", STATIC, "--rounds", "0", "--expert-episodes", "12"]
+    argv += ["--epochs", "30", "--selection-episodes", "4", "--report-episodes", "0"]
+    assert main([*argv, "--torch-threads", "1", "--out", str(out), "--quiet"]) == 0
+    selection = json.loads((out / "config.json").read_text())["results"]["selection_eval"]
+    assert selection["per_env"][STATIC]["outcomes"].get("success", 0) >= 3, selection
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--expert", "no_such_agent"], "unknown expert 'no_such_agent'"),
+        (["--expert", "oracle"], "privileged"),
+        (["--expert", "dpf_plus:no_such_field=1"], "no_such_field"),
+        (["--env", STATIC], "env ids repeat"),
+        (["--env", "dpf_gym/Nope-v0"], "unknown env id 'dpf_gym/Nope-v0'"),
+        (["--net-arch", "64,0"], "net_arch"),
+        (["--encoder-version", "2"], "map-general encoder"),
+        (["--epochs", "0"], "epochs must be an integer >= 1"),
+        (["--learning-rate", "nan"], "learning_rate"),
+        (["--final-learning-rate", "0.01"], "anneals down"),
+        (["--seed", "1000000"], "training seed range"),
+    ],
+)
+def test_bad_input_is_named_before_any_episode(tmp_path, capsys, argv, message) -> None:
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "run"
+    assert main(["imitate", "--env", STATIC, *argv, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not (out / "config.json").exists()
+
+
+def test_a_folder_holding_a_run_is_not_overwritten(tiny_run: Path, capsys) -> None:
+    before = (tiny_run / "config.json").read_text()
+    assert main(["imitate", *TINY, "--out", str(tiny_run)]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert (tiny_run / "config.json").read_text() == before
+
+
+def test_rl_policy_parameter_plays_a_shipped_policy_by_name() -> None:
+    pytest.importorskip("stable_baselines3")
+    from dpf_gym.agents import make_agent
+    from dpf_gym.rl.policy import PolicyNotFoundError, shipped_policies
+
+    env = gym.make(STATIC)
+    spaces = (env.observation_space, env.action_space)
+    stem = shipped_policies()[STATIC].name[: -len(".zip")]
+    # on another id than its own, by name: the specialised static policy on a dynamic map
+    agent = make_agent(f"rl:policy={stem}", *spaces, env_id=DYNAMIC, allow_other_env=True)
+    assert agent.model_path == str(shipped_policies()[STATIC])
+    with pytest.raises(PolicyNotFoundError, match=r"no such shipped policy; shipped: \[.*"):
+        make_agent("rl:policy=no_such_policy", *spaces, env_id=STATIC)
+    with pytest.raises(ValueError, match="give one of them"):
+        make_agent(f"rl:policy={stem}:general=true", *spaces, env_id=STATIC)
