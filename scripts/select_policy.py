@@ -3,8 +3,8 @@
 A run's own evaluations during training (``--eval-episodes``, 20 by default) are too noisy to
 pick a checkpoint by (DESIGN.md, "Seeds"; the 600x600 policy's log in its config shows a
 20-episode pick 12 points off its 200-episode rate). This script plays every candidate of a
-run — its checkpoints (``DIR/checkpoints/ppo_N_steps.zip``) and the trainer's own pick
-(``DIR/model.zip``) — on the same seeds of the ``tune`` split, ``--episodes-per-env`` per
+run — its checkpoints (``DIR/checkpoints/ppo_N_steps.zip``), or the rounds of a ``dpf-gym
+imitate`` run (``DIR/rounds/round_N.zip``), and the trainer's own pick (``DIR/model.zip``) — on the same seeds of the ``tune`` split, ``--episodes-per-env`` per
 training env id (seed ``i`` plays on id ``i % n``, as in training's evaluations), prints the
 success rate of each per id, and with ``--write`` makes the best (highest mean success over
 the ids; ties: fewer timesteps) the run's ``model.zip``, keeping the trainer's pick as
@@ -19,6 +19,7 @@ Then ``dpf-gym compare`` reports the chosen model on the test split.
 from __future__ import annotations
 
 import argparse
+import filecmp
 import json
 import re
 import shutil
@@ -34,25 +35,30 @@ from dpf_gym.rl.policy import load_policy
 from dpf_gym.seeds import split_seeds
 
 _STEPS = re.compile(r"_(\d+)_steps\.zip$")
+_ROUND = re.compile(r"^round_(\d+)\.zip$")
 
 
 def candidates(run_dir: Path, last: int | None) -> list[tuple[str, Path]]:
-    """(label, model zip) of every checkpoint by timesteps (the ``last`` ones only), plus the
-    trainer's pick."""
+    """(label, model zip) of every checkpoint by timesteps, or every imitation round (label
+    ``round N``), the ``last`` ones only, plus the trainer's pick."""
     found = []
     for path in (run_dir / "checkpoints").glob("*_steps.zip"):
         match = _STEPS.search(path.name)
         if match and "vecnormalize" not in path.name:
-            found.append((int(match.group(1)), path))
+            found.append((int(match.group(1)), str(match.group(1)), path))
+    for path in (run_dir / "rounds").glob("round_*.zip"):
+        match = _ROUND.search(path.name)
+        if match:
+            found.append((int(match.group(1)), f"round {match.group(1)}", path))
     found.sort()
     if last is not None:
         found = found[-last:]
-    out = [(str(steps), path) for steps, path in found]
+    out = [(label, path) for _, label, path in found]
     pick = run_dir / "trainer_model.zip"
     if not pick.exists():
         pick = run_dir / "model.zip"
-    if pick.exists():
-        out.append(("trainer's pick", pick))
+    if pick.exists() and not any(filecmp.cmp(pick, path, shallow=False) for _, path in out):
+        out.append(("trainer's pick", pick))  # unless it is one of the candidates
     return out
 
 
@@ -74,6 +80,7 @@ def main(argv: list[str]) -> int:
     seeds = split_seeds("tune", args.episodes_per_env * len(env_ids))
     envs = {env_id: gym.make(env_id, **env_kwargs) for env_id in env_ids}
     space = envs[env_ids[0]].observation_space
+    rounds = {f"round {r['round']}": r for r in config.get("rounds", [])}
     table = {}
     for label, path in candidates(run_dir, args.last):
         started = time.perf_counter()
@@ -94,6 +101,11 @@ def main(argv: list[str]) -> int:
             "mean_success_rate": mean,
             "success_rate_by_env": rates,
             "outcomes_by_env": {env_id: dict(per_env[env_id].outcomes) for env_id in env_ids},
+            **(
+                {"timesteps": rounds[label]["labelled_steps"], "round": rounds[label]["round"]}
+                if label in rounds
+                else {}
+            ),
         }
         shown = "  ".join(f"{e.split('/')[-1]} {r:5.0%}" for e, r in rates.items())
         print(f"{label:>16s}  mean {mean:5.1%}  {shown}  ({time.perf_counter() - started:.0f} s)")
@@ -103,7 +115,7 @@ def main(argv: list[str]) -> int:
 
     def rank(item):
         label, entry = item
-        steps = int(label) if label.isdigit() else 10**12
+        steps = int(label) if label.isdigit() else entry.get("round", 10**12)
         return (-entry["mean_success_rate"], steps)
 
     best_label, best = sorted(table.items(), key=rank)[0]
@@ -130,9 +142,15 @@ def main(argv: list[str]) -> int:
         results["selected_model"] = f"tune selection: {best_label}"
         if best_label.isdigit():
             results["selected_timesteps"] = int(best_label)
+        elif "round" in best:
+            results["selected_round"] = best["round"]
+            results["selected_timesteps"] = best["timesteps"]
         # the chosen model, played once on the run's report seeds (test split), as the
         # trainer does for its own pick: what results.final_eval records from now on
-        report_seeds = split_seeds("test", int(config.get("final_eval_episodes", 20)))
+        report_count = config.get("final_eval_episodes") or config.get("seeds", {}).get(
+            "report", {}
+        ).get("episodes", 20)
+        report_seeds = split_seeds("test", int(report_count))
         policy = load_policy(model, space)
         final, final_per_env = evaluate_over_envs(
             policy.act,

@@ -197,8 +197,27 @@ def test_cli_bad_input_fails_before_work_starts(tmp_path, capsys, argv, message)
 
 
 # -- shipped policies ----------------------------------------------------------------------
+#: the specialised policies shipped, by stem (the 600x600 one is superseded by the general
+#: policy, which does better there on tune, and plays by name)
+SPECIALISED = {STATIC: "static300x150_ppo", DYNAMIC: "dynamic600x600_ppo"}
+
+
 def test_policies_are_shipped_for_both_paper_maps() -> None:
-    assert set(SHIPPED_IDS) <= set(shipped_policies())
+    from dpf_gym.rl.policy import shipped_general_policy, shipped_policy_by_stem
+
+    assert set(shipped_policies()) == {STATIC}
+    for env_id, stem in SPECIALISED.items():
+        config = json.loads(shipped_policy_by_stem(stem).with_suffix(".config.json").read_text())
+        assert config["env_id"] == env_id and not config.get("general")
+    superseded = json.loads(
+        shipped_policy_by_stem(SPECIALISED[DYNAMIC]).with_suffix(".config.json").read_text()
+    )
+    assert superseded["superseded_by"].startswith("general_dagger")
+    # so the rl agent plays the general policy on the 600x600 map, the specialised one by name
+    env = gym.make(DYNAMIC)
+    assert make_rl_agent(env, env_id=DYNAMIC).model_path == str(shipped_general_policy())
+    by_name = make_rl_agent(env, env_id=DYNAMIC, policy=SPECIALISED[DYNAMIC])
+    assert by_name.model_path == str(shipped_policy_by_stem(SPECIALISED[DYNAMIC]))
 
 
 @pytest.mark.parametrize("env_id", SHIPPED_IDS)
@@ -224,41 +243,45 @@ def test_shipped_policy_reproduces_its_recorded_held_out_evaluation(env_id: str)
     pytest.importorskip("stable_baselines3")
     from dpf_gym.evaluation.runner import run_episode
     from dpf_gym.evaluation.stats import wilson_interval
+    from dpf_gym.rl.policy import shipped_policy_by_stem
 
-    config_path = shipped_policies()[env_id].with_suffix(".config.json")
+    stem = SPECIALISED[env_id]
+    config_path = shipped_policy_by_stem(stem).with_suffix(".config.json")
     config = json.loads(config_path.read_text())
     final = config["results"]["final_eval"]
     assert final["episodes"] == 100 and final["first_seed"] == REPORT_SEED_START
     env = gym.make(env_id)
     seeds = range(REPORT_SEED_START, REPORT_SEED_START + 20)
-    outcomes = [
-        run_episode(env_id, "rl", s, agent_params={"env_id": env_id}, env=env).outcome
-        for s in seeds
-    ]
+    params = {"env_id": env_id, "policy": stem}
+    outcomes = [run_episode(env_id, "rl", s, agent_params=params, env=env).outcome for s in seeds]
     low, high = wilson_interval(outcomes.count("success"), len(outcomes))
     assert low <= final["success_rate"] <= high, (outcomes, final["success_rate"])
     curve_path = config_path.with_name(config_path.name.replace(".config.", ".learning_curve."))
     assert json.loads(curve_path.read_text())["evaluations"]
 
 
-def test_shipped_general_policy_replays_its_recorded_report_and_plays_unshipped_ids() -> None:
+@pytest.mark.parametrize("stem", ["general_dagger", "general_ppo"])
+def test_shipped_general_policy_replays_its_recorded_report_and_plays_unshipped_ids(
+    stem: str,
+) -> None:
     pytest.importorskip("stable_baselines3")
     from dpf_gym.rl.evaluation import evaluate_over_envs
-    from dpf_gym.rl.policy import load_policy, shipped_general_policy
+    from dpf_gym.rl.policy import load_policy, shipped_general_policy, shipped_policy_by_stem
 
-    model_path = shipped_general_policy()
-    assert model_path is not None and model_path.name == "general_ppo.zip"
+    model_path = shipped_policy_by_stem(stem)
     config = json.loads(model_path.with_suffix(".config.json").read_text())
     assert config["general"] is True and config["encoder"]["version"] == 4
     assert config["results"]["tune_selection"]["seeds"]["split"] == "tune"
-    # the rl agent plays it where no specialised policy is shipped, and on env specs
-    for env_id in ("dpf_gym/Dynamic300x150-v0", "dpf_gym/Random-v0"):
-        assert make_rl_agent(gym.make(env_id), env_id=env_id).model_path == str(model_path)
-    assert make_rl_agent(gym.make(STATIC), env_id=STATIC).model_path != str(model_path)
+    if stem == "general_dagger":  # the default: rl plays it where no specialised policy is
+        assert shipped_general_policy() == model_path and config["expert"] == "dpf_plus"
+        for env_id in (DYNAMIC, "dpf_gym/Dynamic300x150-v0", "dpf_gym/Random-v0"):
+            assert make_rl_agent(gym.make(env_id), env_id=env_id).model_path == str(model_path)
+        assert make_rl_agent(gym.make(STATIC), env_id=STATIC).model_path != str(model_path)
     # its recorded report (seed i on id i mod n) replays exactly
     env_ids = config["env_ids"]
     recorded = config["results"]["final_eval_per_env"]
-    seeds = range(REPORT_SEED_START, REPORT_SEED_START + config["final_eval_episodes"])
+    count = config.get("final_eval_episodes") or config["seeds"]["report"]["episodes"]
+    seeds = range(REPORT_SEED_START, REPORT_SEED_START + count)
     policy = load_policy(model_path, gym.make(env_ids[0]).observation_space)
     _, per_env = evaluate_over_envs(
         policy.act, env_ids, seeds, env_kwargs=config["env_kwargs"], on_reset=policy.reset

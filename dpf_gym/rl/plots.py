@@ -46,7 +46,11 @@ def plot_learning_curve(
         )
     results = config.get("results", {})
     tune = results.get("tune_selection", {}).get("candidates", {})
-    picked = [(int(k), 100.0 * v["mean_success_rate"]) for k, v in tune.items() if k.isdigit()]
+    picked = [
+        (int(v.get("timesteps", k)), 100.0 * v["mean_success_rate"])
+        for k, v in tune.items()
+        if k.isdigit() or "timesteps" in v
+    ]
     if picked:  # scripts/select_policy.py: every checkpoint on the same tune seeds
         picked.sort()
         per_env = results["tune_selection"].get("episodes_per_env")

@@ -170,12 +170,13 @@ def _shipped_configs(policy_dir: str | Path | None) -> list[tuple[dict[str, Any]
 
 def shipped_policies(policy_dir: str | Path | None = None) -> dict[str, Path]:
     """Env id -> model zip of every *specialised* policy shipped in ``policy_dir`` (default:
-    the package's): one trained on that id alone. The general policy is
-    :func:`shipped_general_policy`."""
+    the package's): one trained on that id alone, unless its configuration records
+    ``"superseded_by"`` (the general policy does better there on the tune split; it still
+    plays by name, ``rl:policy=STEM``). The general policy is :func:`shipped_general_policy`."""
     return {
         config["env_id"]: model_path
         for config, model_path in _shipped_configs(policy_dir)
-        if not config.get("general", False)
+        if not config.get("general", False) and not config.get("superseded_by")
     }
 
 
