@@ -71,7 +71,7 @@ def plot_learning_curve(
             left.set_xlabel("labelled steps (aggregated over rounds)")
         title = f"{worlds}  {method}"
         if config.get("general"):
-            title = f"general policy over {worlds}  {method}"
+            title = f"general policy over {worlds}\n{method}"
     if results:
         selected = results["selected_timesteps"]
         left.axvline(selected, color="grey", linestyle=":", label=f"selected model (t={selected})")
