@@ -11,9 +11,10 @@ any episode is played).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from dpf_gym.commands.train import _json_object
 
 HELP = (
     "teach a map-general policy by DAgger from a planner such as dpf_plus (SB3 model; needs "
@@ -28,16 +29,6 @@ def _widths(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(
             f"expected comma-separated layer widths like 256,256, got {text!r}"
         ) from None
-
-
-def _json_object(text: str) -> dict:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

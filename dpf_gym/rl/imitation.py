@@ -341,11 +341,10 @@ def _play(job: _Job) -> tuple[str, float, np.ndarray, np.ndarray]:
                 break
     finally:
         env.close()
-    width = ObservationEncoder(job.encoder).size
     return (
         outcome,
         total,
-        np.asarray(features, np.float32).reshape(-1, width),
+        np.asarray(features, np.float32).reshape(-1, encoder.size),
         np.asarray(labels, np.float32).reshape(-1, 2),
     )
 
@@ -447,7 +446,7 @@ def imitate(
 
     from dpf_gym.rl.evaluation import evaluate_over_envs
     from dpf_gym.rl.policy import load_policy
-    from dpf_gym.rl.training import _cpu_count, _versions
+    from dpf_gym.rl.training import _cpu_count, _versions, world_of_env
     from dpf_gym.rl.wrappers import FlatObservation
 
     env = gym.make(config.env_ids[0], **dict(config.env_kwargs))
@@ -500,7 +499,7 @@ def imitate(
         "encoder": encoder_config.to_dict(),
         "observation_signature": observation_signature(observation_space),
         "world": None,
-        "worlds": {env_id: _world(env_id, kwargs) for env_id in config.env_ids},
+        "worlds": {env_id: world_of_env(env_id, kwargs) for env_id in config.env_ids},
         "seeds": {
             "training": (
                 f"demonstration episode j (over rounds, world j mod {n}) resets with "
@@ -650,18 +649,3 @@ def imitate(
 
     plot_learning_curve(curve_path, out_dir / "learning_curve.png", config_path)
     return record
-
-
-def _world(env_id: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """The fingerprint of ``env_id``'s world (:func:`~dpf_gym.rl.policy.world_fingerprint`)."""
-    import gymnasium as gym
-
-    from dpf_gym.rl.policy import world_fingerprint
-
-    env = gym.make(env_id, **dict(env_kwargs))
-    try:
-        _, info = env.reset(seed=EVAL_SEED_START)
-        varies = env.unwrapped.config.world.random is not None
-        return world_fingerprint(info["map_prior"], layout_varies=varies)
-    finally:
-        env.close()
