@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from dpf_gym.commands.train import _json_object
+from dpf_gym.commands.options import json_object
 
 HELP = (
     "teach a map-general policy by DAgger from a planner such as dpf_plus (SB3 model; needs "
@@ -82,7 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=d.seed, help="base seed (train split)")
     parser.add_argument("--encoder-version", type=int, default=d.encoder_version)
-    parser.add_argument("--env-kwargs", type=_json_object, default={}, help="gym.make overrides")
+    parser.add_argument("--env-kwargs", type=json_object, default={}, help="gym.make overrides")
     parser.add_argument("--workers", type=int, default=d.workers, help="processes playing episodes")
     parser.add_argument(
         "--torch-threads", type=int, default=d.torch_threads, help="torch threads while fitting"

@@ -4,14 +4,35 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from collections.abc import Callable
 
-__all__ = ["DEFAULT_WORKERS", "positive_int", "run_resumable", "seed_offset", "whole_number"]
+__all__ = [
+    "DEFAULT_WORKERS",
+    "json_object",
+    "positive_int",
+    "run_resumable",
+    "seed_offset",
+    "whole_number",
+]
 
 #: parallel episode processes by default: one per core (records do not depend on it)
 DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
+
+
+def json_object(text: str) -> dict:
+    """argparse type: a JSON object (``--env-kwargs '{"key": 1}'``)."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(
+            f"expected a JSON object like '{{\"key\": 1}}', got {text!r}"
+        )
+    return value
 
 
 def whole_number(minimum: int) -> Callable[[str], int]:

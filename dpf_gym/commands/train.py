@@ -13,23 +13,12 @@ Exit status: 0 done, 2 bad input (reported before any training starts).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from dpf_gym.commands.options import json_object
+
 HELP = "train a PPO or SAC baseline on a dpf_gym env (SB3; needs `pip install dpf_gym[rl]`)"
-
-
-def _json_object(text: str) -> dict:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(
-            f"expected a JSON object like '{{\"key\": 1}}', got {text!r}"
-        )
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -55,13 +44,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--env-kwargs",
-        type=_json_object,
+        type=json_object,
         default={},
         help="gym.make overrides as JSON, e.g. '{\"progress_per_cm\": 0.2}'",
     )
     parser.add_argument(
         "--algo-kwargs",
-        type=_json_object,
+        type=json_object,
         default={},
         help="hyperparameter overrides as JSON, e.g. '{\"n_steps\": 512}'",
     )

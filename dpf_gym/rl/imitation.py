@@ -59,7 +59,6 @@ import dataclasses
 import json
 import math
 import numbers
-import platform
 import shlex
 import time
 from collections.abc import Mapping, Sequence
@@ -446,7 +445,7 @@ def imitate(
 
     from dpf_gym.rl.evaluation import evaluate_over_envs
     from dpf_gym.rl.policy import load_policy
-    from dpf_gym.rl.training import _cpu_count, _versions, world_of_env
+    from dpf_gym.rl.training import provenance, world_of_env
     from dpf_gym.rl.wrappers import FlatObservation
 
     env = gym.make(config.env_ids[0], **dict(config.env_kwargs))
@@ -508,8 +507,7 @@ def imitate(
             "selection": {"first": EVAL_SEED_START, "episodes": config.selection_episodes * n},
             "report": {"first": REPORT_SEED_START, "episodes": config.report_episodes * n},
         },
-        "versions": _versions(),
-        "machine": {"platform": platform.platform(), "cpu_count": _cpu_count()},
+        **provenance(),
         "status": "training",
         "rounds": [],
     }

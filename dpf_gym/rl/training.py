@@ -533,6 +533,14 @@ def _versions() -> dict[str, str]:
     }
 
 
+def provenance() -> dict[str, Any]:
+    """What a run record says about where it ran: library ``versions`` and the ``machine``."""
+    return {
+        "versions": _versions(),
+        "machine": {"platform": platform.platform(), "cpu_count": _cpu_count()},
+    }
+
+
 def _sb3_kwargs(hyper: Mapping[str, Any]) -> dict[str, Any]:
     """JSON hyperparameters -> SB3 constructor arguments (activation name -> class)."""
     import torch
