@@ -118,21 +118,17 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpf_gym.rl.imitation import ImitationConfigError, imitate, validate
+    from dpf_gym.rl.imitation import ImitationConfigError, imitate
 
     config = config_from_args(args)
     out = args.out
     if out is None:
         out = Path("runs") / f"dagger-{config.expert.split(':')[0]}-s{config.seed}"
     try:
-        validate(config)
-        if (Path(out) / "config.json").exists() and not args.overwrite:
-            raise ImitationConfigError(
-                f"--out {out} holds an earlier run (config.json); pass --overwrite to replace "
-                "it, or choose another --out"
-            )
+        # imitate() validates the configuration and refuses a folder holding a run before it
+        # plays any episode: those are the only places it raises these
+        imitate(config, out, verbose=0 if args.quiet else 1, overwrite=args.overwrite)
     except (ImitationConfigError, ImportError) as error:
         print(f"dpf-gym imitate: error: {error}", file=sys.stderr)
         return 2
-    imitate(config, out, verbose=0 if args.quiet else 1, overwrite=args.overwrite)
     return 0
