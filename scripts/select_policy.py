@@ -27,9 +27,8 @@ import sys
 import time
 from pathlib import Path
 
-import gymnasium as gym
-
 import dpf_gym  # noqa: F401  (registers the ids)
+from dpf_gym.evaluation.env_specs import make_env
 from dpf_gym.rl.evaluation import evaluate_over_envs
 from dpf_gym.rl.policy import load_policy
 from dpf_gym.seeds import split_seeds
@@ -78,7 +77,7 @@ def main(argv: list[str]) -> int:
     env_ids = list(config.get("env_ids") or [config["env_id"]])
     env_kwargs = dict(config.get("env_kwargs") or {})
     seeds = split_seeds("tune", args.episodes_per_env * len(env_ids))
-    envs = {env_id: gym.make(env_id, **env_kwargs) for env_id in env_ids}
+    envs = {env_id: make_env(env_id, **env_kwargs) for env_id in env_ids}
     space = envs[env_ids[0]].observation_space
     rounds = {f"round {r['round']}": r for r in config.get("rounds", [])}
     table = {}

@@ -146,6 +146,23 @@ def test_cloning_the_planner_drives_the_static_map(tmp_path) -> None:
     assert selection["per_env"][STATIC]["outcomes"].get("success", 0) >= 3, selection
 
 
+def test_a_world_given_as_an_env_spec_is_learnt_in_and_recorded_by_its_canonical_name(
+    tmp_path,
+) -> None:
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "spec"
+    argv = ["imitate", "--env", "Random-v0:width_cm=400:n_moving=1", "--rounds", "0"]
+    argv += ["--expert-episodes", "1", "--epochs", "1", "--selection-episodes", "1"]
+    argv += ["--report-episodes", "0", "--torch-threads", "1", "--env-kwargs"]
+    argv += [json.dumps({"max_episode_steps": 100}), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    record = json.loads((out / "config.json").read_text())
+    name = "dpf_gym/Random-v0:n_moving=1:width_cm=400"
+    assert record["env_ids"] == [name]
+    assert record["worlds"][name]["width_cm"] == 400.0
+    assert list(record["results"]["selection_eval"]["per_env"]) == [name]
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
@@ -154,6 +171,8 @@ def test_cloning_the_planner_drives_the_static_map(tmp_path) -> None:
         (["--expert", "dpf_plus:no_such_field=1"], "no_such_field"),
         (["--env", STATIC], "env ids repeat"),
         (["--env", "dpf_gym/Nope-v0"], "unknown env id 'dpf_gym/Nope-v0'"),
+        (["--env", "Random-v0:no_such_option=1"], "no_such_option"),
+        (["--env", "Random-v0:n_moving"], "is not KEY=VALUE"),
         (["--net-arch", "64,0"], "net_arch"),
         (["--encoder-version", "2"], "map-general encoder"),
         (["--epochs", "0"], "epochs must be an integer >= 1"),

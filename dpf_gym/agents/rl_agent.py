@@ -33,16 +33,28 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from dpf_gym.agents.base import Agent, AgentParams
+from dpf_gym.agents.base import Agent
+from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
 
 __all__ = ["RLAgent", "RLParams"]
 
 
 @dataclasses.dataclass(frozen=True)
-class RLParams(AgentParams):
-    """Parameters of :class:`RLAgent`.
+class RLParams(SafetyParams):
+    """Parameters of :class:`RLAgent` (plus the shared safety filter's,
+    :class:`~dpf_gym.agents.safety.SafetyParams`, off by default).
 
     Attributes:
+        safety_filter: pass the policy's action through the shared velocity safety filter
+            (:class:`~dpf_gym.agents.safety.VelocitySafetyFilter`, the one every planner
+            takes) whenever a moving body is perceived: a shielded policy
+            (``rl:safety_filter=true``).
+        orca_layer: send the policy's action as the preferred velocity of the ``orca``
+            agent's ORCA layer (:class:`~dpf_gym.agents.orca_agent.ORCALocalLayer`, with
+            that agent's tuned defaults, the layer ``dpf_plus`` uses): the policy chooses
+            where to go, ORCA keeps it off the perceived bodies and the blocks
+            (``rl:orca_layer=true``). Needs the ``orca`` extra (navground); not with
+            ``safety_filter``.
         env_id: env id whose shipped policy to load (used when ``model_path`` is None).
         model_path: a model zip written by ``dpf-gym train`` (overrides ``env_id``).
         deterministic: act with the policy mean; False samples from the policy.
@@ -70,8 +82,17 @@ class RLParams(AgentParams):
     general: bool = False
     policy: str | None = None
     torch_threads: int = 1
+    orca_layer: bool = False
 
     def __post_init__(self) -> None:
+        check_safety_params(self)
+        if not isinstance(self.orca_layer, bool):
+            raise ValueError(f"RLParams.orca_layer={self.orca_layer!r} must be true or false")
+        if self.orca_layer and self.safety_filter:
+            raise ValueError(
+                "RLParams: orca_layer=True and safety_filter=True are two local layers; "
+                "give one of them"
+            )
         if not isinstance(self.torch_threads, int) or self.torch_threads < 0:
             raise ValueError(
                 f"RLParams.torch_threads={self.torch_threads!r} must be an int >= 0 (0: leave "
@@ -141,6 +162,12 @@ class RLAgent(Agent):
             torch.set_num_threads(self.params.torch_threads)
         if self.params.env_id is not None and not self.params.allow_other_env:
             self.policy.check_env_id(self.params.env_id)
+        if self.params.orca_layer:
+            from dpf_gym.agents.orca_agent import navground_core
+
+            navground_core()  # fail at construction, naming the extra
+        self._safety = None
+        self._layer = None
 
     @property
     def model_path(self) -> str:
@@ -154,8 +181,30 @@ class RLAgent(Agent):
         if not self.params.allow_other_env and "map_prior" in info:
             self.policy.check_world(info["map_prior"])
         self.policy.reset(info)
+        params: RLParams = self.params  # type: ignore[assignment]
+        if params.safety_filter:
+            from dpf_gym.agents.astar_agent import SearchParams
+            from dpf_gym.agents.tracking import StaticMap
+
+            with self.offline():  # the planners' safe grid, at their default margin
+                static_map = StaticMap(info["map_prior"], SearchParams.margin_cm)
+            self._safety = make_safety_filter(static_map, self.robot, params)
+        if params.orca_layer:
+            from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
+
+            with self.offline():
+                self._layer = ORCALocalLayer(
+                    info["map_prior"], self.robot, ORCAParams(), len(observation["obstacles_mask"])
+                )
 
     def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
-        return self.policy.act(
+        action = self.policy.act(
             observation, deterministic=deterministic and self.params.deterministic
         )
+        if self._safety is not None:
+            return self._safety.filter_command(observation, np.asarray(action, np.float32))
+        if self._layer is not None:
+            speed = self.robot.max_speed_cm_s
+            preferred = np.asarray(action, np.float64).reshape(2) * speed
+            return (self._layer.command(observation, preferred) / speed).astype(np.float32)
+        return action

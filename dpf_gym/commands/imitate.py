@@ -36,7 +36,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     d = ImitationConfig(env_ids=("x",))
     parser.add_argument(
-        "--env", required=True, action="append", help="a world to learn in; repeat for several"
+        "--env",
+        required=True,
+        action="append",
+        help=(
+            "a world to learn in, an env id or spec ID:KEY=VALUE[:KEY=VALUE...] as for "
+            "compare (Random-v0:movingai_map=arena:cell_cm=10); repeat for several"
+        ),
     )
     parser.add_argument("--expert", default=d.expert, help=f"teacher agent (default {d.expert})")
     parser.add_argument(

@@ -65,7 +65,7 @@ def evaluate_on_seeds(
 
     Args:
         act: maps a raw observation to an action.
-        env_id: registered id.
+        env_id: registered id or env spec (:mod:`dpf_gym.evaluation.env_specs`).
         seeds: reset seeds, one episode each.
         env_kwargs: ``gym.make`` overrides.
         env: an already made env of ``env_id`` to reuse (not closed here).
@@ -73,10 +73,11 @@ def evaluate_on_seeds(
             encoder reads its map prior there).
     """
     import dpf_gym  # noqa: F401  (registers the ids)
+    from dpf_gym.evaluation.env_specs import make_env
 
     own = env is None
     if env is None:
-        env = gym.make(env_id, **dict(env_kwargs or {}))
+        env = make_env(env_id, **dict(env_kwargs or {}))
     outcomes: Counter[str] = Counter()
     returns: list[float] = []
     steps: list[int] = []

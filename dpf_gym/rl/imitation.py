@@ -92,7 +92,9 @@ class ImitationConfig:
     """Everything one ``dpf-gym imitate`` run depends on (saved in ``config.json``).
 
     Attributes:
-        env_ids: the worlds (registered ids), played in turn, episode by episode.
+        env_ids: the worlds, played in turn, episode by episode: registered ids or env specs
+            (``Random-v0:movingai_map=arena:cell_cm=10``, as ``compare --env`` takes them;
+            :mod:`dpf_gym.evaluation.env_specs`), recorded by their canonical names.
         expert: the teacher, a non-privileged agent name or spec (``dpf_plus``).
         rounds: DAgger rounds after round 0 (0: behaviour cloning only).
         expert_episodes: round 0's episodes per world, driven by the expert.
@@ -181,21 +183,19 @@ def validate(config: ImitationConfig) -> tuple[Any, Any]:
     Raises:
         ImitationConfigError: naming the bad field and what is allowed.
     """
-    import gymnasium as gym
-    from gymnasium.envs.registration import registry
-
-    import dpf_gym
     from dpf_gym.agents import AGENTS, agent_base_name, make_agent
+    from dpf_gym.evaluation.env_specs import EnvSpecError, make_env, split_env_spec
 
     if not config.env_ids:
         raise ImitationConfigError("env_ids is empty: give at least one --env")
-    if len(set(config.env_ids)) != len(config.env_ids):
-        raise ImitationConfigError(f"env ids repeat: {list(config.env_ids)}; give each once")
+    names = []
     for env_id in config.env_ids:
-        if env_id not in registry:
-            raise ImitationConfigError(
-                f"unknown env id {env_id!r}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
-            )
+        try:
+            names.append(split_env_spec(env_id).name)
+        except EnvSpecError as error:
+            raise ImitationConfigError(str(error)) from None
+    if len(set(names)) != len(names):
+        raise ImitationConfigError(f"env ids repeat: {list(config.env_ids)}; give each once")
     for name in ("expert_episodes", "epochs", "batch_size", "selection_episodes"):
         _count(name, getattr(config, name))
     for name in ("report_episodes", "rounds", "round_episodes"):
@@ -243,8 +243,8 @@ def validate(config: ImitationConfig) -> tuple[Any, Any]:
     spaces = None
     for env_id in config.env_ids:
         try:
-            env = gym.make(env_id, **dict(config.env_kwargs))
-        except (TypeError, ValueError) as error:
+            env = make_env(env_id, **dict(config.env_kwargs))
+        except (TypeError, ValueError, OSError) as error:
             raise ImitationConfigError(f"env_kwargs for {env_id}: {error}") from error
         try:
             if spaces is None:
@@ -306,13 +306,12 @@ class _Job:
 
 def _play(job: _Job) -> tuple[str, float, np.ndarray, np.ndarray]:
     """One episode: (outcome, return, encoded observations, expert actions)."""
-    import gymnasium as gym
-
     import dpf_gym  # noqa: F401  (registers the ids in a worker)
     from dpf_gym.agents import make_agent
+    from dpf_gym.evaluation.env_specs import make_env
     from dpf_gym.evaluation.runner import agent_reset_info
 
-    env = gym.make(job.env_id, **dict(job.env_kwargs))
+    env = make_env(job.env_id, **dict(job.env_kwargs))
     try:
         encoder = ObservationEncoder(job.encoder)
         expert = (
@@ -423,8 +422,14 @@ def imitate(
             work starts).
         ImportError: stable-baselines3 or torch is not installed (``dpf_gym[rl]``).
     """
+    from dpf_gym.evaluation.env_specs import EnvSpecError, make_env, split_env_spec
     from dpf_gym.rl.policy import require_sb3
 
+    try:  # env specs by their canonical names, as compare names them
+        names = tuple(split_env_spec(env_id).name for env_id in config.env_ids)
+    except EnvSpecError as error:
+        raise ImitationConfigError(str(error)) from None
+    config = dataclasses.replace(config, env_ids=names)
     observation_space, _ = validate(config)
     require_sb3()
     out_dir = Path(out_dir)
@@ -438,7 +443,6 @@ def imitate(
     prepare_folder(out_dir, "--out")
     import multiprocessing
 
-    import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -448,7 +452,7 @@ def imitate(
     from dpf_gym.rl.training import provenance, world_of_env
     from dpf_gym.rl.wrappers import FlatObservation
 
-    env = gym.make(config.env_ids[0], **dict(config.env_kwargs))
+    env = make_env(config.env_ids[0], **dict(config.env_kwargs))
     _, info = env.reset(seed=EVAL_SEED_START)
     encoder_config = EncoderConfig.from_space(
         observation_space,
@@ -462,7 +466,7 @@ def imitate(
     encoder = ObservationEncoder(encoder_config)
     # the PPO constructor needs an env for its spaces; it never steps it
     holder = DummyVecEnv(
-        [lambda: FlatObservation(gym.make(config.env_ids[0], **dict(config.env_kwargs)), encoder)]
+        [lambda: FlatObservation(make_env(config.env_ids[0], **dict(config.env_kwargs)), encoder)]
     )
     model = PPO(
         "MlpPolicy",

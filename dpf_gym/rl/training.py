@@ -567,11 +567,10 @@ def _world_of(config: TrainConfig, env_id: str | None = None) -> dict[str, Any]:
 def world_of_env(env_id: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """The fingerprint of ``env_id``'s world made with ``env_kwargs`` (its reset at the first
     tune seed; see :func:`world_fingerprint`)."""
-    import gymnasium as gym
-
+    from dpf_gym.evaluation.env_specs import make_env
     from dpf_gym.rl.policy import world_fingerprint
 
-    env = gym.make(env_id, **dict(env_kwargs))
+    env = make_env(env_id, **dict(env_kwargs))
     try:
         _, info = env.reset(seed=EVAL_SEED_START)
         varies = env.unwrapped.config.world.random is not None
