@@ -211,3 +211,73 @@ def test_rl_policy_parameter_plays_a_shipped_policy_by_name() -> None:
         make_agent("rl:policy=no_such_policy", *spaces, env_id=STATIC)
     with pytest.raises(ValueError, match="give one of them"):
         make_agent(f"rl:policy={stem}:general=true", *spaces, env_id=STATIC)
+
+
+def _weights(run: Path) -> dict:
+    from stable_baselines3 import PPO
+
+    return PPO.load(run / "model.zip", device="cpu").policy.state_dict()
+
+
+def _rounds(run: Path) -> list[dict]:
+    return [
+        {k: v for k, v in r.items() if k != "wall_time_s"}
+        for r in json.loads((run / "config.json").read_text())["rounds"]
+    ]
+
+
+def test_an_extended_or_interrupted_run_resumes_to_the_uninterrupted_result(
+    tiny_run: Path, tmp_path
+) -> None:
+    torch = pytest.importorskip("torch")
+    import shutil
+
+    # the whole run, two rounds after round 0
+    whole = tmp_path / "whole"
+    argv = ["imitate", *TINY, "--workers", "1"]
+    assert main([*argv, "--rounds", "2", "--out", str(whole)]) == 0
+    # the one-round run extended to two
+    extended = tmp_path / "extended"
+    shutil.copytree(tiny_run, extended)
+    assert main(["imitate", "--resume", "--rounds", "2", "--out", str(extended), "--quiet"]) == 0
+    # an interruption after round 1 of the two-round run: its last round was never recorded
+    interrupted = tmp_path / "interrupted"
+    shutil.copytree(whole, interrupted)
+    record = json.loads((interrupted / "config.json").read_text())
+    record["rounds"], record["status"] = record["rounds"][:2], "training"
+    del record["results"]
+    (interrupted / "config.json").write_text(json.dumps(record))
+    (interrupted / "model.zip").unlink()
+    (interrupted / "data" / "round_2.npz").unlink()
+    assert main(["imitate", "--resume", "--out", str(interrupted), "--quiet"]) == 0
+    want = _weights(whole)
+    for run in (extended, interrupted):
+        assert _rounds(run) == _rounds(whole)
+        got = _weights(run)
+        for key in want:
+            assert torch.equal(want[key], got[key]), (run.name, key)
+        assert json.loads((run / "config.json").read_text())["resumed"]
+
+
+def test_resume_refuses_what_it_cannot_continue_and_names_it(
+    tiny_run: Path, tmp_path, capsys
+) -> None:
+    pytest.importorskip("stable_baselines3")
+    import shutil
+
+    def refused(out: Path, *extra: str) -> str:
+        assert main(["imitate", "--resume", "--out", str(out), *extra]) == 2
+        return capsys.readouterr().err
+
+    assert "finished all its 1 rounds" in refused(tiny_run)
+    assert "--epochs 3 differs from its 2" in refused(tiny_run, "--rounds", "2", "--epochs", "3")
+    assert "leave out --env" in refused(tiny_run, "--env", STATIC)
+    assert "does not exist" in refused(tmp_path / "nothing_here")
+    before = (tiny_run / "config.json").read_text()
+    broken = tmp_path / "broken"
+    shutil.copytree(tiny_run, broken)
+    (broken / "data" / "round_1.npz").write_bytes(b"not an npz")
+    assert "round_1.npz is corrupt" in refused(broken, "--rounds", "2")
+    (broken / "data" / "round_1.npz").unlink()
+    assert "round_1.npz is missing" in refused(broken, "--rounds", "2")
+    assert (tiny_run / "config.json").read_text() == before

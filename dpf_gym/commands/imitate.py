@@ -11,6 +11,7 @@ any episode is played).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -37,7 +38,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     d = ImitationConfig(env_ids=("x",))
     parser.add_argument(
         "--env",
-        required=True,
         action="append",
         help=(
             "a world to learn in, an env id or spec ID:KEY=VALUE[:KEY=VALUE...] as for "
@@ -46,7 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--expert", default=d.expert, help=f"teacher agent (default {d.expert})")
     parser.add_argument(
-        "--rounds", type=int, default=d.rounds, help="DAgger rounds after round 0 (0: cloning)"
+        "--rounds",
+        type=int,
+        default=None,
+        help=f"DAgger rounds after round 0 (0: cloning; default {d.rounds})",
     )
     parser.add_argument(
         "--expert-episodes",
@@ -95,6 +98,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", type=Path, default=None, help="output folder")
     parser.add_argument("--overwrite", action="store_true", help="replace the run in --out")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help=(
+            "continue the run in --out after its last finished round, as recorded (its data, "
+            "weights and RNG: the result equals an uninterrupted run's); --rounds may raise "
+            "its rounds and --workers change the pool, nothing else"
+        ),
+    )
+    parser.add_argument(
+        "--no-save-data",
+        dest="save_data",
+        action="store_false",
+        help="keep the labelled steps in memory only (about 1.6 kB a step): no --resume",
+    )
     parser.add_argument("--quiet", action="store_true", help="no per-round lines")
 
 
@@ -103,9 +121,9 @@ def config_from_args(args: argparse.Namespace):
     from dpf_gym.rl.imitation import ImitationConfig
 
     return ImitationConfig(
-        env_ids=tuple(args.env),
+        env_ids=tuple(args.env or ()),
         expert=args.expert,
-        rounds=args.rounds,
+        rounds=ImitationConfig.rounds if args.rounds is None else args.rounds,
         expert_episodes=args.expert_episodes,
         round_episodes=args.round_episodes,
         epochs=args.epochs,
@@ -120,20 +138,70 @@ def config_from_args(args: argparse.Namespace):
         env_kwargs=args.env_kwargs,
         workers=args.workers,
         torch_threads=args.torch_threads,
+        save_data=args.save_data,
     )
+
+
+def resumed_config(args: argparse.Namespace, parser_defaults: argparse.Namespace):
+    """``--resume``: the run's recorded configuration, with ``--rounds`` and ``--workers``
+    when given. Any other flag given with a value other than the recorded one is refused
+    (:class:`~dpf_gym.rl.imitation.ImitationConfigError`), as is ``--env``."""
+    from dpf_gym.rl.imitation import RESUMABLE_FIELDS, ImitationConfigError, recorded_config
+
+    if args.env:
+        raise ImitationConfigError(
+            "--resume continues the worlds recorded in --out; leave out --env"
+        )
+    recorded = recorded_config(args.out)
+    given = config_from_args(args)
+    defaults = config_from_args(parser_defaults)
+    changes: dict = {}
+    for field in dataclasses.fields(given):
+        value = getattr(given, field.name)
+        if field.name == "env_ids" or value == getattr(defaults, field.name):
+            continue  # not given (or given as the default): the recorded value stands
+        if field.name in RESUMABLE_FIELDS:
+            changes[field.name] = value
+        elif value != getattr(recorded, field.name):
+            flag = "--" + field.name.replace("_", "-")
+            raise ImitationConfigError(
+                f"--resume continues the run as recorded: {flag} {value!r} differs from its "
+                f"{getattr(recorded, field.name)!r}; only --rounds and --workers may change"
+            )
+    if args.rounds is not None:
+        changes["rounds"] = args.rounds
+    return dataclasses.replace(recorded, **changes)
 
 
 def run(args: argparse.Namespace) -> int:
     from dpf_gym.rl.imitation import ImitationConfigError, imitate
 
-    config = config_from_args(args)
-    out = args.out
-    if out is None:
-        out = Path("runs") / f"dagger-{config.expert.split(':')[0]}-s{config.seed}"
     try:
+        if args.resume:
+            if args.out is None or args.overwrite:
+                raise ImitationConfigError(
+                    "--resume needs --out (the run to continue) and cannot be combined with "
+                    "--overwrite"
+                )
+            parser = argparse.ArgumentParser()
+            add_arguments(parser)
+            config = resumed_config(args, parser.parse_args([]))
+        elif not args.env:
+            raise ImitationConfigError("give at least one --env (or --resume --out DIR)")
+        else:
+            config = config_from_args(args)
+        out = args.out
+        if out is None:
+            out = Path("runs") / f"dagger-{config.expert.split(':')[0]}-s{config.seed}"
         # imitate() validates the configuration and refuses a folder holding a run before it
         # plays any episode: those are the only places it raises these
-        imitate(config, out, verbose=0 if args.quiet else 1, overwrite=args.overwrite)
+        imitate(
+            config,
+            out,
+            verbose=0 if args.quiet else 1,
+            overwrite=args.overwrite,
+            resume=args.resume,
+        )
     except (ImitationConfigError, ImportError) as error:
         print(f"dpf-gym imitate: error: {error}", file=sys.stderr)
         return 2

@@ -48,9 +48,17 @@ the fitted weights, are the same for every worker count.
 ``model.zip`` (the selected round), ``rounds/round_R.zip``, ``config.json`` (configuration,
 expert, seeds, per-round results, wall time, report), ``hyperparameters.json``
 (``"algo": "dagger"``), ``learning_curve.json`` (+ ``.png``: x is the number of labelled
-steps). The aggregated data live in memory only (about 1.6 kB a step); an interrupted run
-keeps its finished rounds' zips and ``config.json`` up to the last finished round, and is
-started again from scratch.
+steps), and ``data/round_R.npz``: each round's labelled steps (about 1.6 kB a step, some GB
+for a long run; ``--no-save-data`` keeps them in memory only) with the fitting RNG's state.
+
+## Resuming
+
+An interrupted run keeps every finished round (its zip, its data, its entry in
+``config.json``). ``dpf-gym imitate --resume --out DIR`` continues it after the last finished
+round with the data, weights and RNG state as they were, so it ends with the weights an
+uninterrupted run would have (tested); ``--resume --rounds N`` extends a finished run to
+``N`` rounds, then selects and reports again over all of them. Only ``--rounds`` and
+``--workers`` may change; any other flag that differs from the record is refused by name.
 """
 
 from __future__ import annotations
@@ -113,6 +121,9 @@ class ImitationConfig:
         env_kwargs: ``gym.make`` overrides, the same for every world.
         workers: processes that play episodes (results do not depend on it).
         torch_threads: torch's threads while fitting (the weights depend on it).
+        save_data: keep each round's labelled steps (``data/round_R.npz``, about 1.6 kB a
+            step: some GB for a long run) so that the run can be resumed or extended
+            (``--resume``); False keeps them in memory only.
     """
 
     env_ids: tuple[str, ...]
@@ -132,6 +143,7 @@ class ImitationConfig:
     env_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     workers: int = 2
     torch_threads: int = 2
+    save_data: bool = True
 
     def hyperparameters(self) -> dict[str, Any]:
         """The fitting and data settings, as written to ``hyperparameters.json``."""
@@ -163,6 +175,9 @@ class ImitationConfig:
             if value == getattr(defaults, field.name):
                 continue
             flag = "--" + field.name.replace("_", "-")
+            if field.name == "save_data":
+                parts.append("--no-save-data")
+                continue
             if field.name == "net_arch":
                 value = ",".join(str(v) for v in value)
             elif field.name == "env_kwargs":
@@ -411,15 +426,93 @@ def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: ImitationConfig, rng
     return loss_sum / max(n, 1)
 
 
+def recorded_config(out_dir: str | Path) -> ImitationConfig:
+    """The configuration of the run in ``out_dir`` (its ``config.json``), as ``--resume``
+    continues it.
+
+    Raises:
+        ImitationConfigError: no run there, or not one written by ``dpf-gym imitate``.
+    """
+    path = Path(out_dir) / "config.json"
+    try:
+        record = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ImitationConfigError(
+            f"--resume: {path} does not exist; give the --out folder of a dpf-gym imitate run"
+        ) from None
+    except (OSError, json.JSONDecodeError) as error:
+        raise ImitationConfigError(f"--resume: {path} cannot be read ({error})") from None
+    if record.get("trainer") != "dagger" or "imitation" not in record:
+        raise ImitationConfigError(
+            f"--resume: {path} is not a dpf-gym imitate run (trainer "
+            f"{record.get('trainer')!r}); give the --out folder of one"
+        )
+    fields = {f.name for f in dataclasses.fields(ImitationConfig)}
+    values = {k: v for k, v in record["imitation"].items() if k in fields}
+    values["env_ids"] = tuple(record["env_ids"])
+    values["net_arch"] = tuple(values["net_arch"])
+    values.setdefault("save_data", False)  # runs from before save_data kept none
+    return ImitationConfig(**values)
+
+
+#: what ``--resume`` may change in a recorded configuration: more rounds, another pool size
+RESUMABLE_FIELDS: tuple[str, ...] = ("rounds", "workers")
+
+
+def _data_path(out_dir: Path, round_index: int) -> Path:
+    return out_dir / "data" / f"round_{round_index}.npz"
+
+
+def _save_round_data(
+    out_dir: Path, round_index: int, x: np.ndarray, y: np.ndarray, rng_state: np.ndarray
+) -> None:
+    """One round's labelled steps and the fitting RNG's state after its fit; written to a
+    temporary name first, so an interrupted write never leaves a truncated file in place."""
+    path = _data_path(out_dir, round_index)
+    path.parent.mkdir(exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    with partial.open("wb") as handle:
+        np.savez(handle, features=x, labels=y, rng_state=rng_state)
+    partial.replace(path)
+
+
+def _load_round_data(out_dir: Path, round_index: int) -> tuple[np.ndarray, np.ndarray, Any]:
+    path = _data_path(out_dir, round_index)
+    try:
+        with np.load(path) as data:
+            return data["features"], data["labels"], data["rng_state"]
+    except FileNotFoundError:
+        raise ImitationConfigError(
+            f"--resume: {path} is missing: the run did not save its data (save_data false, "
+            "or a run from before --resume); it cannot be continued, start a new one"
+        ) from None
+    except (OSError, ValueError, KeyError) as error:
+        raise ImitationConfigError(
+            f"--resume: {path} is corrupt ({error}); the run cannot be continued from round "
+            f"{round_index}, start a new one"
+        ) from None
+
+
 def imitate(
-    config: ImitationConfig, out_dir: str | Path, verbose: int = 1, overwrite: bool = False
+    config: ImitationConfig,
+    out_dir: str | Path,
+    verbose: int = 1,
+    overwrite: bool = False,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """Run DAgger (module docstring) and write the run to ``out_dir``; returns the record
     written to ``config.json``.
 
+    With ``resume``, continue the run in ``out_dir`` after its last finished round, with its
+    data, weights and fitting RNG as they were (so the result equals an uninterrupted run's),
+    up to ``config.rounds``; ``config`` must equal the recorded one
+    (:func:`recorded_config`) but for :data:`RESUMABLE_FIELDS`. The selection and the
+    report are made again over every round.
+
     Raises:
-        ImitationConfigError: invalid configuration, or ``out_dir`` holds a run (before any
-            work starts).
+        ImitationConfigError: invalid configuration, ``out_dir`` holds a run (without
+            ``overwrite`` or ``resume``), or a run that cannot be resumed as asked (before
+            any work starts).
         ImportError: stable-baselines3 or torch is not installed (``dpf_gym[rl]``).
     """
     from dpf_gym.evaluation.env_specs import EnvSpecError, make_env, split_env_spec
@@ -433,10 +526,49 @@ def imitate(
     observation_space, _ = validate(config)
     require_sb3()
     out_dir = Path(out_dir)
-    if (out_dir / "config.json").exists() and not overwrite:
+    previous: dict[str, Any] | None = None
+    if resume:
+        recorded = recorded_config(out_dir)
+        changed = [
+            f"{f.name} {getattr(config, f.name)!r} (recorded {getattr(recorded, f.name)!r})"
+            for f in dataclasses.fields(ImitationConfig)
+            if f.name not in RESUMABLE_FIELDS
+            and getattr(config, f.name) != getattr(recorded, f.name)
+        ]
+        if changed:
+            raise ImitationConfigError(
+                f"--resume continues the run in {out_dir} as recorded; these differ: "
+                f"{'; '.join(changed)}. Only {', '.join(RESUMABLE_FIELDS)} may change"
+            )
+        if not recorded.save_data:
+            raise ImitationConfigError(
+                f"--resume: the run in {out_dir} did not save its data (save_data false); it "
+                "cannot be continued, start a new one"
+            )
+        previous = json.loads((out_dir / "config.json").read_text())
+        done = len(previous["rounds"])
+        if done > config.rounds + 1:
+            raise ImitationConfigError(
+                f"--resume: the run in {out_dir} has finished {done - 1} rounds after round 0; "
+                f"--rounds {config.rounds} would end before them: give --rounds {done - 1} or more"
+            )
+        if done == config.rounds + 1 and previous.get("status") == "done":
+            raise ImitationConfigError(
+                f"--resume: the run in {out_dir} has finished all its {config.rounds} rounds; "
+                f"give --rounds {config.rounds + 1} or more to extend it"
+            )
+        for round_index in range(done):  # fail now, not after hours, on a missing file
+            if not _data_path(out_dir, round_index).is_file():
+                _load_round_data(out_dir, round_index)
+            if not (out_dir / "rounds" / f"round_{round_index}.zip").is_file():
+                raise ImitationConfigError(
+                    f"--resume: {out_dir / 'rounds' / f'round_{round_index}.zip'} is missing; "
+                    "the run cannot be continued, start a new one"
+                )
+    elif (out_dir / "config.json").exists() and not overwrite:
         raise ImitationConfigError(
             f"--out {out_dir} holds an earlier run (config.json); pass --overwrite to replace "
-            "it, or choose another --out"
+            "it, --resume to continue it, or choose another --out"
         )
     from dpf_gym.outputs import prepare_folder
 
@@ -515,6 +647,16 @@ def imitate(
         "status": "training",
         "rounds": [],
     }
+    done = 0
+    if previous is not None:  # resume: the finished rounds stay as they were recorded
+        done = len(previous["rounds"])
+        for key in ("versions", "machine"):  # where it started; each resume adds its own
+            record[key] = previous.get(key, record[key])
+        record["rounds"] = previous["rounds"]
+        record["resumed"] = [
+            *previous.get("resumed", []),
+            {"after_round": done - 1, **provenance()},
+        ]
     config_path = out_dir / "config.json"
     curve_path = out_dir / "learning_curve.json"
     (out_dir / "hyperparameters.json").write_text(
@@ -549,25 +691,45 @@ def imitate(
             for i in range(per_env * n)
         ]
 
-    started = time.perf_counter()
-    pool = multiprocessing.Pool(config.workers) if config.workers > 1 else None
     features: list[np.ndarray] = []
     labels: list[np.ndarray] = []
     curve: list[dict[str, Any]] = []
     best: tuple[float, int] | None = None
     episode = 0
+    actor: NumpyActor | None = None
+    elapsed = 0.0
+    if previous is not None:
+        for round_index in range(done):
+            x_round, y_round, rng_state = _load_round_data(out_dir, round_index)
+            features.append(x_round)
+            labels.append(y_round)
+        rng.set_state(torch.from_numpy(np.asarray(rng_state, np.uint8)))
+        model.set_parameters(str(out_dir / "rounds" / f"round_{done - 1}.zip"), device="cpu")
+        actor = NumpyActor.from_policy(model.policy)
+        if curve_path.is_file():
+            curve = json.loads(curve_path.read_text())["evaluations"][:done]
+        elapsed = float(curve[-1]["wall_time_s"]) if curve else 0.0
+        for entry in previous["rounds"]:
+            score = (entry["selection"]["success_rate"], entry["round"])
+            best = score if best is None or score >= best else best
+        episode = n * (config.expert_episodes + config.round_episodes * (done - 1))
+    started = time.perf_counter() - elapsed
+    pool = multiprocessing.Pool(config.workers) if config.workers > 1 else None
     try:
-        actor: NumpyActor | None = None
-        for round_index in range(config.rounds + 1):
+        for round_index in range(done, config.rounds + 1):
             t0 = time.perf_counter()
             per_env = config.expert_episodes if round_index == 0 else config.round_episodes
             results = _episodes(pool, jobs(episode, per_env, actor))
             episode += per_env * n
             driver = _success(results, config.env_ids)
-            features += [r[2] for r in results]
-            labels += [r[3] for r in results]
+            features.append(np.concatenate([r[2] for r in results]))
+            labels.append(np.concatenate([r[3] for r in results]))
             x, y = np.concatenate(features), np.concatenate(labels)
             loss = _fit(model.policy, x, y, config, rng)
+            if config.save_data:
+                _save_round_data(
+                    out_dir, round_index, features[-1], labels[-1], rng.get_state().numpy()
+                )
             actor = NumpyActor.from_policy(model.policy)
             selection = _success(
                 _episodes(pool, seeded(EVAL_SEED_START, config.selection_episodes, actor)),
