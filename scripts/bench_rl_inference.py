@@ -1,10 +1,12 @@
 """Time the RL agent's per-step cost: observation encoding and policy inference (one torch thread).
 
-``PYTHONPATH=. python scripts/bench_rl_inference.py [--env ID] [--version 4] [--model DIR_OR_ZIP] [--steps N]``
+``PYTHONPATH=. python scripts/bench_rl_inference.py [--env ID] [--version 4] [--model DIR_OR_ZIP] [--steps N] [--agent SPEC ...]``
 
 Without ``--model`` it times an untrained PPO policy of the training default size
 (``net_arch [128, 128]``) on the encoder's vector: the cost does not depend on the weights.
-Prints microseconds per step for ``encode``, ``model.predict`` and both (``act``).
+Prints microseconds per step for ``encode``, ``model.predict`` and both (``act``). Each
+``--agent SPEC`` (``rl:general=true:safety_filter=true``) also times that agent's whole
+``predict`` on the same observations: the policy and its local layer.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ def main() -> None:
     parser.add_argument("--version", type=int, default=4, choices=(1, 2, 3, 4))
     parser.add_argument("--model", default=None, help="a model written by dpf-gym train")
     parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--agent", action="append", default=[], help="an rl agent spec to time")
     args = parser.parse_args()
     torch.set_num_threads(1)
     env = gym.make(args.env)
@@ -78,6 +81,20 @@ def main() -> None:
     for o in observations:
         model.predict(encoder.encode(o), deterministic=True)
     timings["act"] = time.perf_counter() - started
+    if args.agent:
+        from dpf_gym.agents import make_agent
+        from dpf_gym.evaluation.runner import agent_reset_info
+
+        _, info = env.reset(seed=1_000_000)
+        for spec in args.agent:
+            agent = make_agent(spec, env.observation_space, env.action_space, env_id=args.env)
+            agent.reset(observations[0], agent_reset_info(info, agent))
+            for o in observations[:50]:
+                agent.predict(o)  # warm-up (compiles the filter)
+            started = time.perf_counter()
+            for o in observations:
+                agent.predict(o)
+            timings[spec] = time.perf_counter() - started
     print(
         f"{args.env}, encoder version {encoder.config.version} ({encoder.size} features), "
         f"torch threads {torch.get_num_threads()}, {len(observations)} steps: "
