@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import textwrap
 from pathlib import Path
 
 __all__ = ["plot_learning_curve"]
@@ -64,7 +65,8 @@ def plot_learning_curve(
     title = "learning curve"
     if config:
         ids = config.get("env_ids") or [config["env_id"]]
-        worlds = ", ".join(str(i).split("/")[-1] for i in ids)
+        # wrapped: eight env specs on one line run off the figure
+        worlds = "\n".join(textwrap.wrap(", ".join(str(i).split("/")[-1] for i in ids), 80))
         method = config["algo"].upper()
         if config.get("trainer") == "dagger":  # dpf-gym imitate: x counts labelled steps
             method = f"DAgger from {config.get('expert')}"
