@@ -53,7 +53,7 @@ class RLParams(SafetyParams):
             agent's ORCA layer (:class:`~dpf_gym.agents.orca_agent.ORCALocalLayer`, with
             that agent's tuned defaults, the layer ``dpf_plus`` uses): the policy chooses
             where to go, ORCA keeps it off the perceived bodies and the blocks
-            (``rl:orca_layer=true``). Needs the ``orca`` extra (navground); not with
+            (``rl:orca_layer=true``). Needs the ``[baselines]`` extra (navground); not with
             ``safety_filter``.
         env_id: env id whose shipped policy to load (used when ``model_path`` is None).
         model_path: a model zip written by ``dpf-gym train`` (overrides ``env_id``).
