@@ -698,7 +698,7 @@ def imitate(
     episode = 0
     actor: NumpyActor | None = None
     elapsed = 0.0
-    if previous is not None:
+    if previous is not None and done > 0:  # else nothing finished: start afresh
         for round_index in range(done):
             x_round, y_round, rng_state = _load_round_data(out_dir, round_index)
             features.append(x_round)
