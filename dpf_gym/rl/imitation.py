@@ -191,6 +191,17 @@ def _count(name: str, value: Any, minimum: int = 1) -> None:
         raise ImitationConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
 
 
+def canonical_env_ids(env_ids: Sequence[str]) -> tuple[str, ...]:
+    """Each world's canonical env-spec name (:mod:`dpf_gym.evaluation.env_specs`), read
+    without building the env; :class:`ImitationConfigError` names a spec that cannot be read."""
+    from dpf_gym.evaluation.env_specs import EnvSpecError, split_env_spec
+
+    try:
+        return tuple(split_env_spec(env_id).name for env_id in env_ids)
+    except EnvSpecError as error:
+        raise ImitationConfigError(str(error)) from None
+
+
 def validate(config: ImitationConfig) -> tuple[Any, Any]:
     """Check ``config`` (makes each env once; plays nothing). Returns the first world's
     observation and action spaces.
@@ -199,16 +210,11 @@ def validate(config: ImitationConfig) -> tuple[Any, Any]:
         ImitationConfigError: naming the bad field and what is allowed.
     """
     from dpf_gym.agents import AGENTS, agent_base_name, make_agent
-    from dpf_gym.evaluation.env_specs import EnvSpecError, make_env, split_env_spec
+    from dpf_gym.evaluation.env_specs import make_env
 
     if not config.env_ids:
         raise ImitationConfigError("env_ids is empty: give at least one --env")
-    names = []
-    for env_id in config.env_ids:
-        try:
-            names.append(split_env_spec(env_id).name)
-        except EnvSpecError as error:
-            raise ImitationConfigError(str(error)) from None
+    names = canonical_env_ids(config.env_ids)
     if len(set(names)) != len(names):
         raise ImitationConfigError(f"env ids repeat: {list(config.env_ids)}; give each once")
     for name in ("expert_episodes", "epochs", "batch_size", "selection_episodes"):
@@ -515,14 +521,11 @@ def imitate(
             any work starts).
         ImportError: stable-baselines3 or torch is not installed (``dpf_gym[rl]``).
     """
-    from dpf_gym.evaluation.env_specs import EnvSpecError, make_env, split_env_spec
+    from dpf_gym.evaluation.env_specs import make_env
     from dpf_gym.rl.policy import require_sb3
 
-    try:  # env specs by their canonical names, as compare names them
-        names = tuple(split_env_spec(env_id).name for env_id in config.env_ids)
-    except EnvSpecError as error:
-        raise ImitationConfigError(str(error)) from None
-    config = dataclasses.replace(config, env_ids=names)
+    # env specs by their canonical names, as compare names them
+    config = dataclasses.replace(config, env_ids=canonical_env_ids(config.env_ids))
     observation_space, _ = validate(config)
     require_sb3()
     out_dir = Path(out_dir)
