@@ -262,3 +262,16 @@ def test_module_and_console_script_are_the_same_command(tmp_path):
     assert by_module.returncode == by_script.returncode == 2
     assert by_module.stderr == by_script.stderr
     assert "unknown agent 'nosuch'" in by_module.stderr
+
+
+def test_an_agent_spec_holding_a_path_names_its_figures_in_the_results_folder(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from dpf_gym.rl.policy import shipped_general_policy
+
+    spec = f"rl:model_path={shipped_general_policy()}"  # an absolute path: slashes, a colon
+    out = tmp_path / "results"
+    argv = ["compare", "--env", STATIC, "--agents", spec, "--episodes", "1"]
+    assert main([*argv, "--out", str(out), "--workers", "1"]) == 0
+    gifs = list(out.glob("episode_rl_model_path=*.gif"))
+    snapshots = list(out.glob("fig8_snapshots_rl_model_path=*.png"))
+    assert len(gifs) == 1 and len(snapshots) == 1, sorted(p.name for p in out.iterdir())

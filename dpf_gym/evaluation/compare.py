@@ -27,7 +27,7 @@ from typing import Any
 
 from dpf_gym.evaluation import backends
 from dpf_gym.evaluation.backends import run_job
-from dpf_gym.evaluation.env_specs import env_slug
+from dpf_gym.evaluation.env_specs import env_slug, file_slug
 from dpf_gym.evaluation.errors import CompareError, SweepInterrupted
 from dpf_gym.evaluation.plan import (
     ABLATIONS,
@@ -226,10 +226,10 @@ def make_figures(
         figures.append(
             (name, f"Fig. 5: potential heat map with the perceived moving obstacles, {dynamic_env}")
         )
-        name = f"fig8_snapshots_{showcase}_{dynamic_slug}.png"
+        name = f"fig8_snapshots_{file_slug(showcase)}_{dynamic_slug}.png"
         plots.plot_snapshots(trace, out_dir / name)
         figures.append((name, f"Fig. 8: snapshots of {showcase} on {dynamic_env}, seed {seed}"))
-        name = f"episode_{showcase}_{dynamic_slug}.gif"
+        name = f"episode_{file_slug(showcase)}_{dynamic_slug}.gif"
         save_gif(trace.frames, out_dir / name, max_frames=gif_frames)
         figures.append((name, f"One {showcase} episode on {dynamic_env}, seed {seed} (animated)"))
     for env_id in plan.env_ids:

@@ -47,6 +47,7 @@ __all__ = [
     "env_kwargs",
     "env_short_name",
     "env_slug",
+    "file_slug",
     "make_env",
     "parse_env_spec",
     "split_env_spec",
@@ -249,7 +250,14 @@ def env_short_name(spec: str) -> str:
     return spec.removeprefix(_PREFIX)
 
 
+def file_slug(text: str) -> str:
+    """``text`` as one file-name component: anything but letters, digits, ``.``, ``-``,
+    ``=`` made ``_`` (so an agent spec such as ``rl:model_path=runs/x/model.zip`` names a
+    file, not a folder)."""
+    return re.sub(r"[^A-Za-z0-9.\-=]+", "_", text).strip("_")
+
+
 def env_slug(spec: str) -> str:
-    """A spec as file names use it: the short name, anything but letters, digits, ``.``,
-    ``-``, ``=`` made ``_`` (a plain id is its name after ``dpf_gym/``)."""
-    return re.sub(r"[^A-Za-z0-9.\-=]+", "_", env_short_name(spec)).strip("_")
+    """A spec as file names use it: :func:`file_slug` of the short name (a plain id is its
+    name after ``dpf_gym/``)."""
+    return file_slug(env_short_name(spec))
