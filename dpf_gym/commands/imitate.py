@@ -90,7 +90,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="test episodes per world for the selected model (0: none)",
     )
     parser.add_argument("--seed", type=int, default=d.seed, help="base seed (train split)")
-    parser.add_argument("--encoder-version", type=int, default=d.encoder_version)
+    parser.add_argument(
+        "--encoder-version",
+        type=int,
+        default=d.encoder_version,
+        help="observation layout: 3, 4 (default: 3 plus the static route) or 5 (4's "
+        "observation; the policy outputs a correction to the route direction)",
+    )
     parser.add_argument("--env-kwargs", type=json_object, default={}, help="gym.make overrides")
     parser.add_argument("--workers", type=int, default=d.workers, help="processes playing episodes")
     parser.add_argument(

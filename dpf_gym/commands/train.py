@@ -95,11 +95,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--encoder-version",
         type=int,
         default=1,
-        choices=(1, 2, 3, 4),
         help="observation encoding: 1 (default), 2 (adds closest-approach features per body) "
         "3 (map-general: robot-centred, local map patch; the policy is recorded as general) "
         "or 4 (3 plus the direction of the static route from the map prior and the "
-        "closest-approach features)",
+        "closest-approach features); 5 (a correction to the route) is for `dpf-gym imitate` "
+        "only",
     )
     parser.add_argument("--eval-freq", type=int, default=None, help="timesteps between evals")
     parser.add_argument("--eval-episodes", type=int, default=20, help="episodes per eval")

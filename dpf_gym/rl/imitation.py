@@ -117,7 +117,9 @@ class ImitationConfig:
         selection_episodes: tune episodes per world after each round.
         report_episodes: test episodes per world for the selected model.
         seed: base of the demonstration seeds (train split) and of torch's initialisation.
-        encoder_version: the observation layout (3 or 4: map-general).
+        encoder_version: the observation layout (3, 4 or 5: map-general; 5 is version 4 whose
+            policy outputs a correction to the route direction, and the labels it is fitted to
+            are those corrections).
         env_kwargs: ``gym.make`` overrides, the same for every world.
         workers: processes that play episodes (results do not depend on it).
         torch_threads: torch's threads while fitting (the weights depend on it).
@@ -255,7 +257,7 @@ def validate(config: ImitationConfig) -> tuple[Any, Any]:
     if config.encoder_version not in ENCODER_VERSIONS or config.encoder_version < 3:
         raise ImitationConfigError(
             f"encoder_version {config.encoder_version!r}: imitation over worlds needs a "
-            "map-general encoder, 3 or 4"
+            "map-general encoder, 3, 4 or 5"
         )
     if agent_base_name(config.expert) not in AGENTS:
         raise ImitationConfigError(
@@ -351,8 +353,8 @@ def _play(job: _Job) -> tuple[str, float, np.ndarray, np.ndarray]:
                 label, _ = expert.predict(observation, deterministic=True)
                 label = np.asarray(label, np.float32).reshape(2)
                 features.append(x)
-                labels.append(label)
-            action = label if job.actor is None else job.actor(x)
+                labels.append(encoder.encode_label(label))  # version 5: the correction
+            action = label if job.actor is None else encoder.decode_action(job.actor(x))
             observation, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
             if terminated or truncated:

@@ -308,7 +308,7 @@ class LoadedPolicy:
         action, _ = self.model.predict(
             self.encoder.encode(observation), deterministic=deterministic
         )
-        return np.asarray(action, dtype=np.float32).reshape(2)
+        return self.encoder.decode_action(action)  # version 5: a correction to the route
 
 
 def _check_signature(

@@ -404,7 +404,14 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
             )
     if config.encoder_version not in ENCODER_VERSIONS:
         raise TrainConfigError(
-            f"encoder_version={config.encoder_version!r}; valid: {list(ENCODER_VERSIONS)}"
+            f"encoder_version={config.encoder_version!r}; valid: "
+            f"{[v for v in ENCODER_VERSIONS if v < 5]} (5: `dpf-gym imitate` only)"
+        )
+    if config.encoder_version >= 5:
+        raise TrainConfigError(
+            f"encoder_version={config.encoder_version}: version 5's policy outputs a "
+            "correction to the route, which `dpf-gym train` (PPO) does not decode; train it "
+            "with `dpf-gym imitate --encoder-version 5`, or pass --encoder-version 4"
         )
     if config.vec_env not in _VEC_ENVS:
         raise TrainConfigError(f"vec_env={config.vec_env!r}; valid: {list(_VEC_ENVS)}")

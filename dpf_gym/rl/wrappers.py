@@ -78,6 +78,23 @@ it makes the learned part a local planner that follows a global route, the usual
 learned navigation (CrowdNav and navground-learning give the policy a goal or a waypoint).
 Its default patch is 16 x 16 cells of 8 cm (the same 128 cm, a quarter of the inputs).
 
+### Version 5: version 4 whose action is a correction to the route
+
+Version 5 encodes exactly version 4's vector; what changes is the meaning of the policy's
+output ``u`` (in [-1, 1]^2, as SB3 clips it): the action is
+``clip(route_direction + RESIDUAL_SCALE * u, -1, 1)`` (:meth:`ObservationEncoder.decode_action`,
+``RESIDUAL_SCALE`` = 2 so that any action in the box stays reachable), a residual policy
+(Silver et al., "Residual Policy Learning", 2018; Johannink et al., ICRA 2019). Why: a
+version-4 policy has to learn wall avoidance from a 128 cm patch, and on maps it never saw
+(narrow doors, 20-30 cm corridors for a 20 cm robot) its small imitation errors end in a wall
+or a stall. The route direction alone already keeps off every block (it descends a field on
+the inflated prior): on 20 tune seeds per held-out world, following it with the safety filter
+reached 15/20 on den312d, 9/20 on room-32-32-4 and 16/20 on the dense blocks, where every
+collision was with a moving body. With ``u = 0`` the policy follows the route, so what it
+has to learn is the correction for the moving bodies, which does not depend on the map.
+Imitation fits ``u`` to ``(expert action - route direction) / RESIDUAL_SCALE``
+(:meth:`ObservationEncoder.encode_label`); ``dpf-gym train`` (PPO) does not take version 5.
+
 No frame stacking: the observation already carries the robot's and every tracked body's
 velocity, which is what a stack of frames would let the policy infer.
 
@@ -112,6 +129,7 @@ __all__ = [
     "FEATURE_BOUND",
     "ClearanceShaping",
     "REPORT_SEED_START",
+    "RESIDUAL_SCALE",
     "RiskShaping",
     "TRAIN_SEED_END",
     "EncoderConfig",
@@ -134,7 +152,9 @@ REPORT_SEED_START = SPLITS["test"].start
 FEATURE_BOUND = 5.0
 
 #: encoder layouts (:attr:`EncoderConfig.version`)
-ENCODER_VERSIONS = (1, 2, 3, 4)
+ENCODER_VERSIONS = (1, 2, 3, 4, 5)
+#: version 5: the policy's output u decodes to the action ``clip(route + RESIDUAL_SCALE * u)``
+RESIDUAL_SCALE = 2.0
 #: version 2: default horizon (s) capping the time to closest approach
 DEFAULT_CPA_HORIZON_S = 20.0
 
@@ -331,6 +351,8 @@ class ObservationEncoder:
         self._robot_features = np.ones(3)
         # version 4: the free grid, the cost-to-go to the current goal, a descent buffer
         self._route = _RouteGuide(config.route_lookahead_cm) if config.version >= 4 else None
+        #: version 4 and 5: the route direction of the last encoded observation
+        self.route_direction: np.ndarray | None = None
 
     def reset(self, info: Mapping[str, Any]) -> None:
         """Start an episode from the env's reset ``info`` (``map_prior`` and ``robot``).
@@ -342,6 +364,7 @@ class ObservationEncoder:
             ValueError: version 3 and ``info`` lacks ``map_prior`` or ``robot``.
         """
         cfg = self.config
+        self.route_direction = None
         if cfg.version < 3:
             return
         missing = [key for key in ("map_prior", "robot") if key not in info]
@@ -460,6 +483,7 @@ class ObservationEncoder:
             )
             if route_direction is None:
                 route_direction, route_distance = direction, goal_distance
+            self.route_direction = np.asarray(route_direction, dtype=np.float64)
             route = [route_direction, [route_distance / cfg.distance_scale_cm]]
         parts = [
             direction,
@@ -480,6 +504,38 @@ class ObservationEncoder:
         ]
         vector = np.concatenate([np.ravel(part) for part in parts])
         return np.clip(vector, -FEATURE_BOUND, FEATURE_BOUND).astype(np.float32)
+
+    @property
+    def residual(self) -> bool:
+        """Version 5: the policy's output is a correction to the route direction."""
+        return self.config.version >= 5
+
+    def _last_route(self) -> np.ndarray:
+        if self.route_direction is None:
+            raise RuntimeError(
+                "encoder version 5 decodes actions relative to the route of the last encoded "
+                "observation: call encode(observation) first"
+            )
+        return self.route_direction
+
+    def decode_action(self, output: np.ndarray) -> np.ndarray:
+        """The action (normalised velocity, float32 ``(2,)``) for the policy's output on the
+        last encoded observation: the output itself, or for version 5
+        ``clip(route_direction + RESIDUAL_SCALE * output, -1, 1)``."""
+        output = np.asarray(output, dtype=np.float64).reshape(2)
+        if not self.residual:
+            return output.astype(np.float32)
+        action = self._last_route() + RESIDUAL_SCALE * output
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def encode_label(self, action: np.ndarray) -> np.ndarray:
+        """The policy output that :meth:`decode_action` turns into ``action`` (an expert's
+        normalised velocity, in [-1, 1]^2) on the last encoded observation: the action itself,
+        or for version 5 ``(action - route_direction) / RESIDUAL_SCALE``, in [-1, 1]^2."""
+        action = np.asarray(action, dtype=np.float64).reshape(2)
+        if not self.residual:
+            return action.astype(np.float32)
+        return ((action - self._last_route()) / RESIDUAL_SCALE).astype(np.float32)
 
     def closest_approach(
         self, observation: Mapping[str, np.ndarray], goal_direction: np.ndarray | None = None
