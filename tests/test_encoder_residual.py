@@ -117,7 +117,8 @@ def test_a_zero_correction_follows_the_route_round_the_blocks_to_the_goal(tmp_pa
 
 
 def test_the_student_drives_decoded_actions_and_is_labelled_with_corrections() -> None:
-    from dpf_gym.rl.imitation import NumpyActor, _Job, _play as play_job
+    from dpf_gym.rl.imitation import NumpyActor, _Job
+    from dpf_gym.rl.imitation import _play as play_job
 
     env, encoder = _encoder(5)
     width = encoder.size
