@@ -2,8 +2,8 @@
 
 What a user relies on: a zero correction follows the route round the blocks to the goal;
 every expert action in the box is reachable and its label decodes back to it exactly; the
-student drives with the decoded action while the labels are the corrections; PPO training
-refuses the version by name instead of training a policy nothing decodes.
+student drives with the decoded action while the labels are the corrections. (PPO training
+refuses the version by name: tests/test_rl.py.)
 """
 
 from __future__ import annotations
@@ -137,9 +137,3 @@ def test_the_student_drives_decoded_actions_and_is_labelled_with_corrections() -
     expert = features[:, 3:5] + RESIDUAL_SCALE * labels
     np.testing.assert_allclose(np.linalg.norm(expert, axis=1), 1.0, atol=1e-3)
     assert np.linalg.norm(labels, axis=1).max() < 0.9
-
-
-def test_ppo_training_refuses_version_5_by_name(tmp_path, capsys) -> None:
-    code = main(["train", "--env", STATIC, "--encoder-version", "5", "--out", str(tmp_path / "x")])
-    assert code == 2
-    assert "dpf-gym imitate --encoder-version 5" in capsys.readouterr().err

@@ -181,6 +181,10 @@ def test_init_from_accepts_other_reward_terms_only(trained_run: Path) -> None:
         (["--env", STATIC, "--env", DYNAMIC], "pass --encoder-version 3 or 4 (got 1)"),
         (["--env", STATIC, "--env", DYNAMIC, "--encoder-version", "2"], "(got 2)"),
         (["--env", STATIC, "--env", STATIC, "--encoder-version", "3"], "env ids repeat"),
+        # a plain id as compare takes it is the registered one: the repeat is caught
+        (["--env", STATIC, "--env", "Static300x150-v0", "--encoder-version", "3"], "repeat"),
+        (["--env", "Random-v0:n_moving=2"], "give the options with --env-kwargs"),
+        (["--env", STATIC, "--encoder-version", "5"], "dpf-gym imitate --encoder-version 5"),
         (
             ["--env", STATIC, "--env", DYNAMIC, "--encoder-version", "3"]
             + ["--env-kwargs", '{"n_beams": 16}', "--env", "dpf_gym/Nowhere-v0"],

@@ -130,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         validate_config,
     )
 
-    env_ids = list(args.env)
+    env_ids = [_registered_id(env_id) for env_id in args.env]
     out = args.out
     if out is None:
         slug = env_ids[0].split("/")[-1].lower() + ("-mix" if len(env_ids) > 1 else "")
@@ -163,13 +163,26 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _registered_id(env_id: str) -> str:
+    """``Static300x150-v0`` -> ``dpf_gym/Static300x150-v0``, as ``compare`` and ``imitate``
+    read a plain id; anything else (a full id, a spec with options, a typo) is left for
+    :func:`~dpf_gym.rl.training.validate_config` to accept or refuse by name."""
+    from dpf_gym.evaluation.env_specs import EnvSpecError, split_env_spec
+
+    try:
+        spec = split_env_spec(env_id)
+    except EnvSpecError:
+        return env_id
+    return spec.env_id if not spec.options else env_id
+
+
 def config_from_args(args: argparse.Namespace, init_from: str | None = None):
     """The :class:`~dpf_gym.rl.training.TrainConfig` the parsed flags describe (its
     ``command_line()`` parses back to an equal one); ``init_from`` overrides ``--init-from``
     (``--resume`` continues ``--out``)."""
     from dpf_gym.rl.training import TrainConfig
 
-    env_ids = list(args.env)
+    env_ids = [_registered_id(env_id) for env_id in args.env]
     return TrainConfig(
         env_id=env_ids[0],
         env_ids=tuple(env_ids) if len(env_ids) > 1 else (),

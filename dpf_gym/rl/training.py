@@ -348,8 +348,13 @@ def validate_config(config: TrainConfig) -> ValidatedConfig:
     env_ids = config.training_env_ids
     for env_id in env_ids:
         if env_id not in registry:
+            hint = (
+                " (`dpf-gym train` takes registered ids; give the options with --env-kwargs)"
+                if ":" in env_id
+                else ""
+            )
             raise TrainConfigError(
-                f"unknown env id {env_id!r}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
+                f"unknown env id {env_id!r}{hint}; dpf_gym ids: {sorted(dpf_gym.ENV_IDS)}"
             )
     if config.env_ids:
         if env_ids[0] != config.env_id:
