@@ -48,17 +48,12 @@ def play(job: tuple[str, int, str]) -> tuple[str, str, str]:
     observation, info = env.reset(seed=seed)
     reset_info = agent_reset_info(info)
     encoder.reset(reset_info)
-    robot = RobotFacts(
-        **{k: reset_info["robot"][k] for k in ("max_speed_cm_s", "control_dt_s", "radius_cm")}
-    )
+    robot = RobotFacts.from_info(reset_info)
     safety = layer = None
     if mode == "filter":
-        from dpf_gym.agents.astar_agent import SearchParams
-        from dpf_gym.agents.safety import SafetyParams, make_safety_filter
-        from dpf_gym.agents.tracking import StaticMap
+        from dpf_gym.agents.safety import policy_safety_filter
 
-        static_map = StaticMap(reset_info["map_prior"], SearchParams.margin_cm)
-        safety = make_safety_filter(static_map, robot, SafetyParams(safety_filter=True))
+        safety = policy_safety_filter(reset_info["map_prior"], robot)
     elif mode == "orca":
         from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
 

@@ -281,3 +281,42 @@ def test_resume_refuses_what_it_cannot_continue_and_names_it(
     (broken / "data" / "round_1.npz").unlink()
     assert "round_1.npz is missing" in refused(broken, "--rounds", "2")
     assert (tiny_run / "config.json").read_text() == before
+
+
+def _route_follower(encoder: EncoderConfig) -> object:
+    """A student that drives the route direction of version 4 (features 3:5) at full speed:
+    blind to the bodies, so it meets Dynamic300x150's crossing body."""
+    from dpf_gym.rl.imitation import NumpyActor
+
+    weights = np.zeros((2, ObservationEncoder(encoder).size))
+    weights[0, 3] = weights[1, 4] = 1.0
+    return NumpyActor([(weights, np.zeros(2))])
+
+
+def test_a_student_through_the_safety_filter_meets_the_body_without_contact() -> None:
+    from dpf_gym.rl.imitation import _Job, _play
+
+    env = gym.make(DYNAMIC)
+    _, info = env.reset(seed=EVAL_SEED_START)
+    encoder = EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
+    student = _route_follower(encoder)
+    for seed in (EVAL_SEED_START, EVAL_SEED_START + 1):
+        alone = _play(_Job(DYNAMIC, seed, "dpf_plus", student, encoder, {}, False))
+        shielded = _play(_Job(DYNAMIC, seed, "dpf_plus", student, encoder, {}, True))
+        assert alone[0] == "collision"
+        assert shielded[0] == "success"
+        # the expert labelled every step the filtered student drove, the stops included
+        assert len(shielded[2]) == len(shielded[3]) > len(alone[2])
+
+
+def test_a_resumed_run_may_drive_its_later_rounds_through_the_safety_filter(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "run"
+    assert main(["imitate", *TINY, "--workers", "1", "--out", str(out)]) == 0
+    argv = ["imitate", "--resume", "--rounds", "2", "--student-safety-filter"]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    record = json.loads((out / "config.json").read_text())
+    drivers = [entry["driver"] for entry in record["rounds"]]
+    assert drivers == ["expert", "student", "student through the safety filter"]
+    assert record["imitation"]["student_safety_filter"] is True
+    assert "--student-safety-filter" in record["command"]

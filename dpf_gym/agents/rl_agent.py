@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dpf_gym.agents.base import Agent
-from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
+from dpf_gym.agents.safety import SafetyParams, check_safety_params, policy_safety_filter
 
 __all__ = ["RLAgent", "RLParams"]
 
@@ -183,12 +183,8 @@ class RLAgent(Agent):
         self.policy.reset(info)
         params: RLParams = self.params  # type: ignore[assignment]
         if params.safety_filter:
-            from dpf_gym.agents.astar_agent import SearchParams
-            from dpf_gym.agents.tracking import StaticMap
-
             with self.offline():  # the planners' safe grid, at their default margin
-                static_map = StaticMap(info["map_prior"], SearchParams.margin_cm)
-            self._safety = make_safety_filter(static_map, self.robot, params)
+                self._safety = policy_safety_filter(info["map_prior"], self.robot, params)
         if params.orca_layer:
             from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
 

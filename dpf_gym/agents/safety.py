@@ -32,6 +32,7 @@ __all__ = [
     "VelocitySafetyFilter",
     "check_safety_params",
     "make_safety_filter",
+    "policy_safety_filter",
     "safe_velocity",
 ]
 
@@ -287,3 +288,22 @@ def make_safety_filter(
     return VelocitySafetyFilter(
         static_map.safe_free, static_map.prior, robot.radius_cm, params, robot.max_speed_cm_s
     )
+
+
+def policy_safety_filter(
+    map_prior: Any, robot: Any, params: SafetyParams | None = None
+) -> VelocitySafetyFilter:
+    """The filter a learned policy is shielded with (``rl:safety_filter=true``, and its
+    student in ``dpf-gym imitate --student-safety-filter``): the planners' safe grid at their
+    default margin (``SearchParams.margin_cm``) for the robot of ``info["robot"]``
+    (:class:`~dpf_gym.agents.base.RobotFacts`); ``params`` default to
+    ``SafetyParams(safety_filter=True)``."""
+    from dpf_gym.agents.astar_agent import SearchParams
+    from dpf_gym.agents.tracking import StaticMap
+
+    params = params if params is not None else SafetyParams(safety_filter=True)
+    if not params.safety_filter:
+        raise ValueError("policy_safety_filter: params.safety_filter is False; nothing to build")
+    filter_ = make_safety_filter(StaticMap(map_prior, SearchParams.margin_cm), robot, params)
+    assert filter_ is not None
+    return filter_

@@ -119,6 +119,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_false",
         help="keep the labelled steps in memory only (about 1.6 kB a step): no --resume",
     )
+    parser.add_argument(
+        "--student-safety-filter",
+        action="store_true",
+        help="the student drives (and is selected) through the shared safety filter, as "
+        "rl:safety_filter=true plays it; --resume may switch it on for the later rounds",
+    )
     parser.add_argument("--quiet", action="store_true", help="no per-round lines")
 
 
@@ -145,6 +151,7 @@ def config_from_args(args: argparse.Namespace):
         workers=args.workers,
         torch_threads=args.torch_threads,
         save_data=args.save_data,
+        student_safety_filter=args.student_safety_filter,
     )
 
 
@@ -172,7 +179,9 @@ def resumed_config(args: argparse.Namespace, parser_defaults: argparse.Namespace
             flag = "--" + field.name.replace("_", "-")
             raise ImitationConfigError(
                 f"--resume continues the run as recorded: {flag} {value!r} differs from its "
-                f"{getattr(recorded, field.name)!r}; only --rounds and --workers may change"
+                f"{getattr(recorded, field.name)!r}; only "
+                + ", ".join("--" + name.replace("_", "-") for name in RESUMABLE_FIELDS)
+                + " may change"
             )
     if args.rounds is not None:
         changes["rounds"] = args.rounds

@@ -126,6 +126,13 @@ class ImitationConfig:
         save_data: keep each round's labelled steps (``data/round_R.npz``, about 1.6 kB a
             step: some GB for a long run) so that the run can be resumed or extended
             (``--resume``); False keeps them in memory only.
+        student_safety_filter: the student drives through the shared velocity safety filter
+            (:class:`~dpf_gym.agents.safety.VelocitySafetyFilter`, as ``rl:safety_filter=true``
+            plays it), in its rounds and in the selection episodes: DAgger then visits the
+            states the filtered policy reaches (a stop in front of a body, a stall in a
+            corridor) and the expert labels them. The expert and the report are unchanged
+            (the report plays the policy alone). A resumed run may switch it on for its later
+            rounds; each round's record names its driver.
     """
 
     env_ids: tuple[str, ...]
@@ -146,6 +153,7 @@ class ImitationConfig:
     workers: int = 2
     torch_threads: int = 2
     save_data: bool = True
+    student_safety_filter: bool = False
 
     def hyperparameters(self) -> dict[str, Any]:
         """The fitting and data settings, as written to ``hyperparameters.json``."""
@@ -179,6 +187,9 @@ class ImitationConfig:
             flag = "--" + field.name.replace("_", "-")
             if field.name == "save_data":
                 parts.append("--no-save-data")
+                continue
+            if field.name == "student_safety_filter":
+                parts.append("--student-safety-filter")
                 continue
             if field.name == "net_arch":
                 value = ",".join(str(v) for v in value)
@@ -325,12 +336,15 @@ class _Job:
     actor: NumpyActor | None  # None: the expert drives
     encoder: EncoderConfig
     env_kwargs: Mapping[str, Any]
+    safety_filter: bool = False  # the student drives through the shared safety filter
 
 
 def _play(job: _Job) -> tuple[str, float, np.ndarray, np.ndarray]:
     """One episode: (outcome, return, encoded observations, expert actions)."""
     import dpf_gym  # noqa: F401  (registers the ids in a worker)
     from dpf_gym.agents import make_agent
+    from dpf_gym.agents.base import RobotFacts
+    from dpf_gym.agents.safety import policy_safety_filter
     from dpf_gym.evaluation.env_specs import make_env
     from dpf_gym.evaluation.runner import agent_reset_info
 
@@ -346,6 +360,11 @@ def _play(job: _Job) -> tuple[str, float, np.ndarray, np.ndarray]:
         encoder.reset(agent_reset_info(info))
         if expert is not None:
             expert.reset(observation, agent_reset_info(info, expert))
+        safety = (  # as rl:safety_filter=true builds it at reset
+            policy_safety_filter(info["map_prior"], RobotFacts.from_info(info))
+            if job.safety_filter and job.actor is not None
+            else None
+        )
         features, labels, total = [], [], 0.0
         while True:
             x = encoder.encode(observation)
@@ -355,6 +374,8 @@ def _play(job: _Job) -> tuple[str, float, np.ndarray, np.ndarray]:
                 features.append(x)
                 labels.append(encoder.encode_label(label))  # version 5: the correction
             action = label if job.actor is None else encoder.decode_action(job.actor(x))
+            if safety is not None:
+                action = safety.filter_command(observation, action)
             observation, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
             if terminated or truncated:
@@ -463,8 +484,9 @@ def recorded_config(out_dir: str | Path) -> ImitationConfig:
     return ImitationConfig(**values)
 
 
-#: what ``--resume`` may change in a recorded configuration: more rounds, another pool size
-RESUMABLE_FIELDS: tuple[str, ...] = ("rounds", "workers")
+#: what ``--resume`` may change in a recorded configuration: more rounds, another pool size,
+#: the student's safety filter for the rounds still to run
+RESUMABLE_FIELDS: tuple[str, ...] = ("rounds", "workers", "student_safety_filter")
 
 
 def _data_path(out_dir: Path, round_index: int) -> Path:
@@ -686,13 +708,22 @@ def imitate(
                 actor,
                 encoder_config,
                 kwargs,
+                config.student_safety_filter,
             )
             for j in range(per_env * n)
         ]
 
     def seeded(first_seed: int, per_env: int, actor: NumpyActor) -> list[_Job]:
         return [
-            _Job(config.env_ids[i % n], first_seed + i, None, actor, encoder_config, kwargs)
+            _Job(
+                config.env_ids[i % n],
+                first_seed + i,
+                None,
+                actor,
+                encoder_config,
+                kwargs,
+                config.student_safety_filter,
+            )
             for i in range(per_env * n)
         ]
 
@@ -746,7 +777,11 @@ def imitate(
                 best = score
             entry = {
                 "round": round_index,
-                "driver": "expert" if round_index == 0 else "student",
+                "driver": "expert"
+                if round_index == 0
+                else "student"
+                + (" through the safety filter" if config.student_safety_filter else ""),
+                "selection_safety_filter": config.student_safety_filter,
                 "driver_success": driver["per_env"],
                 "labelled_steps": int(len(x)),
                 "loss": round(loss, 6),
