@@ -25,6 +25,13 @@ round) is the selected model. The value head is left untrained: the model is a P
 that it loads, plays and can be fine-tuned with the same tools, but nothing here optimises a
 reward.
 
+With ``student_safety_filter`` (``--student-safety-filter``) the student drives its rounds
+and its selection episodes through the shared velocity safety filter, as
+``rl:safety_filter=true`` plays it: the data then hold the states a shielded policy reaches
+(a stop in front of a body, a stall beside a block) with the expert's label, and the
+selection scores the shielded policy. The round-0 demonstrations and the report (the policy
+alone) are unchanged.
+
 The expert is any non-privileged agent (``make_agent`` name or spec). It sees exactly what
 it sees in ``compare`` (the observation and ``map_prior``/``robot`` at reset): a privileged
 expert (the oracle) is refused, since its labels would depend on the bodies' future, which no
