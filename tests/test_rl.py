@@ -533,7 +533,7 @@ def test_encoder_without_version_encodes_as_before(trained_run: Path) -> None:
         assert encoder.size == 9 + encoder_config.n_beams + 6 * encoder_config.max_tracked
         assert encoder.encode(observation).shape == (encoder.size,)
     with pytest.raises(ValueError, match="version"):
-        EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, 4, 2, version=5)
+        EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, 4, 2, version=6)
 
 
 def test_cli_encoder_version_2_is_recorded_and_loads(tmp_path: Path) -> None:
