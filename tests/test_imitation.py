@@ -313,10 +313,17 @@ def test_a_resumed_run_may_drive_its_later_rounds_through_the_safety_filter(tmp_
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "run"
     assert main(["imitate", *TINY, "--workers", "1", "--out", str(out)]) == 0
+    # round 0 selected unfiltered at a perfect score, which no filtered round can beat
+    path = out / "config.json"
+    record = json.loads(path.read_text())
+    record["rounds"][0]["selection"]["success_rate"] = 1.0
+    path.write_text(json.dumps(record))
     argv = ["imitate", "--resume", "--rounds", "2", "--student-safety-filter"]
     assert main([*argv, "--out", str(out), "--quiet"]) == 0
     record = json.loads((out / "config.json").read_text())
     drivers = [entry["driver"] for entry in record["rounds"]]
     assert drivers == ["expert", "student", "student through the safety filter"]
+    # only the round selected through the filter competes with the filtered selection
+    assert record["results"]["selected_round"] == 2, record["rounds"][2]["selection"]
     assert record["imitation"]["student_safety_filter"] is True
     assert "--student-safety-filter" in record["command"]

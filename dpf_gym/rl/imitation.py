@@ -753,6 +753,8 @@ def imitate(
             curve = json.loads(curve_path.read_text())["evaluations"][:done]
         elapsed = float(curve[-1]["wall_time_s"]) if curve else 0.0
         for entry in previous["rounds"]:
+            if entry.get("selection_safety_filter", False) != config.student_safety_filter:
+                continue  # selected another way (with or without the filter): not comparable
             score = (entry["selection"]["success_rate"], entry["round"])
             best = score if best is None or score >= best else best
         episode = n * (config.expert_episodes + config.round_episodes * (done - 1))
@@ -834,7 +836,9 @@ def imitate(
     record["results"] = {
         "training_wall_time_s": round(wall_time, 1),
         "timesteps_trained": int(sum(len(f) for f in features)),
-        "selected_model": "best selection success (ties: the later round)",
+        "selected_model": "best selection success (ties: the later round), among the rounds "
+        "selected as this configuration selects"
+        + (" (through the safety filter)" if config.student_safety_filter else ""),
         "selected_round": selected,
         "selected_timesteps": int(record["rounds"][selected]["labelled_steps"]),
         "selection_eval": record["rounds"][selected]["selection"],
