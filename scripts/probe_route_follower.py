@@ -10,7 +10,7 @@ policy with the same layer, what the policy learnt on top of the route hurts the
 
 Seed ``i`` of the tune split plays on every world; episodes run in a process pool (the
 outcomes do not depend on ``--workers``). The encoder's configuration is the shipped general
-policy's. No test seed is played.
+policy's (``--route-line-of-sight`` switches that one field on). No test seed is played.
 """
 
 from __future__ import annotations
@@ -35,16 +35,16 @@ MODES = ("alone", "filter", "orca")
 OUTCOMES = ("success", "collision", "stuck", "timeout")
 
 
-def _encoder_config() -> EncoderConfig:
+def _encoder_config(line_of_sight: bool) -> EncoderConfig:
     config = json.loads(companion_path(shipped_general_policy(), "config").read_text())
-    return EncoderConfig.from_dict(config["encoder"])
+    return EncoderConfig.from_dict({**config["encoder"], "route_line_of_sight": line_of_sight})
 
 
-def play(job: tuple[str, int, str]) -> tuple[str, str, str]:
+def play(job: tuple[str, int, str, bool]) -> tuple[str, str, str]:
     """One episode: (world, mode, outcome)."""
-    spec, seed, mode = job
+    spec, seed, mode, line_of_sight = job
     env = make_env(spec)
-    encoder = ObservationEncoder(_encoder_config())
+    encoder = ObservationEncoder(_encoder_config(line_of_sight))
     observation, info = env.reset(seed=seed)
     reset_info = agent_reset_info(info)
     encoder.reset(reset_info)
@@ -82,13 +82,23 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--episodes", type=int, default=50, help="tune seeds per world")
     parser.add_argument("--modes", default=",".join(MODES), help=f"from {MODES}")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--route-line-of-sight",
+        action="store_true",
+        help="follow the route direction clipped to line of sight (EncoderConfig.route_line_of_sight)",
+    )
     args = parser.parse_args(argv)
     modes = args.modes.split(",")
     unknown = [m for m in modes if m not in MODES]
     if unknown:
         parser.error(f"unknown modes {unknown}; valid: {list(MODES)}")
     seeds = split_seeds("tune", args.episodes)
-    jobs = [(spec, int(seed), mode) for spec in args.env for mode in modes for seed in seeds]
+    jobs = [
+        (spec, int(seed), mode, args.route_line_of_sight)
+        for spec in args.env
+        for mode in modes
+        for seed in seeds
+    ]
     with Pool(args.workers) as pool:
         counts = Counter(pool.map(play, jobs, chunksize=1))
     print(f"| world | {' | '.join(modes)} |")

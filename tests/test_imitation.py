@@ -11,6 +11,7 @@ import pytest
 
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.cli import main
+from dpf_gym.evaluation.runner import agent_reset_info
 from dpf_gym.rl.wrappers import (
     EVAL_SEED_START,
     REPORT_SEED_START,
@@ -175,6 +176,7 @@ def test_a_world_given_as_an_env_spec_is_learnt_in_and_recorded_by_its_canonical
         (["--env", "Random-v0:n_moving"], "is not KEY=VALUE"),
         (["--net-arch", "64,0"], "net_arch"),
         (["--encoder-version", "2"], "map-general encoder"),
+        (["--encoder-version", "3", "--route-line-of-sight"], "needs encoder version 4 or 5"),
         (["--epochs", "0"], "epochs must be an integer >= 1"),
         (["--learning-rate", "nan"], "learning_rate"),
         (["--final-learning-rate", "0.01"], "anneals down"),
@@ -187,6 +189,27 @@ def test_bad_input_is_named_before_any_episode(tmp_path, capsys, argv, message) 
     assert main(["imitate", "--env", STATIC, *argv, "--out", str(out)]) == 2
     assert message in capsys.readouterr().err
     assert not (out / "config.json").exists()
+
+
+def test_a_run_with_the_route_clipped_to_line_of_sight_records_and_plays_it(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    from dpf_gym.rl.policy import load_policy
+
+    out = tmp_path / "sight"
+    argv = ["imitate", "--env", STATIC, "--rounds", "0", "--expert-episodes", "1"]
+    argv += ["--epochs", "1", "--selection-episodes", "1", "--report-episodes", "0"]
+    argv += ["--torch-threads", "1", "--route-line-of-sight", "--quiet"]
+    argv += ["--env-kwargs", json.dumps({"max_episode_steps": 100}), "--out", str(out)]
+    assert main(argv) == 0
+    record = json.loads((out / "config.json").read_text())
+    assert record["encoder"]["route_line_of_sight"] is True
+    assert "--route-line-of-sight" in record["command"]
+    env = gym.make(STATIC)
+    policy = load_policy(out / "model.zip", env.observation_space)
+    assert policy.encoder.config.route_line_of_sight is True  # the agent encodes as trained
+    observation, info = env.reset(seed=EVAL_SEED_START)
+    policy.reset(agent_reset_info(info))
+    assert np.all(np.isfinite(policy.act(observation)))
 
 
 def test_a_folder_holding_a_run_is_not_overwritten(tiny_run: Path, capsys) -> None:

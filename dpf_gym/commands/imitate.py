@@ -125,6 +125,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the student drives (and is selected) through the shared safety filter, as "
         "rl:safety_filter=true plays it; --resume may switch it on for the later rounds",
     )
+    parser.add_argument(
+        "--route-line-of-sight",
+        action="store_true",
+        help="versions 4 and 5: clip the route direction to line of sight, so that its chord "
+        "does not cut the corners of doors (EncoderConfig.route_line_of_sight)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no per-round lines")
 
 
@@ -152,6 +158,7 @@ def config_from_args(args: argparse.Namespace):
         torch_threads=args.torch_threads,
         save_data=args.save_data,
         student_safety_filter=args.student_safety_filter,
+        route_line_of_sight=args.route_line_of_sight,
     )
 
 

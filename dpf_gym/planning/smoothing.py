@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "farthest_visible",
     "segment_is_free",
     "segments_free",
     "shortcut_path",
@@ -106,6 +107,18 @@ def _segment_free_cells(free: np.ndarray, x0: float, y0: float, x1: float, y1: f
         if not _cell_free(free, row, col):
             return False
     return True
+
+
+@njit(cache=True, nogil=True)
+def farthest_visible(free: np.ndarray, x0: float, y0: float, cells: np.ndarray, count: int) -> int:
+    """Index of the last of ``cells[:count]`` (``(row, col)`` rows, a path from the start
+    on) whose centre the point ``(x0, y0)`` (cell coordinates) sees on ``free``; 0 when it
+    sees none of the later ones (or stands on a blocked cell). Compiled: a path follower
+    calls it every step."""
+    for index in range(count - 1, 0, -1):
+        if _segment_free_cells(free, x0, y0, cells[index, 1] + 0.5, cells[index, 0] + 0.5):
+            return index
+    return 0
 
 
 @njit(cache=True, nogil=True)

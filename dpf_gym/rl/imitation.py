@@ -140,6 +140,8 @@ class ImitationConfig:
             corridor) and the expert labels them. The expert and the report are unchanged
             (the report plays the policy alone). A resumed run may switch it on for its later
             rounds; each round's record names its driver.
+        route_line_of_sight: encoder versions 4 and 5: the route direction is clipped to
+            line of sight (:attr:`~dpf_gym.rl.wrappers.EncoderConfig.route_line_of_sight`).
     """
 
     env_ids: tuple[str, ...]
@@ -161,6 +163,7 @@ class ImitationConfig:
     torch_threads: int = 2
     save_data: bool = True
     student_safety_filter: bool = False
+    route_line_of_sight: bool = False
 
     def hyperparameters(self) -> dict[str, Any]:
         """The fitting and data settings, as written to ``hyperparameters.json``."""
@@ -195,8 +198,8 @@ class ImitationConfig:
             if field.name == "save_data":
                 parts.append("--no-save-data")
                 continue
-            if field.name == "student_safety_filter":
-                parts.append("--student-safety-filter")
+            if field.name in ("student_safety_filter", "route_line_of_sight"):
+                parts.append(flag)
                 continue
             if field.name == "net_arch":
                 value = ",".join(str(v) for v in value)
@@ -276,6 +279,11 @@ def validate(config: ImitationConfig) -> tuple[Any, Any]:
         raise ImitationConfigError(
             f"encoder_version {config.encoder_version!r}: imitation over worlds needs a "
             "map-general encoder, 3, 4 or 5"
+        )
+    if config.route_line_of_sight and config.encoder_version < 4:
+        raise ImitationConfigError(
+            f"route_line_of_sight needs encoder version 4 or 5 (the route features); got "
+            f"encoder_version {config.encoder_version}"
         )
     if agent_base_name(config.expert) not in AGENTS:
         raise ImitationConfigError(
@@ -626,6 +634,8 @@ def imitate(
         version=config.encoder_version,
         robot=info["robot"],
     )
+    if config.route_line_of_sight:
+        encoder_config = dataclasses.replace(encoder_config, route_line_of_sight=True)
     env.close()
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(config.seed)

@@ -78,6 +78,15 @@ it makes the learned part a local planner that follows a global route, the usual
 learned navigation (CrowdNav and navground-learning give the policy a goal or a waypoint).
 Its default patch is 16 x 16 cells of 8 cm (the same 128 cm, a quarter of the inputs).
 
+``EncoderConfig.route_line_of_sight`` (off in the shipped policy) points the route direction
+at the farthest descent point within the look-ahead that the robot reaches in a straight line
+with 1 cm to spare (:func:`dpf_gym.planning.smoothing.farthest_visible`, compiled), not at the
+descent's end: through a 25 cm door the chord to the end cuts the door's corner, and a 20 cm
+robot has 2.5 cm on each side. Following the route through the safety filter on 20 tune seeds
+of room-32-32-4 at 25 cm cells, that took 9/20 (8 collisions with the door frames) to 13/20
+(3 collisions, all with moving bodies), and changed nothing on 30 tune seeds each of
+Dynamic600x600, Dynamic300x150, Random-v0 and the dense blocks.
+
 ### Version 5: version 4 whose action is a correction to the route
 
 Version 5 encodes exactly version 4's vector; what changes is the meaning of the policy's
@@ -168,6 +177,8 @@ _V3_FIELDS = (
 )
 #: the field version 4 adds to version 3's
 _V4_FIELDS = ("route_lookahead_cm",)
+#: optional fields written only when switched on (older configurations lack them)
+_OPTIONAL_FIELDS = {"route_line_of_sight": False}
 #: version 4's default local patch: 16 cells of 8 cm
 V4_PATCH = {"patch_cells": 16, "patch_resolution_cm": 8.0}
 
@@ -224,6 +235,12 @@ class EncoderConfig:
         patch_cells: version 3: side of the local map patch in cells (even, >= 2).
         patch_resolution_cm: version 3: cell size of the local map patch.
         route_lookahead_cm: version 4: how far along the static route its direction points.
+        route_line_of_sight: versions 4 and 5: point the route direction at the farthest
+            point of the look-ahead descent that the robot's centre reaches in a straight
+            line with 1 cm to spare beyond its radius, not at the descent's end. Off (the
+            shipped policy's encoding), the chord to the end cuts the corners of doors only
+            a little wider than the robot; see the module docstring. Written to a
+            configuration only when on.
     """
 
     map_width_cm: float
@@ -241,6 +258,7 @@ class EncoderConfig:
     patch_cells: int = 32
     patch_resolution_cm: float = 4.0
     route_lookahead_cm: float = 12.0
+    route_line_of_sight: bool = False
 
     def __post_init__(self) -> None:
         for name in (
@@ -266,6 +284,16 @@ class EncoderConfig:
         if self.version not in ENCODER_VERSIONS:
             raise ValueError(
                 f"EncoderConfig.version={self.version!r}: valid versions {list(ENCODER_VERSIONS)}"
+            )
+        if not isinstance(self.route_line_of_sight, bool):
+            raise ValueError(
+                f"EncoderConfig.route_line_of_sight={self.route_line_of_sight!r}: must be true "
+                "or false"
+            )
+        if self.route_line_of_sight and self.version < 4:
+            raise ValueError(
+                f"EncoderConfig.route_line_of_sight=True needs encoder version 4 or 5 (the "
+                f"route features); got version {self.version}"
             )
         value = self.patch_cells
         if not (isinstance(value, int) and value >= 2 and value % 2 == 0):
@@ -307,6 +335,9 @@ class EncoderConfig:
     def to_dict(self) -> dict[str, Any]:
         """The fields as a dict; a version-1 encoder writes exactly the pre-version fields."""
         data = dataclasses.asdict(self)
+        for name, default in _OPTIONAL_FIELDS.items():
+            if data[name] == default:
+                del data[name]
         if self.version < 4:
             for name in _V4_FIELDS:
                 del data[name]
@@ -350,7 +381,11 @@ class ObservationEncoder:
         self._max_speed = float(config.velocity_scale_cm_s)
         self._robot_features = np.ones(3)
         # version 4: the free grid, the cost-to-go to the current goal, a descent buffer
-        self._route = _RouteGuide(config.route_lookahead_cm) if config.version >= 4 else None
+        self._route = (
+            _RouteGuide(config.route_lookahead_cm, config.route_line_of_sight)
+            if config.version >= 4
+            else None
+        )
         #: version 4 and 5: the route direction of the last encoded observation
         self.route_direction: np.ndarray | None = None
 
@@ -618,8 +653,13 @@ class _RouteGuide:
     #: extra cost per unit step on a cell touching the radius (0 clearance)
     clearance_weight = 4.0
 
-    def __init__(self, lookahead_cm: float) -> None:
+    #: clearance (cm) beyond the robot radius of the straight chords of ``line_of_sight``
+    sight_clearance_cm = 1.0
+
+    def __init__(self, lookahead_cm: float, line_of_sight: bool = False) -> None:
         self.lookahead_cm = float(lookahead_cm)
+        self.line_of_sight = bool(line_of_sight)
+        self._sight_free: np.ndarray | None = None
         self._free: np.ndarray | None = None
         self._field: np.ndarray | None = None
         self._goal_cell: tuple[int, int] | None = None
@@ -633,6 +673,8 @@ class _RouteGuide:
         self._extra = np.ascontiguousarray(
             self.clearance_weight * np.clip(1.0 - gap / self.margin_cm, 0.0, 1.0)
         )
+        if self.line_of_sight:
+            self._sight_free = np.ascontiguousarray(gap >= self.sight_clearance_cm)
         self._resolution = float(prior["resolution_cm"])
         self._origin = np.asarray(prior.get("origin_cm", (0.0, 0.0)), dtype=np.float64)
         self._field = None
@@ -650,6 +692,7 @@ class _RouteGuide:
         """(unit direction to the look-ahead point, cost-to-go), or (None, 0) where the
         robot's cell (or the goal's) has no finite cost (touching a block)."""
         from dpf_gym.planning.search import descend_into, distance_field
+        from dpf_gym.planning.smoothing import farthest_visible
 
         if self._free is None:
             raise RuntimeError("encoder version 4: call reset(info) before encoding")
@@ -669,6 +712,12 @@ class _RouteGuide:
             return None, 0.0
         count, _ = descend_into(self._field, self._free, row, col, self._extra, True, self._buffer)
         end = self._buffer[count - 1]
+        if self.line_of_sight and count > 1:
+            cell_xy = (np.asarray(position, np.float64) - self._origin) / self._resolution
+            seen = farthest_visible(
+                self._sight_free, float(cell_xy[0]), float(cell_xy[1]), self._buffer, count
+            )
+            end = self._buffer[max(seen, 1)]
         point = self._origin + (np.array([end[1], end[0]], np.float64) + 0.5) * self._resolution
         if count == 1 or cost == 0.0:  # at the goal's cell: head for the goal itself
             point = goal
