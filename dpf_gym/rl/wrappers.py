@@ -82,10 +82,11 @@ Its default patch is 16 x 16 cells of 8 cm (the same 128 cm, a quarter of the in
 at the farthest descent point within the look-ahead that the robot reaches in a straight line
 with 1 cm to spare (:func:`dpf_gym.planning.smoothing.farthest_visible`, compiled), not at the
 descent's end: through a 25 cm door the chord to the end cuts the door's corner, and a 20 cm
-robot has 2.5 cm on each side. Following the route through the safety filter on 20 tune seeds
-of room-32-32-4 at 25 cm cells, that took 9/20 (8 collisions with the door frames) to 13/20
-(3 collisions, all with moving bodies), and changed nothing on 30 tune seeds each of
-Dynamic600x600, Dynamic300x150, Random-v0 and the dense blocks.
+robot has 2.5 cm on each side. Following the route through the safety filter on 50 tune seeds
+of room-32-32-4 at 25 cm cells (``scripts/probe_route_follower.py --route-line-of-sight``),
+that took 22/50 to 37/50, and changed nothing on the same seeds of Dynamic600x600,
+Dynamic300x150, Random-v0, den312d and the dense blocks (README, "What limits the general
+policy").
 
 ### Version 5: version 4 whose action is a correction to the route
 
