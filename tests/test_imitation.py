@@ -137,6 +137,55 @@ def test_numpy_actor_acts_as_sb3_predict() -> None:
     np.testing.assert_allclose(actor(x), expected, atol=1e-5)
 
 
+def test_the_fit_gathers_from_the_rounds_exactly_what_one_array_would_give() -> None:
+    torch = pytest.importorskip("torch")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from dpf_gym.rl.imitation import ImitationConfig, RoundData, _fit
+    from dpf_gym.rl.wrappers import FlatObservation
+
+    env = gym.make(STATIC)
+    _, info = env.reset(seed=0)
+    encoder = ObservationEncoder(
+        EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
+    )
+    rng = np.random.default_rng(1)
+    sizes = (300, 7, 513)  # rounds of unequal length; a minibatch spans several
+    rounds = [
+        (
+            rng.normal(0.0, 1.0, (k, encoder.size)).astype(np.float32),
+            rng.uniform(-1.0, 1.0, (k, 2)).astype(np.float32),
+        )
+        for k in sizes
+    ]
+    split, whole = RoundData(), RoundData()
+    for x, y in rounds:
+        split.append(x, y)
+    whole.append(np.concatenate([x for x, _ in rounds]), np.concatenate([y for _, y in rounds]))
+    assert len(split) == len(whole) == sum(sizes)
+    index = rng.permutation(sum(sizes))[:200]
+    x_all, y_all = whole.features[0], whole.labels[0]
+    for got, want in zip(split.rows(index), (x_all[index], y_all[index])):
+        np.testing.assert_array_equal(got, want)  # the same rows, in the same order
+
+    def fitted(data: RoundData) -> tuple[float, list]:
+        holder = DummyVecEnv([lambda: FlatObservation(gym.make(STATIC), encoder)])
+        kwargs = {"net_arch": [32, 16], "activation_fn": torch.nn.Tanh}
+        model = PPO("MlpPolicy", holder, seed=3, policy_kwargs=kwargs, device="cpu")
+        config = ImitationConfig(env_ids=(STATIC,), epochs=2, batch_size=64)
+        loss = _fit(model.policy, data, config, torch.Generator().manual_seed(5))
+        return loss, [p.detach().clone() for p in model.policy.parameters()]
+
+    loss_split, weights_split = fitted(split)
+    loss_whole, weights_whole = fitted(whole)
+    assert loss_split == loss_whole
+    for a, b in zip(weights_split, weights_whole):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="feature rows against"):
+        split.append(np.zeros((3, encoder.size), np.float32), np.zeros((2, 2), np.float32))
+
+
 def test_cloning_the_planner_drives_the_static_map(tmp_path) -> None:
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "static"
