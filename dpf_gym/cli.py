@@ -22,6 +22,7 @@ COMMANDS: tuple[str, ...] = (
     "explain",
     "train",
     "imitate",
+    "ensemble",
     "movingai",
     "bench",
 )

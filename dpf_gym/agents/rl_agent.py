@@ -28,6 +28,7 @@ world refusal.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -72,6 +73,10 @@ class RLParams(SafetyParams):
             what training used and is the fastest for these small MLPs: with torch's default
             (one per core) a step on a busy 2-core machine costs milliseconds instead of a
             fraction of one (``scripts/bench_rl_inference.py``).
+        ensemble_gate_std: for an ensemble (``dpf-gym ensemble``): the spread of its
+            members' outputs below which their mean correction is used (elsewhere the robot
+            follows the route); None: the gate its configuration records. Refused for a
+            model that is not an ensemble.
     """
 
     env_id: str | None = None
@@ -83,6 +88,7 @@ class RLParams(SafetyParams):
     policy: str | None = None
     torch_threads: int = 1
     orca_layer: bool = False
+    ensemble_gate_std: float | None = None
 
     def __post_init__(self) -> None:
         check_safety_params(self)
@@ -92,6 +98,16 @@ class RLParams(SafetyParams):
             raise ValueError(
                 "RLParams: orca_layer=True and safety_filter=True are two local layers; "
                 "give one of them"
+            )
+        gate = self.ensemble_gate_std
+        if gate is not None and (
+            isinstance(gate, bool)
+            or not isinstance(gate, (int, float))
+            or not math.isfinite(gate)
+            or gate < 0
+        ):
+            raise ValueError(
+                f"RLParams.ensemble_gate_std={gate!r} must be a finite number >= 0 (or unset)"
             )
         if not isinstance(self.torch_threads, int) or self.torch_threads < 0:
             raise ValueError(
@@ -162,6 +178,13 @@ class RLAgent(Agent):
             torch.set_num_threads(self.params.torch_threads)
         if self.params.env_id is not None and not self.params.allow_other_env:
             self.policy.check_env_id(self.params.env_id)
+        if self.params.ensemble_gate_std is not None:
+            if not self.policy.members:
+                raise ValueError(
+                    f"rl:ensemble_gate_std is for an ensemble (dpf-gym ensemble); model "
+                    f"{self.policy.model_path} is a single policy"
+                )
+            self.policy.gate_std = float(self.params.ensemble_gate_std)
         if self.params.orca_layer:
             from dpf_gym.agents.orca_agent import navground_core
 

@@ -92,7 +92,14 @@ from dpf_gym.rl.wrappers import (
     observation_signature,
 )
 
-__all__ = ["ImitationConfig", "ImitationConfigError", "NumpyActor", "imitate"]
+__all__ = [
+    "ImitationConfig",
+    "ImitationConfigError",
+    "NumpyActor",
+    "RoundData",
+    "imitate",
+    "refit_ensemble",
+]
 
 #: the ``hyperparameters.json`` format written here (``"algo": "dagger"``)
 HYPERPARAMETER_FILE_FORMAT = 1
@@ -511,7 +518,121 @@ def _fit(policy: Any, data: RoundData, config: ImitationConfig, rng: Any) -> flo
     return loss_sum / max(n, 1)
 
 
-def recorded_config(out_dir: str | Path) -> ImitationConfig:
+def _new_student(config: ImitationConfig, encoder_config: EncoderConfig, seed: int) -> Any:
+    """A freshly initialised SB3 PPO model of the run's actor (``torch.manual_seed(seed)``
+    first, so the weights depend on ``seed`` alone)."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from dpf_gym.evaluation.env_specs import make_env
+    from dpf_gym.rl.wrappers import FlatObservation
+
+    torch.manual_seed(seed)
+    encoder = ObservationEncoder(encoder_config)
+    # the PPO constructor needs an env for its spaces; it never steps it
+    holder = DummyVecEnv(
+        [lambda: FlatObservation(make_env(config.env_ids[0], **dict(config.env_kwargs)), encoder)]
+    )
+    model = PPO(
+        "MlpPolicy",
+        holder,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        policy_kwargs={
+            "net_arch": list(config.net_arch),
+            "activation_fn": torch.nn.Tanh,
+            "log_std_init": -1.0,
+        },
+    )
+    holder.close()
+    return model
+
+
+def refit_ensemble(
+    run_dir: str | Path, members: int = 3, seed: int = 1, verbose: bool = True
+) -> Path:
+    """Fit ``members`` fresh actors to all of a finished run's labelled steps (its saved
+    data, its fitting settings; member ``k`` initialised and shuffled with ``seed + k``) and
+    write them as an ensemble policy in ``run_dir/ensemble/``: ``model.zip`` (member 0),
+    ``member_K.zip`` and a ``config.json`` that is the run's plus an ``"ensemble"`` entry.
+
+    The ensemble acts with its members' mean correction where they agree and with the
+    route alone where they do not (:class:`~dpf_gym.rl.policy.LoadedPolicy`): deep ensembles'
+    disagreement as an out-of-distribution signal (Lakshminarayanan et al. 2017), used as
+    EnsembleDAgger (Menda et al. 2019) uses it to hand control to a safe fallback. The gate
+    (``gate_std``) is left unset here: it is chosen on tune seeds of the training worlds and
+    given to the agent (``rl:ensemble_gate_std=X``) or recorded afterwards.
+
+    Raises:
+        ImitationConfigError: not a finished run of an encoder-version-5 policy with its data,
+            or fewer than two members.
+    """
+    import torch
+
+    run_dir = Path(run_dir)
+    config = recorded_config(run_dir, "dpf-gym ensemble")
+    _count("members", members, minimum=2)
+    _count("seed", seed, minimum=0)
+    record = json.loads((run_dir / "config.json").read_text())
+    if record.get("status") != "done":
+        raise ImitationConfigError(
+            f"{run_dir} is a run with status {record.get('status')!r}; finish it first "
+            "(dpf-gym imitate --resume --out DIR)"
+        )
+    if config.encoder_version < 5:
+        raise ImitationConfigError(
+            f"{run_dir} trained encoder version {config.encoder_version}; an ensemble falls "
+            "back to the route where its members disagree, which needs version 5's residual "
+            "action (dpf-gym imitate --encoder-version 5)"
+        )
+    encoder_config = EncoderConfig.from_dict(record["encoder"])
+    missing = [
+        str(_data_path(run_dir, r))
+        for r in range(len(record["rounds"]))
+        if not _data_path(run_dir, r).is_file()
+    ]
+    if missing:
+        raise ImitationConfigError(
+            f"dpf-gym ensemble: {run_dir} lacks its labelled steps ({missing[0]} and "
+            f"{len(missing) - 1} more): the run kept no data (--no-save-data); refitting "
+            "needs every round's data"
+        )
+    data = RoundData()
+    for round_index in range(len(record["rounds"])):
+        x_round, y_round, _ = _load_round_data(run_dir, round_index)
+        data.append(x_round, y_round)
+    out = run_dir / "ensemble"
+    out.mkdir(exist_ok=True)
+    torch.set_num_threads(config.torch_threads)
+    started = time.perf_counter()
+    names, losses = [], []
+    for k in range(members):
+        model = _new_student(config, encoder_config, seed + k)
+        loss = _fit(model.policy, data, config, torch.Generator().manual_seed(seed + k))
+        name = "model.zip" if k == 0 else f"member_{k}.zip"
+        model.save(out / name)
+        names.append(name)
+        losses.append(round(loss, 6))
+        if verbose:
+            print(f"member {k}: loss {loss:.4f} on {len(data)} labelled steps", flush=True)
+    record["ensemble"] = {
+        "members": names,
+        "seed": seed,
+        "gate_std": None,
+        "labelled_steps": len(data),
+        "losses": losses,
+        "wall_time_s": round(time.perf_counter() - started, 1),
+        "command": shlex.join(
+            ["dpf-gym", "ensemble", str(run_dir), "--members", str(members), "--seed", str(seed)]
+        ),
+    }
+    (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
+    return out
+
+
+def recorded_config(out_dir: str | Path, purpose: str = "--resume") -> ImitationConfig:
     """The configuration of the run in ``out_dir`` (its ``config.json``), as ``--resume``
     continues it.
 
@@ -523,13 +644,13 @@ def recorded_config(out_dir: str | Path) -> ImitationConfig:
         record = json.loads(path.read_text())
     except FileNotFoundError:
         raise ImitationConfigError(
-            f"--resume: {path} does not exist; give the --out folder of a dpf-gym imitate run"
+            f"{purpose}: {path} does not exist; give the --out folder of a dpf-gym imitate run"
         ) from None
     except (OSError, json.JSONDecodeError) as error:
-        raise ImitationConfigError(f"--resume: {path} cannot be read ({error})") from None
+        raise ImitationConfigError(f"{purpose}: {path} cannot be read ({error})") from None
     if record.get("trainer") != "dagger" or "imitation" not in record:
         raise ImitationConfigError(
-            f"--resume: {path} is not a dpf-gym imitate run (trainer "
+            f"{purpose}: {path} is not a dpf-gym imitate run (trainer "
             f"{record.get('trainer')!r}); give the --out folder of one"
         )
     fields = {f.name for f in dataclasses.fields(ImitationConfig)}
@@ -659,13 +780,10 @@ def imitate(
     import multiprocessing
 
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from dpf_gym.rl.evaluation import evaluate_over_envs
     from dpf_gym.rl.policy import load_policy
     from dpf_gym.rl.training import provenance, world_of_env
-    from dpf_gym.rl.wrappers import FlatObservation
 
     env = make_env(config.env_ids[0], **dict(config.env_kwargs))
     _, info = env.reset(seed=EVAL_SEED_START)
@@ -679,25 +797,7 @@ def imitate(
         encoder_config = dataclasses.replace(encoder_config, route_line_of_sight=True)
     env.close()
     torch.set_num_threads(config.torch_threads)
-    torch.manual_seed(config.seed)
-    encoder = ObservationEncoder(encoder_config)
-    # the PPO constructor needs an env for its spaces; it never steps it
-    holder = DummyVecEnv(
-        [lambda: FlatObservation(make_env(config.env_ids[0], **dict(config.env_kwargs)), encoder)]
-    )
-    model = PPO(
-        "MlpPolicy",
-        holder,
-        seed=config.seed,
-        device="cpu",
-        verbose=0,
-        policy_kwargs={
-            "net_arch": list(config.net_arch),
-            "activation_fn": torch.nn.Tanh,
-            "log_std_init": -1.0,
-        },
-    )
-    holder.close()
+    model = _new_student(config, encoder_config, config.seed)
     rng = torch.Generator().manual_seed(config.seed)
     n = len(config.env_ids)
     kwargs = dict(config.env_kwargs)

@@ -258,6 +258,14 @@ class LoadedPolicy:
         self.encoder = encoder
         self.config = dict(config)
         self.model_path = model_path
+        #: an ensemble (``"ensemble"`` in the configuration): its members' actors
+        self.members: list[Any] = []
+        #: the ensemble's gate: the members' spread of output below which their mean
+        #: correction is used (None: not chosen yet; the agent must be given one)
+        self.gate_std: float | None = None
+        #: steps acted, and of them those on which the ensemble's correction was used
+        self.steps = 0
+        self.gate_open = 0
 
     @property
     def env_id(self) -> str:
@@ -304,11 +312,32 @@ class LoadedPolicy:
             )
 
     def act(self, observation: Mapping[str, np.ndarray], deterministic: bool = True) -> np.ndarray:
-        """The normalised velocity command for one raw (Dict) observation."""
+        """The normalised velocity command for one raw (Dict) observation.
+
+        An ensemble acts deterministically: where its members' outputs spread by less than
+        ``gate_std`` (their standard deviation over the members, averaged over the two
+        components) it takes their mean correction, elsewhere none, so the robot follows
+        the route (encoder version 5's zero output)."""
+        if self.members:
+            return self._act_ensemble(observation)
         action, _ = self.model.predict(
             self.encoder.encode(observation), deterministic=deterministic
         )
         return self.encoder.decode_action(action)  # version 5: a correction to the route
+
+    def _act_ensemble(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        if self.gate_std is None:
+            raise ValueError(
+                f"ensemble {self.model_path} has no gate recorded: give one "
+                "(rl:ensemble_gate_std=X, chosen on tune seeds of the training worlds)"
+            )
+        x = self.encoder.encode(observation)[None]
+        outputs = np.stack([member(x)[0] for member in self.members])
+        self.steps += 1
+        if float(outputs.std(axis=0).mean()) < self.gate_std:
+            self.gate_open += 1
+            return self.encoder.decode_action(outputs.mean(axis=0))
+        return self.encoder.decode_action(np.zeros(2, dtype=np.float32))
 
 
 def _check_signature(
@@ -414,4 +443,34 @@ def load_policy(
         raise PolicyFileError(
             f"model {model_path} outputs actions of shape {action_shape}; dpf_gym needs (2,)"
         )
-    return LoadedPolicy(model, encoder, config, model_path)
+    policy = LoadedPolicy(model, encoder, config, model_path)
+    if "ensemble" in config:
+        _load_members(policy, config, config_path, algo, device)
+    return policy
+
+
+def _load_members(
+    policy: LoadedPolicy, config: Mapping[str, Any], config_path: Path, algo: str, device: str
+) -> None:
+    """An ensemble's members (their zips beside its configuration) as numpy actors."""
+    from dpf_gym.rl.imitation import NumpyActor
+
+    ensemble = config["ensemble"]
+    if not policy.encoder.residual:
+        raise PolicyFileError(
+            f"configuration {config_path} records an ensemble of encoder version "
+            f"{policy.encoder.config.version}; an ensemble needs version 5 (it falls back to "
+            "the route, version 5's zero output)"
+        )
+    for name in ensemble["members"]:
+        path = config_path.parent / name
+        if not path.is_file():
+            raise PolicyNotFoundError(
+                f"ensemble member {path} (listed in {config_path}) does not exist; refit the "
+                "ensemble (dpf-gym ensemble RUN_DIR) or restore the file"
+            )
+        if not zipfile.is_zipfile(path):
+            raise PolicyFileError(f"ensemble member {path} is not a zip archive (corrupt)")
+        policy.members.append(NumpyActor.from_policy(_load_model(path, algo, device).policy))
+    gate = ensemble.get("gate_std")
+    policy.gate_std = None if gate is None else float(gate)

@@ -1,0 +1,132 @@
+"""``dpf-gym ensemble``: a finished imitate run refitted as an ensemble that follows the
+route where its members disagree.
+
+What a user relies on: where the members agree the robot takes their mean correction,
+where they do not it follows the route exactly; the same seed refits the same members; the
+gate is the user's to choose (unset, the agent says so); bad input is named.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dpf_gym  # noqa: F401  (registers the ids)
+from dpf_gym.agents import make_agent
+from dpf_gym.cli import main
+from dpf_gym.evaluation.runner import agent_reset_info
+from dpf_gym.rl.wrappers import EVAL_SEED_START
+
+STATIC = "dpf_gym/Static300x150-v0"
+DYNAMIC = "dpf_gym/Dynamic300x150-v0"
+TINY = [
+    "--env", STATIC, "--env", DYNAMIC, "--rounds", "1", "--expert-episodes", "2",
+    "--round-episodes", "1", "--epochs", "2", "--selection-episodes", "1",
+    "--report-episodes", "0", "--torch-threads", "1", "--quiet",
+    "--env-kwargs", json.dumps({"max_episode_steps": 150}),
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> dict[str, Path]:
+    pytest.importorskip("stable_baselines3")
+    root = tmp_path_factory.mktemp("ensemble")
+    residual, plain = root / "v5", root / "v4"
+    assert main(["imitate", *TINY, "--encoder-version", "5", "--out", str(residual)]) == 0
+    assert main(["imitate", *TINY, "--out", str(plain)]) == 0
+    assert main(["ensemble", str(residual), "--members", "3", "--seed", "4", "--quiet"]) == 0
+    return {"v5": residual, "v4": plain}
+
+
+def _agent(model: Path, gate: float | None, env: gym.Env):
+    spec = f"rl:model_path={model}" + ("" if gate is None else f":ensemble_gate_std={gate}")
+    return make_agent(spec, env.observation_space, env.action_space)
+
+
+def _members_mean(folder: Path, features: np.ndarray) -> np.ndarray:
+    from stable_baselines3 import PPO
+
+    names = json.loads((folder / "config.json").read_text())["ensemble"]["members"]
+    outputs = [
+        PPO.load(folder / name, device="cpu").predict(features, deterministic=True)[0]
+        for name in names
+    ]
+    return np.mean(outputs, axis=0)
+
+
+def test_the_gate_chooses_between_the_mean_correction_and_the_route(runs) -> None:
+    folder = runs["v5"] / "ensemble"
+    record = json.loads((folder / "config.json").read_text())
+    assert record["ensemble"]["members"] == ["model.zip", "member_1.zip", "member_2.zip"]
+    assert record["ensemble"]["gate_std"] is None
+    env = gym.make(DYNAMIC)
+    closed, opened = _agent(folder / "model.zip", 0.0, env), _agent(folder / "model.zip", 1e9, env)
+    observation, info = env.reset(seed=EVAL_SEED_START)
+    for agent in (closed, opened):
+        agent.reset(observation, agent_reset_info(info))
+    for _ in range(30):
+        shut = closed.predict(observation)[0]
+        route = closed.policy.encoder.route_direction
+        np.testing.assert_allclose(shut, route, atol=1e-6)  # no agreement: the route alone
+        action = opened.predict(observation)[0]
+        features = opened.policy.encoder.encode(observation)
+        want = opened.policy.encoder.decode_action(_members_mean(folder, features))
+        np.testing.assert_allclose(action, want, atol=1e-5)  # agreement: the mean correction
+        observation, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    assert closed.policy.gate_open == 0 and opened.policy.gate_open == opened.policy.steps > 0
+    assert not np.allclose(action, opened.policy.encoder.route_direction)  # it corrects
+
+
+def test_the_same_seed_refits_the_same_members(runs, tmp_path) -> None:
+    import shutil
+
+    from stable_baselines3 import PPO
+
+    copy = tmp_path / "again"
+    shutil.copytree(runs["v5"], copy, ignore=shutil.ignore_patterns("ensemble"))
+    assert main(["ensemble", str(copy), "--members", "3", "--seed", "4", "--quiet"]) == 0
+    for name in ("model.zip", "member_1.zip", "member_2.zip"):
+        a = PPO.load(runs["v5"] / "ensemble" / name, device="cpu").policy.state_dict()
+        b = PPO.load(copy / "ensemble" / name, device="cpu").policy.state_dict()
+        assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a), name
+    first = PPO.load(copy / "ensemble" / "model.zip", device="cpu").policy.state_dict()
+    other = PPO.load(copy / "ensemble" / "member_1.zip", device="cpu").policy.state_dict()
+    assert not all(np.array_equal(first[k].numpy(), other[k].numpy()) for k in first)
+
+
+def test_an_unset_gate_is_named_when_the_agent_acts(runs) -> None:
+    env = gym.make(STATIC)
+    agent = _agent(runs["v5"] / "ensemble" / "model.zip", None, env)
+    observation, info = env.reset(seed=EVAL_SEED_START)
+    agent.reset(observation, agent_reset_info(info))
+    with pytest.raises(ValueError, match="ensemble_gate_std"):
+        agent.predict(observation)
+
+
+def test_a_gate_for_a_single_policy_is_refused(runs) -> None:
+    env = gym.make(STATIC)
+    with pytest.raises(ValueError, match="single policy"):
+        _agent(runs["v5"] / "model.zip", 0.1, env)
+    with pytest.raises(ValueError, match="finite number >= 0"):
+        _agent(runs["v5"] / "ensemble" / "model.zip", -1.0, env)
+
+
+@pytest.mark.parametrize(
+    ("which", "extra", "message"),
+    [
+        ("v4", [], "needs version 5"),
+        ("v5", ["--members", "1"], "members must be an integer >= 2"),
+        ("none", [], "does not exist"),
+    ],
+)
+def test_bad_input_is_named(runs, tmp_path, capsys, which, extra, message) -> None:
+    run_dir = runs[which] if which in runs else tmp_path / "no_run"
+    assert main(["ensemble", str(run_dir), *extra, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.startswith("dpf-gym ensemble: error:")
