@@ -130,3 +130,39 @@ def test_bad_input_is_named(runs, tmp_path, capsys, which, extra, message) -> No
     assert main(["ensemble", str(run_dir), *extra, "--quiet"]) == 2
     err = capsys.readouterr().err
     assert message in err and err.startswith("dpf-gym ensemble: error:")
+
+
+def test_the_shipped_ensemble_corrects_where_it_trained_and_follows_the_route_elsewhere() -> None:
+    pytest.importorskip("stable_baselines3")
+    from dpf_gym.evaluation.env_specs import make_env
+    from dpf_gym.rl.policy import shipped_general_policy, shipped_policy_by_stem
+    from dpf_gym.seeds import split_seeds
+
+    model_path = shipped_policy_by_stem("general_ensemble")
+    assert shipped_general_policy() != model_path  # rl's default stays the single policy
+    record = json.loads(model_path.with_suffix(".config.json").read_text())
+    gate = record["ensemble"]["gate_selection"]
+    assert gate["seeds"]["split"] == "tune"
+    means = gate["mean_success_rate"]
+    assert record["ensemble"]["gate_std"] == gate["selected"] == float(max(means, key=means.get))
+    trained = record["env_ids"]
+    opened = {}
+    for spec in ("dpf_gym/Dynamic300x150-v0", "Random-v0:movingai_map=room-32-32-4:cell_cm=25"):
+        assert (spec in trained) == spec.startswith("dpf_gym/")  # room is held out
+        env = make_env(spec)
+        agent = make_agent(
+            "rl:policy=general_ensemble:safety_filter=true",
+            env.observation_space,
+            env.action_space,
+        )
+        observation, info = env.reset(seed=int(split_seeds("tune", 1)[0]))
+        agent.reset(observation, agent_reset_info(info))
+        for _ in range(200):
+            action, _ = agent.predict(observation)
+            observation, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+        opened[spec] = agent.policy.gate_open / agent.policy.steps
+    # where it trained the members agree on most steps; in a held-out world on few
+    assert opened["dpf_gym/Dynamic300x150-v0"] > 0.5, opened
+    assert opened["Random-v0:movingai_map=room-32-32-4:cell_cm=25"] < 0.2, opened
