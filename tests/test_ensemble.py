@@ -166,3 +166,19 @@ def test_the_shipped_ensemble_corrects_where_it_trained_and_follows_the_route_el
     # where it trained the members agree on most steps; in a held-out world on few
     assert opened["dpf_gym/Dynamic300x150-v0"] > 0.5, opened
     assert opened["Random-v0:movingai_map=room-32-32-4:cell_cm=25"] < 0.2, opened
+
+
+def test_a_missing_or_corrupt_member_is_named_when_loaded(runs, tmp_path) -> None:
+    import shutil
+
+    from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, load_policy
+
+    folder = tmp_path / "ensemble"
+    shutil.copytree(runs["v5"] / "ensemble", folder)
+    space = gym.make(STATIC).observation_space
+    (folder / "member_2.zip").write_bytes(b"not a zip")
+    with pytest.raises(PolicyFileError, match="member_2.zip is not a zip archive"):
+        load_policy(folder / "model.zip", space)
+    (folder / "member_2.zip").unlink()
+    with pytest.raises(PolicyNotFoundError, match="member_2.zip"):
+        load_policy(folder / "model.zip", space)
