@@ -14,21 +14,13 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from test_imitation import DYNAMIC, STATIC, TINY  # the same tiny run: every stage, fast
 
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.agents import make_agent
 from dpf_gym.cli import main
 from dpf_gym.evaluation.runner import agent_reset_info
 from dpf_gym.rl.wrappers import EVAL_SEED_START
-
-STATIC = "dpf_gym/Static300x150-v0"
-DYNAMIC = "dpf_gym/Dynamic300x150-v0"
-TINY = [
-    "--env", STATIC, "--env", DYNAMIC, "--rounds", "1", "--expert-episodes", "2",
-    "--round-episodes", "1", "--epochs", "2", "--selection-episodes", "1",
-    "--report-episodes", "0", "--torch-threads", "1", "--quiet",
-    "--env-kwargs", json.dumps({"max_episode_steps": 150}),
-]  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -115,22 +115,33 @@ def test_the_student_drives_and_the_expert_labels() -> None:
     assert np.linalg.norm(labels, axis=1).min() > 0.9
 
 
-def test_numpy_actor_acts_as_sb3_predict() -> None:
+def _version4_encoder() -> ObservationEncoder:
+    env = gym.make(STATIC)
+    _, info = env.reset(seed=0)
+    return ObservationEncoder(
+        EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
+    )
+
+
+def _small_model(encoder: ObservationEncoder):
+    """A small untrained SB3 PPO model (32 x 16, tanh) on the encoder's vector."""
     torch = pytest.importorskip("torch")
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from dpf_gym.rl.imitation import NumpyActor
     from dpf_gym.rl.wrappers import FlatObservation
 
-    env = gym.make(STATIC)
-    _, info = env.reset(seed=0)
-    encoder = ObservationEncoder(
-        EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
-    )
     holder = DummyVecEnv([lambda: FlatObservation(gym.make(STATIC), encoder)])
     kwargs = {"net_arch": [32, 16], "activation_fn": torch.nn.Tanh}
-    model = PPO("MlpPolicy", holder, seed=3, policy_kwargs=kwargs, device="cpu")
+    return PPO("MlpPolicy", holder, seed=3, policy_kwargs=kwargs, device="cpu")
+
+
+def test_numpy_actor_acts_as_sb3_predict() -> None:
+    pytest.importorskip("torch")
+    from dpf_gym.rl.imitation import NumpyActor
+
+    encoder = _version4_encoder()
+    model = _small_model(encoder)
     actor = NumpyActor.from_policy(model.policy)
     x = np.random.default_rng(0).normal(0.0, 2.0, (64, encoder.size)).astype(np.float32)
     expected, _ = model.predict(x, deterministic=True)
@@ -139,17 +150,9 @@ def test_numpy_actor_acts_as_sb3_predict() -> None:
 
 def test_the_fit_gathers_from_the_rounds_exactly_what_one_array_would_give() -> None:
     torch = pytest.importorskip("torch")
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
     from dpf_gym.rl.imitation import ImitationConfig, RoundData, _fit
-    from dpf_gym.rl.wrappers import FlatObservation
 
-    env = gym.make(STATIC)
-    _, info = env.reset(seed=0)
-    encoder = ObservationEncoder(
-        EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
-    )
+    encoder = _version4_encoder()
     rng = np.random.default_rng(1)
     sizes = (300, 7, 513)  # rounds of unequal length; a minibatch spans several
     rounds = [
@@ -170,9 +173,7 @@ def test_the_fit_gathers_from_the_rounds_exactly_what_one_array_would_give() -> 
         np.testing.assert_array_equal(got, want)  # the same rows, in the same order
 
     def fitted(data: RoundData) -> tuple[float, list]:
-        holder = DummyVecEnv([lambda: FlatObservation(gym.make(STATIC), encoder)])
-        kwargs = {"net_arch": [32, 16], "activation_fn": torch.nn.Tanh}
-        model = PPO("MlpPolicy", holder, seed=3, policy_kwargs=kwargs, device="cpu")
+        model = _small_model(encoder)
         config = ImitationConfig(env_ids=(STATIC,), epochs=2, batch_size=64)
         loss = _fit(model.policy, data, config, torch.Generator().manual_seed(5))
         return loss, [p.detach().clone() for p in model.policy.parameters()]
