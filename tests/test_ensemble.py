@@ -127,11 +127,12 @@ def test_bad_input_is_named(runs, tmp_path, capsys, which, extra, message) -> No
 def test_the_shipped_ensemble_corrects_where_it_trained_and_follows_the_route_elsewhere() -> None:
     pytest.importorskip("stable_baselines3")
     from dpf_gym.evaluation.env_specs import make_env
-    from dpf_gym.rl.policy import shipped_general_policy, shipped_policy_by_stem
+    from dpf_gym.rl.policy import describe_policy, shipped_general_policy, shipped_policy_by_stem
     from dpf_gym.seeds import split_seeds
 
     model_path = shipped_policy_by_stem("general_ensemble")
     assert shipped_general_policy() != model_path  # rl's default stays the single policy
+    assert "ensemble of 3 DAgger actors" in describe_policy(model_path)  # report.md says so
     record = json.loads(model_path.with_suffix(".config.json").read_text())
     gate = record["ensemble"]["gate_selection"]
     assert gate["seeds"]["split"] == "tune"

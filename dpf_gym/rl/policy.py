@@ -238,6 +238,12 @@ def describe_policy(model_path: str | Path) -> str:
     ids = config.get("env_ids") or [config["env_id"]]
     short = ", ".join(str(i).split("/")[-1] for i in ids)
     if config.get("trainer") == "dagger":  # dpf-gym imitate
+        if "ensemble" in config:  # dpf-gym ensemble
+            ensemble = config["ensemble"]
+            return (
+                f"{stem} (general: ensemble of {len(ensemble['members'])} DAgger actors from "
+                f"{config.get('expert')}, gate {ensemble.get('gate_std')}, trained on {short})"
+            )
         return f"{stem} (general: DAgger from {config.get('expert')}, trained on {short})"
     if config.get("general", False):
         return f"{stem} (general: trained on {short})"
