@@ -175,3 +175,14 @@ def test_a_missing_or_corrupt_member_is_named_when_loaded(runs, tmp_path) -> Non
     (folder / "member_2.zip").unlink()
     with pytest.raises(PolicyNotFoundError, match="member_2.zip"):
         load_policy(folder / "model.zip", space)
+
+
+def test_a_run_without_its_data_is_refused_by_name(runs, tmp_path, capsys) -> None:
+    import shutil
+
+    copy = tmp_path / "no_data"
+    shutil.copytree(runs["v5"], copy, ignore=shutil.ignore_patterns("ensemble", "data"))
+    assert main(["ensemble", str(copy), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "lacks its labelled steps" in err and "--no-save-data" in err
+    assert not (copy / "ensemble").exists()  # nothing half-written

@@ -572,7 +572,7 @@ def refit_ensemble(
     import torch
 
     run_dir = Path(run_dir)
-    config = recorded_config(run_dir, "dpf-gym ensemble")
+    config = recorded_config(run_dir, "the run to refit")
     _count("members", members, minimum=2)
     _count("seed", seed, minimum=0)
     record = json.loads((run_dir / "config.json").read_text())
@@ -595,7 +595,7 @@ def refit_ensemble(
     ]
     if missing:
         raise ImitationConfigError(
-            f"dpf-gym ensemble: {run_dir} lacks its labelled steps ({missing[0]} and "
+            f"{run_dir} lacks its labelled steps ({missing[0]} and "
             f"{len(missing) - 1} more): the run kept no data (--no-save-data); refitting "
             "needs every round's data"
         )
