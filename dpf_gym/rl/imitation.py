@@ -446,14 +446,16 @@ class RoundData:
     DAgger fits on all the data after each round. Concatenating it into one array kept a
     second copy of every step for the whole fit (1.6 kB a step: about 15 GB in all at 4.8M
     steps, the likely end of a run on a 24 GB machine), so the fit gathers each minibatch
-    from the rounds instead (about 0.4 ms more per minibatch of 512 from 17 rounds). A minibatch holds the same rows in the same order as the concatenated array's,
-    so the fitted weights are exactly those of the concatenation.
+    from the rounds instead (about 0.4 ms more per minibatch of 512 from 17 rounds). A
+    minibatch holds the same rows in the same order as the concatenated array's, so the
+    fitted weights are exactly those of the concatenation.
     """
 
     def __init__(self) -> None:
         self.features: list[np.ndarray] = []
         self.labels: list[np.ndarray] = []
-        self._ends = np.zeros(0, dtype=np.int64)
+        self._ends = np.zeros(0, dtype=np.int64)  # each round's end in the concatenation
+        self._starts = np.zeros(0, dtype=np.int64)
 
     def append(self, features: np.ndarray, labels: np.ndarray) -> None:
         if len(features) != len(labels):
@@ -461,6 +463,7 @@ class RoundData:
         self.features.append(np.ascontiguousarray(features, dtype=np.float32))
         self.labels.append(np.ascontiguousarray(labels, dtype=np.float32))
         self._ends = np.cumsum([len(f) for f in self.features], dtype=np.int64)
+        self._starts = self._ends - np.array([len(f) for f in self.features], dtype=np.int64)
 
     def __len__(self) -> int:
         return int(self._ends[-1]) if len(self._ends) else 0
@@ -470,12 +473,11 @@ class RoundData:
         this order."""
         index = np.asarray(index, dtype=np.int64)
         rounds = np.searchsorted(self._ends, index, side="right")
-        starts = np.concatenate([[0], self._ends[:-1]])
         x = np.empty((len(index), self.features[0].shape[1]), dtype=np.float32)
         y = np.empty((len(index), self.labels[0].shape[1]), dtype=np.float32)
         for r in np.unique(rounds):
             rows = rounds == r
-            local = index[rows] - starts[r]
+            local = index[rows] - self._starts[r]
             x[rows] = self.features[r][local]
             y[rows] = self.labels[r][local]
         return x, y
