@@ -17,7 +17,7 @@ import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.evaluation.env_specs import make_env
 from dpf_gym.evaluation.runner import agent_reset_info
 from dpf_gym.planning.smoothing import farthest_visible, segment_is_free
-from dpf_gym.rl.policy import companion_path, shipped_general_policy
+from dpf_gym.rl.policy import companion_path, shipped_policy_by_stem
 from dpf_gym.rl.wrappers import EncoderConfig, ObservationEncoder
 
 # room-32-32-4 at 25 cm cells: 25 cm doors for a 20 cm robot; no moving bodies, so every
@@ -26,7 +26,9 @@ ROOMS = "Random-v0:movingai_map=room-32-32-4:cell_cm=25:n_moving=0"
 
 
 def _shipped_encoder_fields() -> dict:
-    return json.loads(companion_path(shipped_general_policy(), "config").read_text())["encoder"]
+    """The encoder of the single DAgger policy (version 4; it predates the option)."""
+    model = shipped_policy_by_stem("general_dagger")
+    return json.loads(companion_path(model, "config").read_text())["encoder"]
 
 
 def _follow_route(seed: int, line_of_sight: bool) -> tuple[str, float]:

@@ -34,9 +34,10 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     return {"v5": residual, "v4": plain}
 
 
-def _agent(model: Path, gate: float | None, env: gym.Env):
+def _agent(model: Path, gate: float | None, env: gym.Env, layer: str = ":safety_filter=false"):
+    """The policy alone by default (these tests look at its own actions), or ``layer``."""
     spec = f"rl:model_path={model}" + ("" if gate is None else f":ensemble_gate_std={gate}")
-    return make_agent(spec, env.observation_space, env.action_space)
+    return make_agent(spec + layer, env.observation_space, env.action_space)
 
 
 def _members_mean(folder: Path, features: np.ndarray) -> np.ndarray:
@@ -131,7 +132,7 @@ def test_the_shipped_ensemble_corrects_where_it_trained_and_follows_the_route_el
     from dpf_gym.seeds import split_seeds
 
     model_path = shipped_policy_by_stem("general_ensemble")
-    assert shipped_general_policy() != model_path  # rl's default stays the single policy
+    assert shipped_general_policy() == model_path  # rl's default general policy
     assert "ensemble of 3 DAgger actors" in describe_policy(model_path)  # report.md says so
     record = json.loads(model_path.with_suffix(".config.json").read_text())
     gate = record["ensemble"]["gate_selection"]
@@ -186,3 +187,57 @@ def test_a_run_without_its_data_is_refused_by_name(runs, tmp_path, capsys) -> No
     err = capsys.readouterr().err
     assert "lacks its labelled steps" in err and "--no-save-data" in err
     assert not (copy / "ensemble").exists()  # nothing half-written
+
+
+def test_an_ensemble_plays_through_the_safety_filter_unless_told_otherwise(runs) -> None:
+    # its fallback, the route, ignores the bodies, so the refit records the filter as its layer
+    folder = runs["v5"] / "ensemble"
+    assert json.loads((folder / "config.json").read_text())["local_layer"] == "safety_filter"
+    assert "local_layer" not in json.loads((runs["v5"] / "config.json").read_text())
+    env = gym.make(DYNAMIC)
+    model = folder / "model.zip"
+    assert _agent(model, 0.03, env, layer="").safety_filter is True  # unset: as recorded
+    assert _agent(model, 0.03, env).safety_filter is False  # rl:...:safety_filter=false
+    assert _agent(runs["v5"] / "model.zip", None, env, layer="").safety_filter is False
+    with pytest.raises(ValueError, match="must be true or false, or unset"):
+        _agent(model, 0.03, env, layer=":safety_filter=maybe")
+
+
+def test_a_corrupt_local_layer_entry_is_named(runs, tmp_path) -> None:
+    import shutil
+
+    from dpf_gym.rl.policy import PolicyFileError, load_policy
+
+    folder = tmp_path / "ensemble"
+    shutil.copytree(runs["v5"] / "ensemble", folder)
+    record = json.loads((folder / "config.json").read_text())
+    (folder / "config.json").write_text(json.dumps({**record, "local_layer": "bumper"}))
+    with pytest.raises(PolicyFileError, match="local_layer='bumper'.*safety_filter"):
+        load_policy(folder / "model.zip", gym.make(STATIC).observation_space)
+
+
+def test_rl_plays_the_shipped_ensemble_through_the_filter_by_default() -> None:
+    # what `rl` with no options does on an id without a specialised policy is the shielded
+    # ensemble, episode for episode; alone (safety_filter=false) it drives otherwise
+    pytest.importorskip("stable_baselines3")
+    from dpf_gym.evaluation.plan import policy_ran
+    from dpf_gym.evaluation.runner import run_episode
+    from dpf_gym.seeds import split_seeds
+
+    assert policy_ran("rl", DYNAMIC).endswith("through the shared safety filter")
+    assert "through" not in policy_ran("rl:safety_filter=false", DYNAMIC)
+    assert "through" not in policy_ran("rl", STATIC)  # the specialised policy plays alone
+    differs = 0
+    for seed in split_seeds("tune", 2):
+        default, shielded, alone = (
+            run_episode(DYNAMIC, "rl", int(seed), agent_params={"env_id": DYNAMIC, **p})
+            for p in (
+                {},
+                {"policy": "general_ensemble", "safety_filter": True},
+                {"safety_filter": False},
+            )
+        )
+        same = ("outcome", "path_length_cm", "steps", "collisions", "min_clearance_cm")
+        assert all(getattr(default, f) == getattr(shielded, f) for f in same), seed
+        differs += (alone.path_length_cm, alone.steps) != (default.path_length_cm, default.steps)
+    assert differs > 0

@@ -216,7 +216,7 @@ def test_policies_are_shipped_for_both_paper_maps() -> None:
     superseded = json.loads(
         shipped_policy_by_stem(SPECIALISED[DYNAMIC]).with_suffix(".config.json").read_text()
     )
-    assert superseded["superseded_by"].startswith("general_dagger")
+    assert superseded["superseded_by"].startswith("general_ensemble")
     # so the rl agent plays the general policy on the 600x600 map, the specialised one by name
     env = gym.make(DYNAMIC)
     assert make_rl_agent(env, env_id=DYNAMIC).model_path == str(shipped_general_policy())
@@ -276,11 +276,7 @@ def test_shipped_general_policy_replays_its_recorded_report_and_plays_unshipped_
     config = json.loads(model_path.with_suffix(".config.json").read_text())
     assert config["general"] is True and config["encoder"]["version"] == 4
     assert config["results"]["tune_selection"]["seeds"]["split"] == "tune"
-    if stem == "general_dagger":  # the default: rl plays it where no specialised policy is
-        assert shipped_general_policy() == model_path and config["expert"] == "dpf_plus"
-        for env_id in (DYNAMIC, "dpf_gym/Dynamic300x150-v0", "dpf_gym/Random-v0"):
-            assert make_rl_agent(gym.make(env_id), env_id=env_id).model_path == str(model_path)
-        assert make_rl_agent(gym.make(STATIC), env_id=STATIC).model_path != str(model_path)
+    assert shipped_general_policy() != model_path  # plays by name (rl:policy=STEM) only
     # its recorded report (seed i on id i mod n) replays exactly
     env_ids = config["env_ids"]
     recorded = config["results"]["final_eval_per_env"]
@@ -292,6 +288,22 @@ def test_shipped_general_policy_replays_its_recorded_report_and_plays_unshipped_
     )
     for env_id in env_ids:
         assert dict(per_env[env_id].outcomes) == recorded[env_id]["outcomes"], env_id
+
+
+def test_rl_plays_the_shipped_ensemble_where_no_specialised_policy_is() -> None:
+    from dpf_gym.rl.policy import shipped_general_policy, shipped_policy_by_stem
+
+    ensemble = shipped_policy_by_stem("general_ensemble")
+    config = json.loads(ensemble.with_suffix(".config.json").read_text())
+    assert shipped_general_policy() == ensemble and config["expert"] == "dpf_plus"
+    assert config["general"] is True and config["encoder"]["version"] == 5
+    assert config["local_layer"] == "safety_filter"
+    for env_id in (DYNAMIC, "dpf_gym/Dynamic300x150-v0", "dpf_gym/Random-v0"):
+        agent = make_rl_agent(gym.make(env_id), env_id=env_id)
+        assert agent.model_path == str(ensemble) and agent.safety_filter
+    static = make_rl_agent(gym.make(STATIC), env_id=STATIC)
+    assert static.model_path == str(shipped_policy_by_stem(SPECIALISED[STATIC]))
+    assert not static.safety_filter  # a policy that records no layer plays alone
 
 
 def test_shipped_static_policy_reaches_the_goal() -> None:

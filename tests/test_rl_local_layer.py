@@ -65,10 +65,15 @@ def _episode(**params) -> tuple[str, int]:
 
 
 def test_a_blind_policy_collides_and_either_local_layer_keeps_it_off_the_body():
-    assert _episode()[0] == "collision"
+    assert _episode(safety_filter=False)[0] == "collision"
     assert _episode(safety_filter=True) == ("success", 0)
+    # the shipped general policy (an ensemble) records the filter as its layer: unset, it is on
+    assert _episode() == ("success", 0)
     pytest.importorskip("navground.core")
     assert _episode(orca_layer=True) == ("success", 0)
+    env = _env()
+    orca = make_agent("rl", env.observation_space, env.action_space, general=True, orca_layer=True)
+    assert orca.safety_filter is False  # the ORCA layer replaces the recorded filter
 
 
 def test_two_local_layers_are_refused_by_name():

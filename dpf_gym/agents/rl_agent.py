@@ -7,7 +7,11 @@ the shipped general policy (``general=True`` picks the general one anyway);
 by ``dpf-gym train``, with its ``config.json`` beside it). The agent encodes each raw Dict
 observation with the encoder saved in that configuration (see :mod:`dpf_gym.rl.wrappers`),
 so it needs nothing but the observation. Predictions are deterministic (the policy mean)
-unless ``deterministic=False`` is given here or to :meth:`predict`.
+unless ``deterministic=False`` is given here or to :meth:`predict`. The action goes through a
+local layer when one is asked for (``safety_filter=true``, ``orca_layer=true``) or, with
+``safety_filter`` unset, when the policy's configuration records one (``"local_layer":
+"safety_filter"``: the ensembles of ``dpf-gym ensemble``, the shipped general policy among
+them, whose fallback route ignores the bodies); ``safety_filter=false`` plays any policy alone.
 
 stable-baselines3 and torch are imported only when an agent is built, so importing this
 module never fails without the ``rl`` extra; building one then raises an ImportError that
@@ -43,19 +47,22 @@ __all__ = ["RLAgent", "RLParams"]
 @dataclasses.dataclass(frozen=True)
 class RLParams(SafetyParams):
     """Parameters of :class:`RLAgent` (plus the shared safety filter's,
-    :class:`~dpf_gym.agents.safety.SafetyParams`, off by default).
+    :class:`~dpf_gym.agents.safety.SafetyParams`).
 
     Attributes:
         safety_filter: pass the policy's action through the shared velocity safety filter
             (:class:`~dpf_gym.agents.safety.VelocitySafetyFilter`, the one every planner
             takes) whenever a moving body is perceived: a shielded policy
-            (``rl:safety_filter=true``).
+            (``rl:safety_filter=true``); False plays the policy alone. Unset (None): what
+            the policy's configuration records as its local layer (``"local_layer":
+            "safety_filter"``: the shipped general ensemble, which was designed and chosen
+            through the filter), else alone; with ``orca_layer`` alone the ORCA layer.
         orca_layer: send the policy's action as the preferred velocity of the ``orca``
             agent's ORCA layer (:class:`~dpf_gym.agents.orca_agent.ORCALocalLayer`, with
             that agent's tuned defaults, the layer ``dpf_plus`` uses): the policy chooses
             where to go, ORCA keeps it off the perceived bodies and the blocks
             (``rl:orca_layer=true``). Needs the ``[baselines]`` extra (navground); not with
-            ``safety_filter``.
+            ``safety_filter=true`` (it replaces a recorded filter).
         env_id: env id whose shipped policy to load (used when ``model_path`` is None).
         model_path: a model zip written by ``dpf-gym train`` (overrides ``env_id``).
         deterministic: act with the policy mean; False samples from the policy.
@@ -79,6 +86,7 @@ class RLParams(SafetyParams):
             model that is not an ensemble.
     """
 
+    safety_filter: bool | None = None
     env_id: str | None = None
     model_path: str | None = None
     deterministic: bool = True
@@ -91,7 +99,7 @@ class RLParams(SafetyParams):
     ensemble_gate_std: float | None = None
 
     def __post_init__(self) -> None:
-        check_safety_params(self)
+        check_safety_params(self, unset_means="the layer the policy's configuration records")
         if not isinstance(self.orca_layer, bool):
             raise ValueError(f"RLParams.orca_layer={self.orca_layer!r} must be true or false")
         if self.orca_layer and self.safety_filter:
@@ -124,6 +132,15 @@ class RLParams(SafetyParams):
                 f"RLParams: policy={self.policy!r} names a shipped policy; general=True and "
                 "model_path pick another: give one of them"
             )
+
+    def uses_safety_filter(self, recorded_layer: str | None) -> bool:
+        """Whether the agent passes its action through the shared safety filter, for a policy
+        whose configuration records ``recorded_layer``
+        (:func:`~dpf_gym.rl.policy.recorded_local_layer`): ``safety_filter`` when it is
+        given; unset, the recorded layer, unless ``orca_layer`` replaces it."""
+        if self.safety_filter is not None:
+            return self.safety_filter
+        return not self.orca_layer and recorded_layer == "safety_filter"
 
     def model_file(self) -> Any:
         """The model these parameters play: ``model_path``; else, with ``general``, the
@@ -189,6 +206,8 @@ class RLAgent(Agent):
             from dpf_gym.agents.orca_agent import navground_core
 
             navground_core()  # fail at construction, naming the extra
+        #: the action goes through the shared safety filter (given, or recorded by the policy)
+        self.safety_filter = self.params.uses_safety_filter(self.policy.local_layer)
         self._safety = None
         self._layer = None
 
@@ -205,9 +224,11 @@ class RLAgent(Agent):
             self.policy.check_world(info["map_prior"])
         self.policy.reset(info)
         params: RLParams = self.params  # type: ignore[assignment]
-        if params.safety_filter:
+        if self.safety_filter:
             with self.offline():  # the planners' safe grid, at their default margin
-                self._safety = policy_safety_filter(info["map_prior"], self.robot, params)
+                self._safety = policy_safety_filter(
+                    info["map_prior"], self.robot, dataclasses.replace(params, safety_filter=True)
+                )
         if params.orca_layer:
             from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
 

@@ -59,11 +59,18 @@ class SafetyParams(AgentParams):
     safety_margin_cm: float = 3.0
 
 
-def check_safety_params(params: SafetyParams) -> None:
-    """ValueError naming the field when a safety parameter is out of range."""
+def check_safety_params(params: SafetyParams, unset_means: str | None = None) -> None:
+    """ValueError naming the field when a safety parameter is out of range. With
+    ``unset_means`` (what None stands for, for the error message), ``safety_filter`` may also
+    be None."""
     owner = type(params).__name__
-    if not isinstance(params.safety_filter, bool):
-        raise ValueError(f"{owner}.safety_filter={params.safety_filter!r} must be true or false")
+    if not isinstance(params.safety_filter, bool) and not (
+        unset_means is not None and params.safety_filter is None
+    ):
+        also = f", or unset ({unset_means})" if unset_means is not None else ""
+        raise ValueError(
+            f"{owner}.safety_filter={params.safety_filter!r} must be true or false{also}"
+        )
     for name, low_ok in (("safety_horizon_cm", False), ("safety_margin_cm", True)):
         value = getattr(params, name)
         if (

@@ -3,8 +3,9 @@ several times on its saved data, as an ensemble that falls back to the route whe
 members disagree (see :func:`dpf_gym.rl.imitation.refit_ensemble`).
 
 Writes ``RUN_DIR/ensemble/`` (``model.zip``, ``member_K.zip``, ``config.json``), which
-``rl:model_path=RUN_DIR/ensemble/model.zip:ensemble_gate_std=X`` plays. Exit status: 0 done,
-2 bad input.
+``rl:model_path=RUN_DIR/ensemble/model.zip:ensemble_gate_std=X`` plays, through the shared
+safety filter the configuration records (``:safety_filter=false`` plays it alone). Exit
+status: 0 done, 2 bad input.
 """
 
 from __future__ import annotations
@@ -37,5 +38,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"dpf-gym ensemble: error: {error}", file=sys.stderr)
         return 2
     if not args.quiet:
-        print(f"ensemble written to {out}/ (play it with rl:model_path={out}/model.zip)")
+        print(
+            f"ensemble written to {out}/ (play it with rl:model_path={out}/model.zip:"
+            "ensemble_gate_std=X, through the shared safety filter)"
+        )
     return 0

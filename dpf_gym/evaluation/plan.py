@@ -294,17 +294,25 @@ def agent_params_for(agent: str, env_id: str) -> dict[str, Any]:
 def policy_ran(agent: str, env_id: str) -> str | None:
     """For a learned agent (``rl``), the policy it plays on ``env_id`` as one line
     (:func:`dpf_gym.rl.policy.describe_policy`: the specialised policy of that id, else the
-    general one, or its spec's ``model_path``); None for any other agent."""
+    general one, or its spec's ``model_path``), and the local layer it plays through (the
+    shared safety filter, given or recorded by the policy, or the ORCA layer); None for any
+    other agent."""
     from dpf_gym.agents import agent_base_name, parse_agent_spec
 
     if agent_base_name(agent) != "rl":
         return None
     from dpf_gym.agents.rl_agent import RLParams
-    from dpf_gym.rl.policy import describe_policy
+    from dpf_gym.rl.policy import describe_policy, recorded_local_layer
 
     _, params = parse_agent_spec(agent)
-    model_path = RLParams(**{"env_id": env_id, **params}).model_file()
-    return describe_policy(model_path)
+    rl_params = RLParams(**{"env_id": env_id, **params})
+    model_path = rl_params.model_file()
+    description = describe_policy(model_path)
+    if rl_params.uses_safety_filter(recorded_local_layer(model_path)):
+        return f"{description}, through the shared safety filter"
+    if rl_params.orca_layer:
+        return f"{description}, through the ORCA layer"
+    return description
 
 
 def has_moving_bodies(env_id: str) -> bool:

@@ -565,7 +565,10 @@ def refit_ensemble(
     disagreement as an out-of-distribution signal (Lakshminarayanan et al. 2017), used as
     EnsembleDAgger (Menda et al. 2019) uses it to hand control to a safe fallback. The gate
     (``gate_std``) is left unset here: it is chosen on tune seeds of the training worlds and
-    given to the agent (``rl:ensemble_gate_std=X``) or recorded afterwards.
+    given to the agent (``rl:ensemble_gate_std=X``) or recorded afterwards. The configuration
+    records ``"local_layer": "safety_filter"``: the route the ensemble falls back to ignores
+    the moving bodies, so the ``rl`` agent plays it through the shared safety filter unless
+    told ``rl:safety_filter=false``.
 
     Raises:
         ImitationConfigError: not a finished run of an encoder-version-5 policy with its data,
@@ -630,6 +633,9 @@ def refit_ensemble(
             ["dpf-gym", "ensemble", str(run_dir), "--members", str(members), "--seed", str(seed)]
         ),
     }
+    # its fallback, the route, ignores the bodies: the ensemble is built to play through the
+    # shared safety filter, so rl plays it so unless told rl:safety_filter=false
+    record["local_layer"] = "safety_filter"
     (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
     return out
 

@@ -27,6 +27,7 @@ from dpf_gym.rl.wrappers import EncoderConfig, ObservationEncoder, observation_s
 
 __all__ = [
     "ALGORITHMS",
+    "LOCAL_LAYERS",
     "POLICY_DIR",
     "LoadedPolicy",
     "PolicyEnvMismatchError",
@@ -34,6 +35,7 @@ __all__ = [
     "PolicyNotFoundError",
     "companion_path",
     "load_policy",
+    "recorded_local_layer",
     "require_sb3",
     "describe_policy",
     "shipped_general_policy",
@@ -149,7 +151,26 @@ def _read_config(model_path: Path) -> tuple[dict[str, Any], Path]:
                 f"configuration {config_path} of model {model_path} lacks the field {key!r}; "
                 "it was not written by `dpf-gym train`"
             )
+    layer = config.get("local_layer")
+    if layer is not None and layer not in LOCAL_LAYERS:
+        raise PolicyFileError(
+            f"configuration {config_path} of model {model_path} records local_layer={layer!r}; "
+            f"known: {list(LOCAL_LAYERS)} (or no entry: the policy plays alone)"
+        )
     return config, config_path
+
+
+#: the local layers a policy's configuration may record as the one it plays through by
+#: default (``"local_layer"``); ``rl:safety_filter=false`` plays such a policy alone
+LOCAL_LAYERS: tuple[str, ...] = ("safety_filter",)
+
+
+def recorded_local_layer(model_path: str | Path) -> str | None:
+    """The local layer a policy's configuration records (``"local_layer"``: the one the
+    ``rl`` agent plays it through unless told otherwise; ``"safety_filter"``: the shared
+    velocity safety filter), or None: it plays alone. Reads only the configuration."""
+    config, _ = _read_config(Path(model_path))
+    return config.get("local_layer")
 
 
 def _shipped_configs(policy_dir: str | Path | None) -> list[tuple[dict[str, Any], Path]]:
@@ -181,7 +202,7 @@ def shipped_policies(policy_dir: str | Path | None = None) -> dict[str, Path]:
 
 
 #: the stem of the general policy the ``rl`` agent plays when several general ones are shipped
-DEFAULT_GENERAL_POLICY = "general_dagger"
+DEFAULT_GENERAL_POLICY = "general_ensemble"
 
 
 def shipped_general_policy(policy_dir: str | Path | None = None) -> Path | None:
@@ -277,6 +298,11 @@ class LoadedPolicy:
     def env_id(self) -> str:
         """The env id the policy was trained on (the first, for a general policy)."""
         return str(self.config["env_id"])
+
+    @property
+    def local_layer(self) -> str | None:
+        """The local layer the configuration records (:func:`recorded_local_layer`)."""
+        return self.config.get("local_layer")
 
     @property
     def general(self) -> bool:
