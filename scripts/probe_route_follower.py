@@ -1,6 +1,6 @@
 """What the route input alone achieves: a robot that only follows the static route direction
 that encoder versions 4 and 5 give the learned policy (unit speed along it), alone, through
-the shared safety filter, or as the preferred velocity of the ORCA layer; on tune seeds.
+the shared safety filter, or as the preferred velocity of the ORCA layer.
 
 It is the reference for the learned policy's correction: on a world where this beats the
 policy with the same layer, what the policy learnt on top of the route hurts there.
@@ -8,9 +8,11 @@ policy with the same layer, what the policy learnt on top of the route hurts the
     python scripts/probe_route_follower.py --episodes 50 --modes alone,filter,orca \
         --env Dynamic600x600-v0 --env "Random-v0:movingai_map=den312d:cell_cm=10"
 
-Seed ``i`` of the tune split plays on every world; episodes run in a process pool (the
-outcomes do not depend on ``--workers``). The encoder's configuration is the shipped general
-policy's (``--route-line-of-sight`` switches that one field on). No test seed is played.
+Seed ``i`` of the split plays on every world; episodes run in a process pool (the
+outcomes do not depend on ``--workers``). The encoder's configuration is the single DAgger
+policy's (``general_dagger``, version 4; ``--route-line-of-sight`` switches that one field on).
+Tune seeds unless ``--split`` says otherwise: the probe chooses nothing, and on ``test`` it
+is the no-learning reference beside a reported policy.
 """
 
 from __future__ import annotations
@@ -27,16 +29,17 @@ import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.agents.base import RobotFacts
 from dpf_gym.evaluation.env_specs import make_env
 from dpf_gym.evaluation.runner import agent_reset_info
-from dpf_gym.rl.policy import companion_path, shipped_general_policy
+from dpf_gym.rl.policy import companion_path, shipped_policy_by_stem
 from dpf_gym.rl.wrappers import EncoderConfig, ObservationEncoder
-from dpf_gym.seeds import split_seeds
+from dpf_gym.seeds import SPLITS, split_seeds
 
 MODES = ("alone", "filter", "orca")
 OUTCOMES = ("success", "collision", "stuck", "timeout")
 
 
 def _encoder_config(line_of_sight: bool) -> EncoderConfig:
-    config = json.loads(companion_path(shipped_general_policy(), "config").read_text())
+    model = shipped_policy_by_stem("general_dagger")
+    config = json.loads(companion_path(model, "config").read_text())
     return EncoderConfig.from_dict({**config["encoder"], "route_line_of_sight": line_of_sight})
 
 
@@ -70,8 +73,9 @@ def play(job: tuple[str, int, str, bool]) -> tuple[str, str, str]:
                 speed = robot.max_speed_cm_s
                 action = (layer.command(observation, action * speed) / speed).astype(np.float32)
             observation, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                return spec, mode, info["metrics"]["outcome"] if terminated else "timeout"
+            if terminated or truncated:  # outcomes as the runner names them
+                outcome = info["metrics"]["outcome"]
+                return spec, mode, outcome if terminated or outcome == "stuck" else "timeout"
     finally:
         env.close()
 
@@ -79,7 +83,8 @@ def play(job: tuple[str, int, str, bool]) -> tuple[str, str, str]:
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", action="append", required=True, help="env id or spec")
-    parser.add_argument("--episodes", type=int, default=50, help="tune seeds per world")
+    parser.add_argument("--episodes", type=int, default=50, help="seeds per world")
+    parser.add_argument("--split", default="tune", choices=sorted(SPLITS))
     parser.add_argument("--modes", default=",".join(MODES), help=f"from {MODES}")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument(
@@ -92,7 +97,7 @@ def main(argv: list[str]) -> int:
     unknown = [m for m in modes if m not in MODES]
     if unknown:
         parser.error(f"unknown modes {unknown}; valid: {list(MODES)}")
-    seeds = split_seeds("tune", args.episodes)
+    seeds = split_seeds(args.split, args.episodes)
     jobs = [
         (spec, int(seed), mode, args.route_line_of_sight)
         for spec in args.env
