@@ -697,6 +697,23 @@ def test_encoder_v4_route_alone_drives_the_static_map_without_a_collision() -> N
         assert info["metrics"]["outcome"] == "success", (seed, info["metrics"])
 
 
+def test_planning_the_route_at_reset_changes_no_encoding() -> None:
+    # the rl agent plans the route when the episode starts (not at its first action); the
+    # vectors must be those of an encoder that plans it lazily at the first encode
+    env = gym.make(DYNAMIC)
+    config = EncoderConfig.from_space(env.observation_space, 8.0, version=4)
+    early, lazy = ObservationEncoder(config), ObservationEncoder(config)
+    with pytest.raises(RuntimeError, match="reset"):
+        early.plan_route(env.reset(seed=0)[0])
+    observation, info = env.reset(seed=0)
+    early.reset(info)
+    early.plan_route(observation)
+    lazy.reset(info)
+    for _ in range(20):
+        np.testing.assert_array_equal(early.encode(observation), lazy.encode(observation))
+        observation, *_ = env.step(np.asarray(early.route_direction, np.float32))
+
+
 def test_encoder_v4_fields_round_trip_and_v3_writes_none_of_them() -> None:
     assert "route_lookahead_cm" in V4.to_dict()
     assert EncoderConfig.from_dict(V4.to_dict()) == V4

@@ -222,7 +222,7 @@ class RLAgent(Agent):
         from it (and the robot facts from ``info["robot"]``)."""
         if not self.params.allow_other_env and "map_prior" in info:
             self.policy.check_world(info["map_prior"])
-        self.policy.reset(info)
+        self.policy.reset(info, observation)  # the route is planned here, not at step 0
         params: RLParams = self.params  # type: ignore[assignment]
         if self.safety_filter:
             with self.offline():  # the planners' safe grid, at their default margin

@@ -14,6 +14,9 @@ Two measurements, both in this process:
    ``perf_counter`` over whole episodes (``--episodes`` seeds per env) on the static
    300x150 and dynamic 600x600 presets: median, 95th percentile and maximum, plus the reset
    (planning) time. Goal for D-PF: median <= 1 ms, never more than the 0.1 s control period.
+   The learned agent ``rl`` is timed too when stable-baselines3 is installed (the ``rl``
+   extra): the policy each id plays by default (on the 600x600 map the general ensemble
+   through the shared safety filter), with one torch thread; goal < 1 ms a step.
 
 Run with ``dpf-gym bench agents`` or ``python benchmarks/agent_speed.py``; ``--json PATH``
 also writes the figures as JSON.
@@ -36,8 +39,16 @@ from dpf_gym.agents.tracking import StaticMap
 from dpf_gym.planning import build_path_net, candidate_paths, distance_field
 
 PLANNERS = ("astar", "dijkstra", "pf", "dpf", "dpf_plus", "orca", "dwa", "dstar_lite")
+#: every agent this benchmark can time: the planners and the learned agent
+AGENT_CHOICES = (*PLANNERS, "rl")
 ENVS = ("dpf_gym/Static300x150-v0", "dpf_gym/Dynamic600x600-v0")
 PLAN_ENV = "dpf_gym/Dynamic600x600-v0"
+
+
+def _has_sb3() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("stable_baselines3") is not None
 
 
 def _median_ms(values: Sequence[float]) -> float:
@@ -141,7 +152,8 @@ def _run(env: gym.Env, agent, seed: int, steps: list[float], resets: list[float]
 def measure_steps(env_id: str, name: str, episodes: int) -> dict[str, float]:
     """Per-step decision times (ms) of one agent over whole episodes."""
     env = gym.make(env_id)
-    agent = make_agent(name, env.observation_space, env.action_space)
+    params = {"env_id": env_id} if name == "rl" else {}  # rl plays the policy shipped for it
+    agent = make_agent(name, env.observation_space, env.action_space, **params)
     # one untimed warm-up episode, so that every kernel (replanning included) is compiled or
     # loaded from numba's cache before timing: compilation happens once per installation
     _run(env, agent, 10_000, [], [])
@@ -167,9 +179,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--repeats", type=int, default=9, help="D-PF resets timed (seeds)")
     parser.add_argument("--episodes", type=int, default=3, help="episodes per agent and env")
-    parser.add_argument("--agents", nargs="+", default=list(PLANNERS), choices=PLANNERS)
+    parser.add_argument(
+        "--agents", nargs="+", default=None, choices=AGENT_CHOICES, help="default: all"
+    )
     parser.add_argument("--json", default=None, help="also write the figures to this file")
     args = parser.parse_args(list(argv) if argv is not None else None)
+    if args.agents is None:
+        args.agents = [*PLANNERS, *(("rl",) if _has_sb3() else ())]
 
     plan = measure_initial_plan(args.repeats)
     print(f"D-PF initial plan on {PLAN_ENV} (median of {args.repeats} seeds)")

@@ -310,10 +310,16 @@ class LoadedPolicy:
         any world whose observation shapes fit, so no env id or world check refuses it."""
         return bool(self.config.get("general", False))
 
-    def reset(self, info: Mapping[str, Any]) -> None:
+    def reset(
+        self, info: Mapping[str, Any], observation: Mapping[str, np.ndarray] | None = None
+    ) -> None:
         """Start an episode from the env's reset ``info`` (the encoder reads ``map_prior`` and
-        ``robot`` for version 3; a no-op for versions 1 and 2)."""
+        ``robot`` for version 3; a no-op for versions 1 and 2). With the first
+        ``observation``, the route to its goal is planned here (versions 4 and 5) rather than
+        at the first action."""
         self.encoder.reset(info)
+        if observation is not None:
+            self.encoder.plan_route(observation)
 
     def check_env_id(self, env_id: str) -> None:
         """Raise :class:`PolicyEnvMismatchError` unless the policy was trained on ``env_id``

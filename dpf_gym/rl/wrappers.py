@@ -468,6 +468,13 @@ class ObservationEncoder:
         if wrong:
             raise ValueError("observation shapes do not match the encoder: " + "; ".join(wrong))
 
+    def plan_route(self, observation: Mapping[str, np.ndarray]) -> None:
+        """Compute the route's field to the observation's goal now (versions 4 and 5; a no-op
+        otherwise), so that the first :meth:`encode` of an episode costs what the others do.
+        The encoding is the same either way: the field is computed once per goal."""
+        if self._route is not None:
+            self._route.plan(np.asarray(observation["goal"], dtype=np.float64))
+
     def encode(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         """Encode one observation (a dpf_gym Dict observation) into the flat vector."""
         cfg = self.config
@@ -689,11 +696,10 @@ class _RouteGuide:
         row = int(math.floor((xy[1] - self._origin[1]) / self._resolution))
         return min(max(row, 0), n_rows - 1), min(max(col, 0), n_cols - 1)
 
-    def guide(self, position: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray | None, float]:
-        """(unit direction to the look-ahead point, cost-to-go), or (None, 0) where the
-        robot's cell (or the goal's) has no finite cost (touching a block)."""
-        from dpf_gym.planning.search import descend_into, distance_field
-        from dpf_gym.planning.smoothing import farthest_visible
+    def plan(self, goal: np.ndarray) -> None:
+        """The route's cost-to-go field to ``goal`` (one compiled Dijkstra field), unless the
+        goal's cell is the one it was computed for."""
+        from dpf_gym.planning.search import distance_field
 
         if self._free is None:
             raise RuntimeError("encoder version 4: call reset(info) before encoding")
@@ -705,6 +711,14 @@ class _RouteGuide:
                 if self._free[goal_cell]
                 else None
             )
+
+    def guide(self, position: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray | None, float]:
+        """(unit direction to the look-ahead point, cost-to-go), or (None, 0) where the
+        robot's cell (or the goal's) has no finite cost (touching a block)."""
+        from dpf_gym.planning.search import descend_into
+        from dpf_gym.planning.smoothing import farthest_visible
+
+        self.plan(goal)
         if self._field is None:
             return None, 0.0
         row, col = self._cell(position)
