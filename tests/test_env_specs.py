@@ -267,3 +267,36 @@ def test_explain_replays_a_spec_failure_without_a_mismatch(spec_run, capsys):
     ]
     assert all(e["replay_matches"] for e in explained)
     assert all((out / e["picture"]).exists() for e in explained)
+
+
+# -- scenario files ---------------------------------------------------------------------------
+CORRIDOR = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "corridor.yaml"
+
+
+def test_a_scenario_spec_needs_its_file_and_an_unknown_id_names_it():
+    with pytest.raises(EnvSpecError, match="scenario=FILE.yaml"):
+        parse_env_spec("Scenario-v0")
+    with pytest.raises(EnvSpecError, match="Scenario-v0") as caught:
+        parse_env_spec("Nowhere-v0")
+    assert "dpf_gym/Scenario-v0" in str(caught.value)  # listed among the valid ids
+    with pytest.raises(EnvSpecError, match="refuses option 'scenario'"):
+        parse_env_spec("Scenario-v0:scenario=/no/such/world.yaml")
+
+
+def test_compare_runs_a_scenario_file_as_gym_make_plays_it(tmp_path):
+    # a YAML world is compared like any id: named by its spec, each episode the one that
+    # gym.make("dpf_gym/Scenario-v0", scenario=FILE) gives at that seed
+    from dpf_gym.evaluation.runner import run_episode
+
+    spec = f"Scenario-v0:scenario={CORRIDOR}"
+    out = tmp_path / "results"
+    assert main(["compare", "--env", spec, "--agents", "astar", "--episodes", "2", "--out",
+                 str(out), "--workers", "1", "--quiet", "--no-figures"]) == 0  # fmt: skip
+    records = read_records(out / "records.csv")
+    assert {r.env_id for r in records} == {f"dpf_gym/{spec}"}
+    assert len(records) == 2
+    again = run_episode("dpf_gym/Scenario-v0", "astar", records[0].seed,
+                        env_kwargs={"scenario": str(CORRIDOR)})  # fmt: skip
+    assert dataclasses.replace(again, env_id=records[0].env_id).without_timing() == (
+        records[0].without_timing()
+    )

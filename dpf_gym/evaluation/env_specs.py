@@ -5,6 +5,11 @@ so agents can be compared on held-out worlds without registering a new id::
 
     Random-v0:movingai_map=den312d:cell_cm=10
     Random-v0:static_density=0.2:n_moving=6
+    Scenario-v0:scenario=examples/scenarios/corridor.yaml
+
+A YAML scenario file plays as ``Scenario-v0:scenario=PATH`` (or a bundled scenario's name);
+the file is read again by every process that runs an episode, so it must stay where it is
+and unchanged for as long as a run (and its resume) lasts.
 
 ``dpf_gym/`` may be left out of the id. Values are typed as in agent specs
 (:func:`dpf_gym.agents.parse_agent_spec`): ``true``/``false``, ``none``, integers, floats,
@@ -123,14 +128,15 @@ def format_spec_value(value: Any) -> str:
 
 
 def _resolve_id(name: str, spec: str) -> str:
-    from dpf_gym import ENV_IDS
+    from dpf_gym import ENV_IDS, SCENARIO_ENV_ID
 
-    valid = list(ENV_IDS)
+    valid = [*ENV_IDS, SCENARIO_ENV_ID]
     for candidate in (name, f"{_PREFIX}{name}"):
         if candidate in valid:
             return candidate
     raise EnvSpecError(
-        f"unknown env id {name!r} in env spec {spec!r}; valid env ids: {', '.join(valid)}"
+        f"unknown env id {name!r} in env spec {spec!r}; valid env ids: {', '.join(valid)} "
+        "(Scenario-v0 with scenario=FILE.yaml or a bundled scenario's name)"
     )
 
 
@@ -204,6 +210,14 @@ def parse_env_spec(spec: str, validate: bool = True) -> EnvSpec:
             refused with its reason (for an unknown key, the valid option names).
     """
     parsed = split_env_spec(spec)
+    from dpf_gym import SCENARIO_ENV_ID
+
+    if parsed.env_id == SCENARIO_ENV_ID and "scenario" not in parsed.kwargs:
+        raise EnvSpecError(
+            f"env spec {spec!r}: {SCENARIO_ENV_ID} needs the scenario to load: write "
+            "Scenario-v0:scenario=FILE.yaml (a path) or Scenario-v0:scenario=NAME (a bundled "
+            "one; dpf-gym envs lists them)"
+        )
     if validate and parsed.options:
         import gymnasium as gym
 
