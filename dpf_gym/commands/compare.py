@@ -36,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         metavar="SPEC",
         help="env id, or env spec ID:KEY=VALUE[:KEY=VALUE...] with gym.make options (e.g. "
-        "Random-v0:movingai_map=den312d:cell_cm=10; values typed as in agent specs, lists "
+        "Random-v0:movingai_map=den312d:cell_cm=10, or a YAML world as "
+        "Scenario-v0:scenario=FILE.yaml; values typed as in agent specs, lists "
         "as [4,12]; checked before any episode runs); repeatable; 'dpf_gym/' may be left "
         "out. Records name it by its canonical spec (dpf_gym/ID, options sorted by key). "
         "Default: the paper's Static300x150-v0 and Dynamic600x600-v0",
