@@ -300,3 +300,24 @@ def test_compare_runs_a_scenario_file_as_gym_make_plays_it(tmp_path):
     assert dataclasses.replace(again, env_id=records[0].env_id).without_timing() == (
         records[0].without_timing()
     )
+
+
+def test_a_resume_refuses_a_scenario_file_that_changed(tmp_path, capsys):
+    import shutil
+
+    world = tmp_path / "world.yaml"
+    shutil.copy(CORRIDOR, world)
+    out = tmp_path / "results"
+    args = ["compare", "--env", f"Scenario-v0:scenario={world}", "--agents", "astar",
+            "--episodes", "1", "--out", str(out), "--workers", "1", "--quiet",
+            "--no-figures"]  # fmt: skip
+    assert main(args) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert list(config["world_files"].values())[0].startswith("sha256:")
+    assert main(args) == 0  # unchanged: resumes, nothing new
+    text = world.read_text()
+    assert "jitter_cm: 5" in text
+    world.write_text(text.replace("jitter_cm: 5", "jitter_cm: 2"))
+    assert main(args) == 2
+    error = capsys.readouterr().err
+    assert "scenario files' contents" in error and "another configuration" in error

@@ -9,7 +9,8 @@ so agents can be compared on held-out worlds without registering a new id::
 
 A YAML scenario file plays as ``Scenario-v0:scenario=PATH`` (or a bundled scenario's name);
 the file is read again by every process that runs an episode, so it must stay where it is
-and unchanged for as long as a run (and its resume) lasts.
+for as long as a run (and its resume) lasts; a comparison records its sha256 and a resume
+refuses a changed file (:func:`dpf_gym.evaluation.plan.scenario_file_digest`).
 
 ``dpf_gym/`` may be left out of the id. Values are typed as in agent specs
 (:func:`dpf_gym.agents.parse_agent_spec`): ``true``/``false``, ``none``, integers, floats,

@@ -144,6 +144,9 @@ class ComparePlan:
     #: ``policies[env_id][agent]``: which trained policy a learned agent plays on an env
     #: (:func:`policy_ran`): a resume must find the same ones, and the report names them
     policies: dict[str, dict[str, str]] = field(default_factory=dict)
+    #: ``world_files[env_id]``: the sha256 of the YAML scenario file an env spec plays
+    #: (``Scenario-v0:scenario=PATH``): a resume must find the file unchanged
+    world_files: dict[str, str] = field(default_factory=dict)
 
     def seeds(self, env_id: str) -> list[int]:
         """The seeds every agent meets on ``env_id``: ``episodes`` seeds of the split from
@@ -182,6 +185,7 @@ class ComparePlan:
             "seed": "seed",
             "agents_by_env": "agents that run on each env",
             "policies": "trained policies the learned agents play",
+            "world_files": "the scenario files' contents (sha256)",
         }
 
     def to_json(self) -> dict[str, Any]:
@@ -196,7 +200,27 @@ class ComparePlan:
             "agents_by_env": {env_id: list(self.agents_by_env[env_id]) for env_id in self.env_ids},
             # only when a learned agent runs, so other runs' configurations stay as they were
             **({"policies": self.policies} if self.policies else {}),
+            **({"world_files": self.world_files} if self.world_files else {}),
         }
+
+
+def scenario_file_digest(env_id: str) -> str | None:
+    """``"sha256:..."`` of the YAML file an env spec ``Scenario-v0:scenario=...`` plays (a
+    path, or a bundled scenario's name); None for any other env."""
+    import hashlib
+    from pathlib import Path
+
+    from dpf_gym import SCENARIO_ENV_ID
+    from dpf_gym.evaluation.env_specs import split_env_spec
+
+    spec = split_env_spec(env_id)
+    if spec.env_id != SCENARIO_ENV_ID:
+        return None
+    from dpf_gym.envs.scenario_env import resolve_scenario
+
+    path = resolve_scenario(spec.kwargs["scenario"]).path
+    assert path is not None  # loaded from a file
+    return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 # -- names ---------------------------------------------------------------------------------
@@ -421,6 +445,11 @@ def make_plan(
                 skipped.setdefault(env_id, {})[agent] = reason
                 note(f"note: skipping agent {agent!r} on {env_id}: {reason}")
         agents_by_env[env_id] = tuple(runnable)
+    world_files = {
+        env_id: digest
+        for env_id in resolved_envs
+        if (digest := scenario_file_digest(env_id)) is not None
+    }
     if not any(agents_by_env.values()):
         raise CompareError("none of the requested agents can run on the requested envs")
     return ComparePlan(
@@ -432,6 +461,7 @@ def make_plan(
         skipped=skipped,
         split=split,
         policies=policies,
+        world_files=world_files,
     )
 
 
