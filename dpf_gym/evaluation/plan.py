@@ -225,7 +225,8 @@ def scenario_file_digest(env_id: str) -> str | None:
 
 # -- names ---------------------------------------------------------------------------------
 def valid_env_ids() -> list[str]:
-    """The env ids a comparison accepts: dpf_gym's registered ids."""
+    """dpf_gym's preset and random ids: what a sweep takes (a comparison takes env specs of
+    these and of ``Scenario-v0``, :mod:`dpf_gym.evaluation.env_specs`)."""
     from dpf_gym import ENV_IDS
 
     return list(ENV_IDS)
