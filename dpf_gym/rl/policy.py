@@ -206,7 +206,7 @@ DEFAULT_GENERAL_POLICY = "general_ensemble"
 
 
 def shipped_general_policy(policy_dir: str | Path | None = None) -> Path | None:
-    """The shipped map-general policy (encoder version 3 or 4, trained over several worlds),
+    """The shipped map-general policy (encoder version 3, 4 or 5, trained over several worlds),
     or None when none is shipped. With several, :data:`DEFAULT_GENERAL_POLICY` when it is
     among them, else the first by file name (``rl:policy=STEM`` plays another)."""
     general = [path for config, path in _shipped_configs(policy_dir) if config.get("general")]

@@ -78,7 +78,8 @@ it makes the learned part a local planner that follows a global route, the usual
 learned navigation (CrowdNav and navground-learning give the policy a goal or a waypoint).
 Its default patch is 16 x 16 cells of 8 cm (the same 128 cm, a quarter of the inputs).
 
-``EncoderConfig.route_line_of_sight`` (off in the shipped policy) points the route direction
+``EncoderConfig.route_line_of_sight`` (off in ``general_dagger``, on in ``general_ensemble``,
+the general policy ``rl`` plays) points the route direction
 at the farthest descent point within the look-ahead that the robot reaches in a straight line
 with 1 cm to spare (:func:`dpf_gym.planning.smoothing.farthest_visible`, compiled), not at the
 descent's end: through a 25 cm door the chord to the end cuts the door's corner, and a 20 cm
@@ -238,10 +239,10 @@ class EncoderConfig:
         route_lookahead_cm: version 4: how far along the static route its direction points.
         route_line_of_sight: versions 4 and 5: point the route direction at the farthest
             point of the look-ahead descent that the robot's centre reaches in a straight
-            line with 1 cm to spare beyond its radius, not at the descent's end. Off (the
-            shipped policy's encoding), the chord to the end cuts the corners of doors only
+            line with 1 cm to spare beyond its radius, not at the descent's end. Off (as
+            ``general_dagger`` encodes), the chord to the end cuts the corners of doors only
             a little wider than the robot; see the module docstring. Written to a
-            configuration only when on.
+            configuration only when on (``general_ensemble``'s has it).
     """
 
     map_width_cm: float
