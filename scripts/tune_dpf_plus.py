@@ -2,7 +2,10 @@
 
 Runs agent specs on the first N seeds of the ``tune`` split of one env id and prints, per
 spec, successes, collisions, stuck episodes and, over the successes, the mean travel time
-(T, s), length (L, cm), smoothness (sm, rad/m), plus SPL over all. No test seed is used.
+(T, s), length (L, cm), smoothness (sm, rad/m), plus SPL over all. With ``oracle`` among the
+specs (it runs first), each other spec also gets ``T/or``: its travel time over the oracle's
+on the same seed, mean over its successes (the ratio ``dpf-gym compare`` reports). No test
+seed is used.
 
     python scripts/tune_dpf_plus.py dpf_gym/Dynamic600x600-v0 50 dpf dpf_plus \
         dpf_plus:replan=false dpf_plus:switching=false:replan=false
@@ -39,14 +42,21 @@ def main(argv: list[str]) -> None:
     env_id = env_spec.name
     env = gym.make(env_spec.env_id, **env_spec.kwargs)
     print(f"# {env_id}, the first {n} tune seeds", flush=True)
+    if "oracle" in specs:
+        specs = ["oracle"] + [spec for spec in specs if spec != "oracle"]
+    oracle_time: dict[int, float] = {}
     for spec in specs:
         records = [run_episode(env_id, spec, s, env=env) for s in split_seeds("tune", n)]
         ok = [r for r in records if r.outcome == "success"]
+        if spec == "oracle":
+            oracle_time = {r.seed: r.travel_time_s for r in ok}
+        ratios = [r.travel_time_s / oracle_time[r.seed] for r in ok if r.seed in oracle_time]
+        ratio = f" T/or {np.mean(ratios):.3f}" if ratios and spec != "oracle" else ""
         print(
             f"{spec:55s} ok {len(ok)}/{n} coll {_count(records, 'collision')} "
             f"stuck {_count(records, 'stuck')} T {_mean(ok, 'travel_time_s'):.1f} "
             f"L {_mean(ok, 'path_length_cm'):.1f} sm {_mean(ok, 'smoothness'):.2f} "
-            f"spl {np.mean([r.spl for r in records]):.3f}",
+            f"spl {np.mean([r.spl for r in records]):.3f}{ratio}",
             flush=True,
         )
 

@@ -63,7 +63,8 @@ class SearchParams(SafetyParams):
     Attributes:
         margin_cm: extra inflation of the static map beyond the robot radius (cm).
         lookahead_cm: tracker look-ahead (cm).
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down (cm).
+        slowdown_radius_cm: arc length before the goal over which the speed ramps down (cm;
+            0, the default: full speed into the goal, see :mod:`dpf_gym.agents.tracking`).
         speed_fraction: cruising speed as a fraction of the env's maximum speed.
         smooth: shortcut the grid path (line of sight on the inflated grid).
         replan: ``"never"`` (blind to moving bodies, as in the paper) or ``"on_block"``.
@@ -78,7 +79,7 @@ class SearchParams(SafetyParams):
 
     margin_cm: float = 2.0
     lookahead_cm: float = 12.0
-    slowdown_radius_cm: float = 15.0
+    slowdown_radius_cm: float = 0.0
     speed_fraction: float = 1.0
     smooth: bool = True
     replan: Literal["never", "on_block"] = "never"

@@ -119,7 +119,9 @@ class DPFParams(SafetyParams):
         k_attr_per_cm: attraction gain toward the look-ahead point (1/cm).
         local_static_d0_cm: influence distance of static blocks in the local controller.
         lookahead_cm: tracker look-ahead along the path.
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down.
+        slowdown_radius_cm: arc length before the goal over which the speed ramps down (0,
+            the default: full speed into the goal, as the paper's normalised force; see
+            :mod:`dpf_gym.agents.tracking`).
         speed_fraction: cruising speed as a fraction of the env's maximum speed.
         block_horizon_cm: path length ahead checked for blocking bodies.
         block_margin_cm: clearance to a body's predicted disc that still counts as blocking.
@@ -214,7 +216,7 @@ class DPFParams(SafetyParams):
     k_attr_per_cm: float = 0.1
     local_static_d0_cm: float = 4.0
     lookahead_cm: float = 12.0
-    slowdown_radius_cm: float = 15.0
+    slowdown_radius_cm: float = 0.0
     speed_fraction: float = 1.0
     block_horizon_cm: float = 120.0
     block_margin_cm: float = 4.0

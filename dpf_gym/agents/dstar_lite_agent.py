@@ -66,7 +66,8 @@ class DStarLiteParams(SafetyParams):
     Attributes:
         margin_cm: extra inflation of the static map beyond the robot radius (cm).
         lookahead_cm: tracker look-ahead (cm).
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down (cm).
+        slowdown_radius_cm: arc length before the goal over which the speed ramps down (cm;
+            0, the default: full speed into the goal, see :mod:`dpf_gym.agents.tracking`).
         speed_fraction: cruising speed as a fraction of the env's maximum speed.
         smooth: shortcut each grid path on the stamped grid.
         body_margin_cm: clearance added to a perceived body's stamp beyond the robot radius
@@ -84,7 +85,7 @@ class DStarLiteParams(SafetyParams):
     safety_filter: bool = True
     margin_cm: float = 2.0
     lookahead_cm: float = 12.0
-    slowdown_radius_cm: float = 15.0
+    slowdown_radius_cm: float = 0.0
     speed_fraction: float = 1.0
     smooth: bool = True
     body_margin_cm: float = 3.0

@@ -1,8 +1,9 @@
 """Plain artificial potential field (Khatib 1986), the reactive baseline that Dynamic D-PF fixes.
 
 The robot moves along the normalised total force (the paper's Algorithm 2, corrected as
-DESIGN.md's errata say), at ``speed_fraction`` of the maximum speed, slowing down within
-``slowdown_radius_cm`` of the goal:
+DESIGN.md's errata say), at ``speed_fraction`` of the maximum speed (the paper normalises
+the force to magnitude 1), slowing down within ``slowdown_radius_cm`` of the goal only if
+that is set (0 by default; see :mod:`dpf_gym.agents.tracking` for why):
 
 * attraction to the goal, the standard conic-quadratic form (Choset et al., *Principles of
   Robot Motion*, 2005, sec. 4.1): ``F_att = k_attr * (goal - x)`` within
@@ -64,7 +65,7 @@ class PotentialFieldParams(SafetyParams):
         d0_cm: influence distance of the repulsion (surface clearance, cm).
         rho_min_cm: floor of the clearance in the force (keeps it finite on contact).
         speed_fraction: cruising speed as a fraction of the env's maximum speed.
-        slowdown_radius_cm: distance to the goal over which the speed ramps down.
+        slowdown_radius_cm: distance to the goal over which the speed ramps down (0: none).
         stuck_window_s: time window of the local-minimum test (s).
         min_progress_cm: progress toward the goal the window must show (cm).
 
@@ -77,7 +78,7 @@ class PotentialFieldParams(SafetyParams):
     d0_cm: float = 30.0
     rho_min_cm: float = 0.5
     speed_fraction: float = 1.0
-    slowdown_radius_cm: float = 15.0
+    slowdown_radius_cm: float = 0.0
     stuck_window_s: float = 5.0
     min_progress_cm: float = 5.0
 

@@ -12,8 +12,14 @@ how they plan. Each control step the tracker
    cell, so that every point of a free segment keeps the robot's disc off the blocks), the
    look-ahead is halved until the segment is free; if none is free the carrot is the
    robot's projection onto the path (drive back onto it);
-4. sets the speed: full speed (``speed_fraction`` of the maximum), falling linearly to
-   ``min_speed_fraction`` within ``slowdown_radius_cm`` of the goal (arc length left).
+4. sets the speed: full speed (``speed_fraction`` of the maximum); with
+   ``slowdown_radius_cm > 0`` it falls linearly to ``min_speed_fraction`` within that arc
+   length of the goal. The default is no ramp (0): the env ends the episode once the robot
+   is within ``goal_tolerance_cm`` (5 cm) of the goal, a disc that a robot moving at most
+   0.8 cm per step cannot overshoot, and the oracle, the yardstick of every time ratio,
+   drives into it at full speed (so did the paper's D-PF: its force is normalised to
+   magnitude 1). The 15 cm ramp of earlier releases cost every tracker agent about 0.8 s
+   per episode at equal success (docs/tuning_dpf_plus.md, 12i).
 
 The action is ``speed * unit(carrot - position)``; the env multiplies it by its maximum
 speed (8 cm/s by default) and clips it to the unit disc. All the geometry runs in one
@@ -260,7 +266,8 @@ class PathTracker:
 
     Args:
         lookahead_cm: distance of the carrot along the path ahead of the robot's projection.
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down.
+        slowdown_radius_cm: arc length before the goal over which the speed ramps down
+            (0: none, full speed into the goal; see the module docstring).
         min_speed_fraction: the speed (fraction of the maximum) at the goal.
         speed_fraction: the cruising speed (fraction of the maximum).
         window_cm: arc window around the last projection searched each step.
@@ -269,7 +276,7 @@ class PathTracker:
     def __init__(
         self,
         lookahead_cm: float = 12.0,
-        slowdown_radius_cm: float = 15.0,
+        slowdown_radius_cm: float = 0.0,
         min_speed_fraction: float = 0.3,
         speed_fraction: float = 1.0,
         window_cm: float = 40.0,
