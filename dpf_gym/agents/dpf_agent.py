@@ -1050,6 +1050,12 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        1186 on 300x150). Static300x150, Random-v0 and the dense-block family, 200 tune
        seeds each: the same successes. Ablation: ``dpf_plus:join_range_cm=0``.
 
+    Since issue 12i every tracker agent, ``dpf`` included, drives into the goal at full
+    speed (``slowdown_radius_cm=0``; see :mod:`dpf_gym.agents.tracking`): the same successes
+    on 200-400 tune seeds per map and about 0.8 s less per episode for every agent alike
+    (``dpf_plus`` on 300x150, 400 tune seeds: 1.131 -> 1.112 x the oracle's time). The
+    times quoted above were measured with the old 15 cm ramp.
+
     The result, against the 200-seed tune baselines (before 8.): 600x600 194/200 (orca 189, oracle
     200), T 103.6 s (oracle 97.3), 793 cm, smoothness 1.01 rad/m; 300x150 194/200 (orca
     180, oracle 200), T 44.8 s (oracle 40.3; 1.11x), smoothness 2.16 rad/m (median 1.39;
