@@ -23,6 +23,7 @@ import numpy as np
 
 import dpf_gym  # noqa: F401
 from dpf_gym.evaluation.env_specs import parse_env_spec
+from dpf_gym.evaluation.oracle_join import ORACLE_AGENT, join_oracle, yardstick
 from dpf_gym.evaluation.runner import run_episode
 from dpf_gym.seeds import split_seeds
 
@@ -42,16 +43,18 @@ def main(argv: list[str]) -> None:
     env_id = env_spec.name
     env = gym.make(env_spec.env_id, **env_spec.kwargs)
     print(f"# {env_id}, the first {n} tune seeds", flush=True)
-    if "oracle" in specs:
-        specs = ["oracle"] + [spec for spec in specs if spec != "oracle"]
-    oracle_time: dict[int, float] = {}
+    if ORACLE_AGENT in specs:
+        specs = [ORACLE_AGENT] + [spec for spec in specs if spec != ORACLE_AGENT]
+    oracle_records = []
     for spec in specs:
         records = [run_episode(env_id, spec, s, env=env) for s in split_seeds("tune", n)]
         ok = [r for r in records if r.outcome == "success"]
-        if spec == "oracle":
-            oracle_time = {r.seed: r.travel_time_s for r in ok}
-        ratios = [r.travel_time_s / oracle_time[r.seed] for r in ok if r.seed in oracle_time]
-        ratio = f" T/or {np.mean(ratios):.3f}" if ratios and spec != "oracle" else ""
+        ratio = ""
+        if spec == ORACLE_AGENT:
+            oracle_records = records
+        elif oracle_records:
+            ratios = yardstick(join_oracle(oracle_records + records), env_id)[spec]
+            ratio = f" T/or {ratios['time_ratio_mean']:.3f}"
         print(
             f"{spec:55s} ok {len(ok)}/{n} coll {_count(records, 'collision')} "
             f"stuck {_count(records, 'stuck')} T {_mean(ok, 'travel_time_s'):.1f} "
