@@ -343,7 +343,8 @@ def test_dpf_plus_defaults_and_ablation():
     # the documented ablation spec of every departure gives back dpf's parameters exactly
     spec = (
         "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
-        "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0"
+        "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:"
+        "block_predict_s=none"
     )
     env = gym.make(STATIC)
     agent = make_agent(spec, env.observation_space, env.action_space)
@@ -361,3 +362,41 @@ def test_bad_switch_after_named():
 def test_bad_switch_cost_named(field, value):
     with pytest.raises(ValueError, match=field):
         DPFParams(**{field: value})
+
+
+# --------------------------------------------------------------------------- block_predict_s
+
+
+def _blocked_by_a_body_rushing_at_the_route(spec: str) -> bool:
+    """Whether ``spec`` counts its route as blocked by one body 40 cm to the side of the
+    route point 16 cm ahead (reached in 2 s at 8 cm/s), heading straight at it at 20 cm/s:
+    the body is on the route in 2 s, and 30 cm from it after 0.5 s."""
+    env = gym.make(STATIC)
+    obs, info = env.reset(seed=0)
+    agent = make_agent(spec, env.observation_space, env.action_space)
+    agent.reset(obs, agent_reset_info(info, agent))
+    samples, arcs = agent._route.samples.ahead(0.0, 40.0)
+    i = int(np.argmin(np.abs(arcs - 16.0)))
+    tangent = samples[i + 1] - samples[i - 1]
+    normal = np.array([-tangent[1], tangent[0]]) / np.hypot(*tangent)
+    observation = {key: value.copy() for key, value in obs.items()}
+    body = samples[i] + 40.0 * normal
+    observation["obstacles_rel_pos"][0] = body - observation["position"]
+    observation["obstacles_vel"][0] = -20.0 * normal
+    observation["obstacles_radius"][0] = 5.0
+    observation["obstacles_mask"][0] = 1.0
+    return agent._blocked(observation, agent._route, agent._tracker.progress_cm)
+
+
+def test_block_predict_s_caps_the_prediction_of_the_blocking_test_alone():
+    assert _blocked_by_a_body_rushing_at_the_route("dpf")  # predict_s = 2 s reaches the route
+    assert not _blocked_by_a_body_rushing_at_the_route("dpf:block_predict_s=0.5")
+    assert _blocked_by_a_body_rushing_at_the_route("dpf:block_predict_s=2:predict_s=0.5")
+    assert DPFParams().block_predict_s is None  # dpf: the one predict_s, as before
+    assert DPFPlusParams().block_predict_s == 1.0
+
+
+@pytest.mark.parametrize("value", [-0.5, "soon"])
+def test_bad_block_predict_s_named(value):
+    with pytest.raises((ValueError, TypeError), match="block_predict_s"):
+        DPFParams(block_predict_s=value)

@@ -126,6 +126,11 @@ class DPFParams(SafetyParams):
         block_horizon_cm: path length ahead checked for blocking bodies.
         block_margin_cm: clearance to a body's predicted disc that still counts as blocking.
         predict_s: cap of the constant-velocity prediction of perceived bodies (s).
+        block_predict_s: the cap in the blocking test alone, the test that starts a
+            re-evaluation of the routes (``block_horizon_cm`` ahead; see "Switching" above);
+            None: ``predict_s``. A shorter cap counts a body as blocking only once it is
+            about to reach the route, not where a longer straight-line extrapolation
+            puts it.
         switch_hysteresis_cm: how much cheaper an alternative must be to switch.
         switch_after_s: with ``switching``: re-evaluate the alternatives only while the robot
             is stalled: over the last ``switch_after_s`` seconds (none of them after a
@@ -221,6 +226,7 @@ class DPFParams(SafetyParams):
     block_horizon_cm: float = 120.0
     block_margin_cm: float = 4.0
     predict_s: float = 2.0
+    block_predict_s: float | None = None
     switch_hysteresis_cm: float = 20.0
     switch_after_s: float = 0.0
     reevaluate_s: float = 0.5
@@ -302,6 +308,11 @@ class DPFParams(SafetyParams):
                 raise ValueError(
                     f"{owner}.{name}={value!r} must be {bounds} (or none: the orca agent's default)"
                 )
+        cap = self.block_predict_s
+        if cap is not None and not (isinstance(cap, (int, float)) and cap >= 0):
+            raise ValueError(
+                f"{owner}.block_predict_s={cap!r} must be >= 0 (s), or none for predict_s"
+            )
         for name in ("orca_smoothing", "yield_speed_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < 1):
@@ -795,7 +806,7 @@ class DynamicDPFAgent(Agent):
             self._map.robot_radius_cm,
             params.block_margin_cm,
             self._speed_cm_s,
-            params.predict_s,
+            params.predict_s if params.block_predict_s is None else params.block_predict_s,
         )
         return index >= 0
 
@@ -948,6 +959,7 @@ class DPFPlusParams(DPFParams):
     yield_max_s: float = 2.0
     orca_time_horizon_s: float = 5.0
     join_range_cm: float = 150.0
+    block_predict_s: float | None = 1.0
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -956,7 +968,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
-    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0`` is ``dpf``). Departures, each
+    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none``
+    is ``dpf``). Departures, each
     measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -1049,6 +1062,20 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
        wider search on every re-evaluation; ``max_link_cm=150``, longer links too: the same
        1186 on 300x150). Static300x150, Random-v0 and the dense-block family, 200 tune
        seeds each: the same successes. Ablation: ``dpf_plus:join_range_cm=0``.
+
+    10. ``block_predict_s=1`` (``dpf``: ``predict_s``, 2 s): the blocking test that starts
+        a re-evaluation of the routes extrapolates the bodies' constant velocity for at
+        most 1 s instead of 2, so a body counts as blocking only once it is about to
+        reach the route, and the robot weighs a switch less often for a body that would
+        turn or pass first (not traced episode by episode). 1200 tune seeds per map (with the goal ramp gone, below):
+        300x150 1186 -> 1188/1200, time 1.109 -> 1.087 x the oracle's, smoothness 2.37 ->
+        2.10 rad/m; 600x600 1184 -> 1183/1200, T 103.3 -> 103.4 s (0.5 s: 1188 and
+        1182, 1.089 and 2.12 on 300x150; 1.5 s on 400 seeds: 398/400, 1.103, 2.29).
+        Random-v0 and the dense-block family, 200 tune seeds: 180 -> 179 and 161 -> 163.
+        The cap of the yield test and of eq. 6 at reset stays 2 s (the yield test's at 1 s:
+        300x150 395/400 against 397; ``predict_s=1``, every cap at 1 s: 600x600 385/400
+        against 396).
+        Ablation: ``dpf_plus:block_predict_s=none``.
 
     Since issue 12i every tracker agent, ``dpf`` included, drives into the goal at full
     speed (``slowdown_radius_cm=0``; see :mod:`dpf_gym.agents.tracking`): the same successes
