@@ -1067,8 +1067,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
         a re-evaluation of the routes extrapolates the bodies' constant velocity for at
         most 1 s instead of 2, so a body counts as blocking only once it is about to
         reach the route, and the robot weighs a switch less often for a body that would
-        turn or pass first (not traced episode by episode). 1200 tune seeds per map (with the goal ramp gone, below):
-        300x150 1186 -> 1188/1200, time 1.110 -> 1.087 x the oracle's, smoothness 2.37 ->
+        turn or pass first (not traced episode by episode). 1200 tune seeds per map
+        (with the goal ramp gone, below): 300x150 1186 -> 1188/1200, time 1.110 -> 1.087 x the oracle's, smoothness 2.37 ->
         2.10 rad/m; 600x600 1184 -> 1183/1200, T 103.3 -> 103.4 s (0.5 s: 1188 and
         1182, 1.089 and 2.12 on 300x150; 1.5 s on 400 seeds: 398/400, 1.103, 2.29).
         Random-v0 and the dense-block family, 200 tune seeds: 180 -> 179 and 161 -> 163.
