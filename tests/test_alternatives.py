@@ -19,7 +19,9 @@ from dpf_gym.grid import inflate, make_map_prior
 from dpf_gym.planning import (
     distance_field,
     first_conflict,
+    polyline_length,
     repulsive_potential,
+    resample_polyline,
     segment_is_free,
     shortcut_path,
     shortest_path,
@@ -150,6 +152,45 @@ def test_path_net_links_free_and_on_their_paths(scenario):
             at_arc = np.array([np.interp(arc, cum, path[:, 0]), np.interp(arc, cum, path[:, 1])])
             np.testing.assert_allclose(at_arc, end, atol=1e-6)
         assert net.length_cm[k] == pytest.approx(np.hypot(*(net.to_cm[k] - net.from_cm[k])))
+
+
+def test_path_net_links_are_the_nearest_points_within_bounds(scenario):
+    """Each link runs from its sample to the nearest point of the other path (checked against
+    a KD-tree over that path resampled every 0.05 cm), within the length bounds, and no
+    free link of that length is left out."""
+    _env, prior, free, _start, _goal, candidates = scenario
+    net = build_path_net(candidates.paths_cm, free, prior, max_link_cm=60.0, min_link_cm=5.0)
+    dense = [resample_polyline(p, 0.05) for p in candidates.paths_cm]
+    trees = [cKDTree(d) for d in dense]
+    assert np.all((net.length_cm >= 5.0) & (net.length_cm <= 60.0))
+    for k in range(net.count):
+        nearest, _ = trees[net.to_path[k]].query(net.from_cm[k])
+        assert net.length_cm[k] == pytest.approx(nearest, abs=0.05)
+    # every sample 20 cm apart along path 0 whose nearest point on path 1 is 5-60 cm off and
+    # whose straight link is free has its link
+    samples = resample_polyline(candidates.paths_cm[0], 20.0)
+    from_0_to_1 = net.from_cm[(net.from_path == 0) & (net.to_path == 1)]
+    for point in samples:
+        d, i = trees[1].query(point)
+        if 5.5 <= d <= 59.5 and segment_is_free(free, point, dense[1][i], prior):
+            assert np.min(np.hypot(*(from_0_to_1 - point).T)) < 1e-9
+
+
+def test_resample_polyline_spacing_vertices_and_count():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        points = np.cumsum(rng.normal(0.0, 10.0, (int(rng.integers(2, 12)), 2)), axis=0)
+        spacing = float(rng.choice([0.5, 1.0, 7.3]))
+        out = resample_polyline(points, spacing)
+        gaps = np.hypot(*np.diff(out, axis=0).T)
+        assert gaps.max() <= spacing + 1e-9
+        segments = np.hypot(*np.diff(points, axis=0).T)
+        expected = 1 + sum(max(math.ceil(s / spacing), 1) for s in segments)
+        assert len(out) == expected  # the fewest points that keep the spacing per segment
+        # every vertex kept, in order, and the rest on the segments between them
+        where = [int(np.flatnonzero(np.all(out == v, axis=1))[0]) for v in points]
+        assert where == sorted(where) and where[0] == 0 and where[-1] == len(out) - 1
+        assert polyline_length(out) == pytest.approx(polyline_length(points), rel=1e-12)
 
 
 def test_path_net_connects_candidates_mid_route(scenario):

@@ -53,7 +53,6 @@ from dpf_gym.planning.smoothing import (
     _shortcut_kernel,
     polyline_length,
     resample_polyline,
-    segments_free,
 )
 
 __all__ = [
@@ -683,6 +682,9 @@ def build_path_net(
     free = np.ascontiguousarray(free, dtype=np.bool_)
     columns: dict[str, list] = {k: [] for k in ("fp", "tp", "fa", "ta", "fc", "tc", "len")}
     polylines = [np.ascontiguousarray(p, dtype=np.float64) for p in paths_cm]
+    cums = [_arc_lengths(p) for p in polylines]
+    origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
+    resolution = float(map_prior["resolution_cm"])
     for i, a in enumerate(polylines):
         if polyline_length(a) <= 0:
             continue
@@ -692,21 +694,18 @@ def build_path_net(
         for j, b in enumerate(polylines):
             if i == j:
                 continue
-            distance, arc_b = polyline_distances(samples, b)
-            keep = (distance >= min_link_cm) & (distance <= max_link_cm)
-            if not keep.any():
+            idx, arc_b, ends, distance = _links_kernel(
+                samples, b, cums[j], free, origin, resolution, min_link_cm, max_link_cm
+            )
+            if idx.shape[0] == 0:
                 continue
-            idx = np.flatnonzero(keep)
-            ends = _points_at(b, arc_b[idx])
-            ok = segments_free(free, samples[idx], ends, map_prior)
-            idx = idx[ok]
             columns["fp"].append(np.full(idx.shape[0], i, dtype=np.int64))
             columns["tp"].append(np.full(idx.shape[0], j, dtype=np.int64))
             columns["fa"].append(sample_arc[idx])
-            columns["ta"].append(arc_b[idx])
+            columns["ta"].append(arc_b)
             columns["fc"].append(samples[idx])
-            columns["tc"].append(ends[ok])
-            columns["len"].append(distance[idx])
+            columns["tc"].append(ends)
+            columns["len"].append(distance)
 
     def column(name: str, dtype: type, shape: tuple[int, ...]) -> np.ndarray:
         parts = columns[name]
@@ -723,8 +722,56 @@ def build_path_net(
     )
 
 
-def _points_at(polyline: np.ndarray, arcs: np.ndarray) -> np.ndarray:
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(polyline, axis=0).T))])
-    if len(polyline) == 1:
-        return np.repeat(polyline, len(arcs), axis=0)
-    return np.stack([np.interp(arcs, cum, polyline[:, 0]), np.interp(arcs, cum, polyline[:, 1])], 1)
+def _arc_lengths(polyline: np.ndarray) -> np.ndarray:
+    """Arc length at each vertex of a polyline."""
+    if len(polyline) < 2:
+        return np.zeros(len(polyline))
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(polyline, axis=0).T))])
+
+
+@njit(cache=True, nogil=True)
+def _links_kernel(
+    samples: np.ndarray,
+    polyline: np.ndarray,
+    cum: np.ndarray,
+    free: np.ndarray,
+    origin: np.ndarray,
+    resolution: float,
+    min_link: float,
+    max_link: float,
+):
+    """The links from ``samples`` (points along one path) to another ``polyline``: for each
+    sample, the straight segment to the polyline's nearest point, kept when it is
+    ``min_link``-``max_link`` long and free on ``free``. Returns the kept samples' indices,
+    the arcs of their ends on ``polyline``, the ends and the lengths. Compiled, so that the
+    path-net of the 600x600 map (30 ordered pairs of paths) costs no Python per pair beyond
+    one call: the same arithmetic as :func:`polyline_distances`, ``np.interp`` and
+    :func:`~dpf_gym.planning.smoothing.segments_free`."""
+    distance, arcs = polyline_distances(samples, polyline)
+    n = samples.shape[0]
+    idx = np.empty(n, np.int64)
+    ends = np.empty((n, 2))
+    count = 0
+    for k in range(n):
+        if not (distance[k] >= min_link and distance[k] <= max_link):
+            continue
+        if polyline.shape[0] == 1:
+            ex = polyline[0, 0]
+            ey = polyline[0, 1]
+        else:
+            ex = np.interp(arcs[k], cum, polyline[:, 0])
+            ey = np.interp(arcs[k], cum, polyline[:, 1])
+        if not _segment_free_cells(
+            free,
+            (samples[k, 0] - origin[0]) / resolution,
+            (samples[k, 1] - origin[1]) / resolution,
+            (ex - origin[0]) / resolution,
+            (ey - origin[1]) / resolution,
+        ):
+            continue
+        idx[count] = k
+        ends[count, 0] = ex
+        ends[count, 1] = ey
+        count += 1
+    idx = idx[:count].copy()
+    return idx, arcs[idx], ends[:count].copy(), distance[idx]

@@ -281,12 +281,40 @@ def polyline_length(points_cm: np.ndarray) -> float:
 
 def resample_polyline(points_cm: np.ndarray, spacing_cm: float) -> np.ndarray:
     """Points along a polyline at most ``spacing_cm`` apart (vertices kept), ``(M, 2)``."""
-    points = np.asarray(points_cm, dtype=np.float64).reshape(-1, 2)
+    points = np.ascontiguousarray(np.reshape(points_cm, (-1, 2)), dtype=np.float64)
     if len(points) < 2:
         return points.copy()
-    pieces = []
-    for a, b in zip(points[:-1], points[1:]):
-        n = max(int(math.ceil(math.hypot(*(b - a)) / spacing_cm)), 1)
-        pieces.append(a + np.linspace(0.0, 1.0, n, endpoint=False)[:, None] * (b - a))
-    pieces.append(points[-1:])
-    return np.concatenate(pieces)
+    return _resample_kernel(points, float(spacing_cm))
+
+
+@njit(cache=True, nogil=True)
+def _resample_kernel(points: np.ndarray, spacing: float) -> np.ndarray:
+    """:func:`resample_polyline`'s loop, compiled: it runs on every candidate in every
+    taut pass and path-net build (on the 600x600 map about 4 ms of Python per reset).
+    Segment ``a -> b`` gets ``n = max(ceil(|b - a| / spacing), 1)`` points
+    ``a + (k * (1 / n)) * (b - a)``, ``k < n`` (``np.linspace(0, 1, n, endpoint=False)``'s
+    arithmetic), then the last vertex."""
+    m = points.shape[0]
+    counts = np.empty(m - 1, np.int64)
+    total = 1
+    for i in range(m - 1):
+        length = math.hypot(points[i + 1, 0] - points[i, 0], points[i + 1, 1] - points[i, 1])
+        counts[i] = max(int(math.ceil(length / spacing)), 1)
+        total += counts[i]
+    out = np.empty((total, 2))
+    row = 0
+    for i in range(m - 1):
+        n = counts[i]
+        step = 1.0 / n
+        ax = points[i, 0]
+        ay = points[i, 1]
+        dx = points[i + 1, 0] - ax
+        dy = points[i + 1, 1] - ay
+        for k in range(n):
+            t = k * step + 0.0
+            out[row, 0] = ax + t * dx
+            out[row, 1] = ay + t * dy
+            row += 1
+    out[row, 0] = points[m - 1, 0]
+    out[row, 1] = points[m - 1, 1]
+    return out
