@@ -73,6 +73,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -259,7 +260,8 @@ class ORCALocalLayer:
         # test of every segment gives (tested), at a fraction of the cost on a large map.
         reach = self.params.neighbor_range_cm
         anchor = self._anchor
-        if anchor is None or np.hypot(*(position - anchor)) > self._CANDIDATE_SLACK_CM:
+        x, y = float(position[0]), float(position[1])
+        if anchor is None or math.hypot(x - anchor[0], y - anchor[1]) > self._CANDIDATE_SLACK_CM:
             self._anchor = np.array(position, dtype=np.float64)
             self._candidates = np.flatnonzero(
                 _segment_distances(self._segments, self._anchor) < reach + self._CANDIDATE_SLACK_CM
@@ -269,7 +271,8 @@ class ORCALocalLayer:
         # moves by at most the robot's displacement, so while the robot is closer to where
         # the set was last computed than every candidate's distance is to the range, the
         # set is the same (exactly; tested) and nothing needs computing
-        if self._near_at is not None and np.hypot(*(position - self._near_at)) < self._near_slack:
+        near_at = self._near_at
+        if near_at is not None and math.hypot(x - near_at[0], y - near_at[1]) < self._near_slack:
             return
         candidates = self._candidates
         distances = _segment_distances(self._segments[candidates], position)
@@ -294,19 +297,25 @@ class ORCALocalLayer:
         behavior = self._behavior
         behavior.position = position
         behavior.velocity = velocity
-        behavior.orientation = 0.0
-        mask = observation["obstacles_mask"] > 0.5
+        # the orientation stays the 0 set at construction (an omnidirectional robot: nothing
+        # turns it, compute_cmd included), so it is not set again: each navground property
+        # write costs several microseconds
+        tracked = np.flatnonzero(observation["obstacles_mask"] > 0.5)
         neighbors = []
-        for k in np.flatnonzero(mask):
-            body_velocity = np.asarray(observation["obstacles_vel"][k], dtype=np.float64)
-            neighbors.append(
-                core.Neighbor(
-                    position + observation["obstacles_rel_pos"][k],
-                    float(observation["obstacles_radius"][k]) + params.body_margin_cm,
-                    2.0 * body_velocity - velocity,
-                    int(k) + 1,
-                )
-            )
+        if len(tracked):
+            # one array operation per quantity, then plain floats: navground converts a
+            # list faster than a numpy row (the same float64 arithmetic as row by row)
+            centres = (position + observation["obstacles_rel_pos"][tracked]).tolist()
+            radii = (
+                observation["obstacles_radius"][tracked].astype(np.float64) + params.body_margin_cm
+            ).tolist()
+            relative = (
+                2.0 * observation["obstacles_vel"][tracked].astype(np.float64) - velocity
+            ).tolist()
+            neighbors = [
+                core.Neighbor(centres[n], radii[n], relative[n], k + 1)
+                for n, k in enumerate(tracked.tolist())
+            ]
         behavior.environment_state.neighbors = neighbors
         if not neighbors:
             return self._orca(preferred)
