@@ -17,6 +17,11 @@ Two measurements, both in this process:
    The learned agent ``rl`` is timed too when stable-baselines3 is installed (the ``rl``
    extra): the policy each id plays by default (on the 600x600 map the general ensemble
    through the shared safety filter), with one torch thread; goal < 1 ms a step.
+   The goals are in milliseconds, which depend on the machine, so the run also times
+   CartPole-v1's ``step`` (:func:`dpf_gym.bench.env_throughput.measure`, before and after
+   the agents) and prints each median decision in CartPole steps: a figure that compares
+   across machines (on the 2-core machines of this project one stop measured CartPole at
+   81k steps/s and a later one at 36k, with the same code).
 
 Run with ``dpf-gym bench agents`` or ``python benchmarks/agent_speed.py``; ``--json PATH``
 also writes the figures as JSON.
@@ -36,6 +41,8 @@ import numpy as np
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent
 from dpf_gym.agents.tracking import StaticMap
+from dpf_gym.bench.env_throughput import REFERENCE_ID
+from dpf_gym.bench.env_throughput import measure as env_steps_per_s
 from dpf_gym.planning import build_path_net, candidate_paths, distance_field
 
 PLANNERS = ("astar", "dijkstra", "pf", "dpf", "dpf_plus", "orca", "dwa", "dstar_lite")
@@ -210,23 +217,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
 
     steps: dict[str, dict[str, dict[str, float]]] = {}
-    print(f"\nPer-step decision time ({args.episodes} episodes per agent and env)")
-    header = (
-        f"  {'env':28s} {'agent':9s} {'steps':>6s} {'median':>9s} {'p95':>9s} {'p99':>9s} "
-        f"{'max':>9s} {'reset':>9s}"
-    )
-    print(header)
+    before = env_steps_per_s(REFERENCE_ID, 5000, 5)
     for env_id in ENVS:
         for name in args.agents:
-            figures = measure_steps(env_id, name, args.episodes)
-            steps.setdefault(env_id, {})[name] = figures
+            steps.setdefault(env_id, {})[name] = measure_steps(env_id, name, args.episodes)
+    cartpole = statistics.median([before, env_steps_per_s(REFERENCE_ID, 5000, 5)])
+    step_ms = 1e3 / cartpole
+    print(
+        f"\nPer-step decision time ({args.episodes} episodes per agent and env; "
+        f"{REFERENCE_ID} steps at {cartpole:,.0f}/s, {1e3 * step_ms:.1f} us, in this run)"
+    )
+    print(
+        f"  {'env':28s} {'agent':9s} {'steps':>6s} {'median':>9s} {'p95':>9s} {'p99':>9s} "
+        f"{'max':>9s} {'reset':>9s} {'median/CartPole step':>21s}"
+    )
+    for env_id, by_agent in steps.items():
+        for name, figures in by_agent.items():
+            figures["median_cartpole_steps"] = figures["median_ms"] / step_ms
             print(
                 f"  {env_id:28s} {name:9s} {figures['steps']:6d} "
                 f"{figures['median_ms']:7.3f}ms {figures['p95_ms']:7.3f}ms "
                 f"{figures['p99_ms']:7.3f}ms "
-                f"{figures['max_ms']:7.2f}ms {figures['reset_median_ms']:7.1f}ms"
+                f"{figures['max_ms']:7.2f}ms {figures['reset_median_ms']:7.1f}ms "
+                f"{figures['median_cartpole_steps']:20.1f}x"
             )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump({"initial_plan": plan, "steps": steps}, handle, indent=2)
+            json.dump(
+                {"initial_plan": plan, "steps": steps, "cartpole_steps_per_s": cartpole},
+                handle,
+                indent=2,
+            )
     return 0
