@@ -448,6 +448,13 @@ class _Route:
         index = min(int(arc_cm / max(self.samples.spacing_cm, 1e-9)), len(self.static_ahead) - 1)
         return float(self.static_ahead[max(index, 0)])
 
+    def static_costs_from(self, arcs_cm: np.ndarray) -> np.ndarray:
+        """:meth:`static_cost_from` at many arcs (>= 0) at once."""
+        index = (np.asarray(arcs_cm, dtype=np.float64) / max(self.samples.spacing_cm, 1e-9)).astype(
+            np.int64
+        )
+        return self.static_ahead[np.clip(index, 0, len(self.static_ahead) - 1)]
+
 
 def _slice_polyline(path: np.ndarray, arc_from: float, arc_to: float = math.inf) -> np.ndarray:
     """The part of a polyline between two arc lengths, as a polyline."""
@@ -872,15 +879,14 @@ class DynamicDPFAgent(Agent):
                     & (ahead >= 0.0)
                     & (ahead <= params.block_horizon_cm)
                 )
-                for k in pick.tolist():
-                    lead = float(ahead[k] + net.length_cm[k])
-                    cost = (
-                        lead
-                        + (target.length_cm - net.to_arc_cm[k])
-                        + (0.0 if timed else target.static_cost_from(float(net.to_arc_cm[k])))
-                    )
-                    if cost < best[0]:
-                        best = (cost, ("link", k), net.from_cm[k])
+                if len(pick):
+                    to_arc = net.to_arc_cm[pick]
+                    costs = (ahead[pick] + net.length_cm[pick]) + (target.length_cm - to_arc)
+                    if not timed:
+                        costs = costs + target.static_costs_from(to_arc)
+                    first = int(np.argmin(costs))  # the first of equal costs, as a scan
+                    k = int(pick[first])
+                    best = (float(costs[first]), ("link", k), net.from_cm[k])
             # direct joins from where the robot stands
             samples = target.samples.samples_cm
             arcs = target.samples.arc_cm
@@ -893,14 +899,14 @@ class DynamicDPFAgent(Agent):
                     samples[near],
                     self._map.prior,
                 )
-                for k in near[free_mask].tolist():
-                    cost = (
-                        float(distance[k])
-                        + (target.length_cm - arcs[k])
-                        + (0.0 if timed else target.static_cost_from(float(arcs[k])))
-                    )
-                    if cost < best[0]:
-                        best = (cost, ("direct", k), position)
+                joins = near[free_mask]
+                if len(joins):
+                    costs = distance[joins] + (target.length_cm - arcs[joins])
+                    if not timed:
+                        costs = costs + target.static_costs_from(arcs[joins])
+                    first = int(np.argmin(costs))
+                    if costs[first] < best[0]:  # a link keeps a tie: it was scanned first
+                        best = (float(costs[first]), ("direct", int(joins[first])), position)
             if best[1] is None:
                 continue
             kind, k = best[1]
