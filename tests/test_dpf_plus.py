@@ -165,6 +165,8 @@ def test_blend_is_a_convex_combination_of_previous_and_new():
         ("orca_fallback_horizon_fraction", 1.5),
         ("orca_sidestep_tolerance", -0.1),
         ("orca_sidestep_tolerance", 2.0),
+        ("orca_sidestep_deg", -10.0),
+        ("orca_sidestep_deg", 180.0),
     ],
 )
 def test_bad_orca_and_yield_fields_named(field, value):
@@ -209,6 +211,9 @@ def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents
     assert default.sidestep_tolerance == ORCAParams().sidestep_tolerance
     tied = _reset("dpf_plus:orca_sidestep_tolerance=0.01", DYNAMIC_LARGE, 0)._orca.params
     assert tied.sidestep_tolerance == 0.01
+    assert default.sidestep_deg == ORCAParams().sidestep_deg
+    wide = _reset("dpf_plus:orca_sidestep_deg=90", DYNAMIC_LARGE, 0)._orca.params
+    assert (wide.sidestep_deg, wide.sidestep_tolerance) == (90.0, ORCAParams().sidestep_tolerance)
 
 
 def test_orca_smoothing_filters_the_orca_output():

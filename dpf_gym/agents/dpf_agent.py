@@ -200,6 +200,9 @@ class DPFParams(SafetyParams):
         orca_sidestep_tolerance: with ``local_controller="orca"``: how ORCA's sidestep is
             chosen (``None`` = the ``orca`` agent's default,
             :attr:`~dpf_gym.agents.orca_agent.ORCAParams.sidestep_tolerance`).
+        orca_sidestep_deg: with ``local_controller="orca"``: the angle of ORCA's sidestep
+            when it backs away (``None`` = the ``orca`` agent's default,
+            :attr:`~dpf_gym.agents.orca_agent.ORCAParams.sidestep_deg`; 0 = off).
 
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
@@ -241,6 +244,7 @@ class DPFParams(SafetyParams):
     orca_body_margin_cm: float | None = None
     orca_fallback_horizon_fraction: float | None = None
     orca_sidestep_tolerance: float | None = None
+    orca_sidestep_deg: float | None = None
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
@@ -302,6 +306,7 @@ class DPFParams(SafetyParams):
             ("orca_body_margin_cm", lambda v: v >= 0, ">= 0"),
             ("orca_fallback_horizon_fraction", lambda v: 0 < v <= 1, "in (0, 1] (1 = off)"),
             ("orca_sidestep_tolerance", lambda v: 0 <= v <= 1, "in [0, 1]"),
+            ("orca_sidestep_deg", lambda v: 0 <= v < 180, "in [0, 180) (0 = off)"),
         ):
             value = getattr(self, name)
             if value is not None and not (isinstance(value, (int, float)) and valid(value)):
@@ -506,6 +511,8 @@ class DynamicDPFAgent(Agent):
                 overrides["fallback_horizon_fraction"] = params.orca_fallback_horizon_fraction
             if params.orca_sidestep_tolerance is not None:
                 overrides["sidestep_tolerance"] = params.orca_sidestep_tolerance
+            if params.orca_sidestep_deg is not None:
+                overrides["sidestep_deg"] = params.orca_sidestep_deg
             orca_params = ORCAParams(**overrides)
             with self.offline():
                 self._orca = ORCALocalLayer(
