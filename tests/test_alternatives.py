@@ -193,6 +193,17 @@ def test_resample_polyline_spacing_vertices_and_count():
         assert polyline_length(out) == pytest.approx(polyline_length(points), rel=1e-12)
 
 
+@pytest.mark.parametrize("spacing", [0.0, -1.0, float("nan"), float("inf")])
+def test_resample_polyline_refuses_a_bad_spacing_naming_it(spacing):
+    with pytest.raises(ValueError, match="spacing_cm"):
+        resample_polyline(np.array([[0.0, 0.0], [10.0, 0.0]]), spacing)
+
+
+def test_resample_polyline_refuses_a_nan_point():
+    with pytest.raises(ValueError, match="NaN"):
+        resample_polyline(np.array([[0.0, 0.0], [np.nan, 0.0], [5.0, 5.0]]), 1.0)
+
+
 def test_path_net_connects_candidates_mid_route(scenario):
     """Paths + links form a connected graph even without the shared start and goal."""
     _env, prior, free, start, goal, candidates = scenario

@@ -19,9 +19,9 @@ Two measurements, both in this process:
    through the shared safety filter), with one torch thread; goal < 1 ms a step.
    The goals are in milliseconds, which depend on the machine, so the run also times
    CartPole-v1's ``step`` (:func:`dpf_gym.bench.env_throughput.measure`, before and after
-   the agents) and prints each median decision in CartPole steps: a figure that compares
-   across machines (on the 2-core machines of this project one stop measured CartPole at
-   81k steps/s and a later one at 36k, with the same code).
+   the agents) and prints each median decision in CartPole steps, a figure that compares
+   better across machines (CartPole ran at 36k to 100k steps/s on this project's 2-core
+   machines, with the same code, within one session too).
 
 Run with ``dpf-gym bench agents`` or ``python benchmarks/agent_speed.py``; ``--json PATH``
 also writes the figures as JSON.

@@ -282,8 +282,12 @@ def polyline_length(points_cm: np.ndarray) -> float:
 def resample_polyline(points_cm: np.ndarray, spacing_cm: float) -> np.ndarray:
     """Points along a polyline at most ``spacing_cm`` apart (vertices kept), ``(M, 2)``."""
     points = np.ascontiguousarray(np.reshape(points_cm, (-1, 2)), dtype=np.float64)
+    if not (math.isfinite(spacing_cm) and spacing_cm > 0):
+        raise ValueError(f"spacing_cm={spacing_cm!r} must be a finite number > 0")
     if len(points) < 2:
         return points.copy()
+    if not np.isfinite(points).all():
+        raise ValueError("resample_polyline: the polyline has a NaN or infinite coordinate")
     return _resample_kernel(points, float(spacing_cm))
 
 
