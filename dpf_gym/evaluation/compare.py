@@ -274,7 +274,9 @@ def run_compare(
     done_before = prepare_out_dir(out_dir, plan)
     total = len(plan.jobs())
     if done_before:
-        console.print(f"resuming {out_dir}: {done_before} of {total} episodes already done")
+        console.print(
+            f"resuming {out_dir}: {done_before} of {total} episodes already done", soft_wrap=True
+        )
     records = sweep(plan.jobs(), out_dir / RECORDS_NAME, workers=workers, progress=progress)
     records = oracle_join.join_oracle(records)  # oracle_solvable, oracle_travel_time_s
     write_records(out_dir / RECORDS_NAME, records)
@@ -282,7 +284,8 @@ def run_compare(
     if done_before:
         console.print(
             f"{total - done_before} episodes run now, {done_before} resumed: the sweep time "
-            "covers only the episodes run now"
+            "covers only the episodes run now",
+            soft_wrap=True,
         )
     summary = summarize(records, seed=plan.seed)
     paired = paired_comparisons(records, reference="dpf", seed=plan.seed)
@@ -367,4 +370,5 @@ def print_report(result: CompareResult, console: Any, workers: int) -> None:
         f"{len(result.records)} episodes, --workers {workers}: {timings}. "
         f"Results in {result.files['report'].parent}/ (report.md, records.csv, summary.json)",
         highlight=False,
+        soft_wrap=True,  # one line whatever the width: status lines are grepped in logs
     )

@@ -157,7 +157,10 @@ def run_sweep(
     done_before = prepare_out_dir(out_dir, plan)
     jobs = plan.jobs()
     if done_before:
-        console.print(f"resuming {out_dir}: {done_before} of {len(jobs)} episodes already done")
+        console.print(
+            f"resuming {out_dir}: {done_before} of {len(jobs)} episodes already done",
+            soft_wrap=True,
+        )
     records = run_jobs(
         jobs,
         out_dir / RECORDS_NAME,
@@ -213,6 +216,7 @@ def run_sweep(
         + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items())
         + f". Results in {out_dir}/ (report.md, records.csv, summary.json)",
         highlight=False,
+        soft_wrap=True,  # one line whatever the width: status lines are grepped in logs
     )
     return result
 
