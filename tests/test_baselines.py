@@ -393,6 +393,66 @@ def test_orca_sidestep_tolerance_slides_out_of_a_head_on_track_instead_of_backin
     assert sides and len(set(sides)) == 1
 
 
+def _crossing_drive(keep_side: float, steps: int = 100):
+    """A robot at rest that pursues a straight path along +x (its preferred velocity at
+    full speed toward the point 12 cm ahead on the path, as the tracker gives it) while a
+    body 18 cm ahead and 15 cm to its right crosses the path at 7.8 cm/s: the ORCA layer's
+    answers integrated at the control period in open ground of the 600x600 map. Returns the
+    closest centre distance, the robot's reach (its radius plus the body's), the number of
+    steps on which ORCA backed away and the side (sign of the lateral speed) of every answer
+    on such a step that moved sideways."""
+    from dpf_gym.agents.orca_agent import ORCAParams
+
+    layer, observation = _layer_and_observation(
+        ORCAParams().fallback_horizon_fraction,
+        [((18.0, -15.0), (0.0, 7.8), 8.0)],
+        sidestep_keep_side=keep_side,
+    )
+    robot = layer.robot
+    start = np.array(OPEN_GROUND)
+    position, velocity = start.copy(), np.zeros(2)
+    body, body_velocity = start + (18.0, -15.0), np.array([0.0, 7.8])
+    closest, sides = np.inf, []
+    for _ in range(steps):
+        observation["position"][:] = position
+        observation["velocity"][:] = velocity
+        observation["obstacles_rel_pos"][0] = body - position
+        ahead = np.array([position[0] + 12.0, start[1]]) - position
+        preferred = 8.0 * ahead / np.hypot(*ahead)
+        velocity = layer.command(observation, preferred)
+        lateral = preferred[0] * velocity[1] - preferred[1] * velocity[0]
+        if velocity @ preferred < 0 and abs(lateral) > 0.5:
+            sides.append(np.sign(lateral))
+        position = position + velocity * robot.control_dt_s
+        body = body + body_velocity * robot.control_dt_s
+        closest = min(closest, float(np.hypot(*(body - position))))
+    return closest, robot.radius_cm + 8.0, layer.sidesteps, sides
+
+
+def test_orca_sidestep_keep_side_does_not_swap_sides_while_backing_away():
+    pytest.importorskip("navground")
+    # off: each step chooses its side afresh, and the answers swap sides at least once
+    closest, reach, backed, sides = _crossing_drive(0.0)
+    assert backed > 0 and len(set(sides)) == 2
+    assert closest >= reach - 1e-6
+    # kept: every sideways answer while backing away is on one side, still without contact
+    closest, reach, backed, sides = _crossing_drive(float("inf"))
+    assert backed > 0 and sides and len(set(sides)) == 1
+    assert closest >= reach - 1e-6
+
+
+@pytest.mark.parametrize(
+    "params", [{"sidestep_keep_side": -1.0}, {"sidestep_keep_side": float("nan")},
+               {"sidestep_keep_side": "yes"},
+               {"sidestep_keep_side": 1.0, "sidestep_tolerance": 0.01}]
+)  # fmt: skip
+def test_orca_sidestep_keep_side_bad_values_name_the_field(params):
+    from dpf_gym.agents.orca_agent import ORCAParams
+
+    with pytest.raises(ValueError, match="sidestep_keep_side"):
+        ORCAParams(**params)
+
+
 @pytest.mark.parametrize("value", [-0.1, 1.5, "some"])
 def test_orca_sidestep_tolerance_out_of_range_names_the_field(value):
     from dpf_gym.agents.orca_agent import ORCAParams

@@ -167,6 +167,8 @@ def test_blend_is_a_convex_combination_of_previous_and_new():
         ("orca_sidestep_tolerance", 2.0),
         ("orca_sidestep_deg", -10.0),
         ("orca_sidestep_deg", 180.0),
+        ("orca_sidestep_keep_side", -1.0),
+        ("orca_sidestep_keep_side", float("nan")),
     ],
 )
 def test_bad_orca_and_yield_fields_named(field, value):
@@ -209,11 +211,18 @@ def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents
     assert (before.body_margin_cm, before.fallback_horizon_fraction) == (1.0, 1.0)
     assert before.time_horizon_s == 5.0  # dpf_plus's own horizon is kept
     assert default.sidestep_tolerance == ORCAParams().sidestep_tolerance
-    tied = _reset("dpf_plus:orca_sidestep_tolerance=0.01", DYNAMIC_LARGE, 0)._orca.params
-    assert tied.sidestep_tolerance == 0.01
+    spec = "dpf_plus:orca_sidestep_tolerance=0.01:orca_sidestep_keep_side=0"
+    tied = _reset(spec, DYNAMIC_LARGE, 0)._orca.params
+    assert (tied.sidestep_tolerance, tied.sidestep_keep_side) == (0.01, 0.0)
+    with pytest.raises(ValueError, match="orca_sidestep_keep_side=0"):
+        DPFPlusParams(orca_sidestep_tolerance=0.01)  # the two side rules together
     assert default.sidestep_deg == ORCAParams().sidestep_deg
     wide = _reset("dpf_plus:orca_sidestep_deg=90", DYNAMIC_LARGE, 0)._orca.params
     assert (wide.sidestep_deg, wide.sidestep_tolerance) == (90.0, ORCAParams().sidestep_tolerance)
+    # dpf_plus keeps the sidestep's side (departure 11); none gives back the orca agent's
+    assert default.sidestep_keep_side == float("inf")
+    agents = _reset("dpf_plus:orca_sidestep_keep_side=none", DYNAMIC_LARGE, 0)._orca.params
+    assert agents.sidestep_keep_side == ORCAParams().sidestep_keep_side
 
 
 def test_orca_smoothing_filters_the_orca_output():
@@ -349,7 +358,7 @@ def test_dpf_plus_defaults_and_ablation():
     spec = (
         "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
         "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:"
-        "block_predict_s=none"
+        "block_predict_s=none:orca_sidestep_keep_side=none"
     )
     env = gym.make(STATIC)
     agent = make_agent(spec, env.observation_space, env.action_space)

@@ -203,6 +203,10 @@ class DPFParams(SafetyParams):
         orca_sidestep_deg: with ``local_controller="orca"``: the angle of ORCA's sidestep
             when it backs away (``None`` = the ``orca`` agent's default,
             :attr:`~dpf_gym.agents.orca_agent.ORCAParams.sidestep_deg`; 0 = off).
+        orca_sidestep_keep_side: with ``local_controller="orca"``: whether and how firmly
+            ORCA's sidestep keeps its side while the robot keeps backing away (``None`` =
+            the ``orca`` agent's default,
+            :attr:`~dpf_gym.agents.orca_agent.ORCAParams.sidestep_keep_side`; 0 = off).
 
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
@@ -245,6 +249,7 @@ class DPFParams(SafetyParams):
     orca_fallback_horizon_fraction: float | None = None
     orca_sidestep_tolerance: float | None = None
     orca_sidestep_deg: float | None = None
+    orca_sidestep_keep_side: float | None = None
     switching: bool = True
     replan: bool = True
     safety_filter: bool = True
@@ -307,12 +312,19 @@ class DPFParams(SafetyParams):
             ("orca_fallback_horizon_fraction", lambda v: 0 < v <= 1, "in (0, 1] (1 = off)"),
             ("orca_sidestep_tolerance", lambda v: 0 <= v <= 1, "in [0, 1]"),
             ("orca_sidestep_deg", lambda v: 0 <= v < 180, "in [0, 180) (0 = off)"),
+            ("orca_sidestep_keep_side", lambda v: v >= 0, ">= 0 (0 = off, inf = always)"),
         ):
             value = getattr(self, name)
             if value is not None and not (isinstance(value, (int, float)) and valid(value)):
                 raise ValueError(
                     f"{owner}.{name}={value!r} must be {bounds} (or none: the orca agent's default)"
                 )
+        if (self.orca_sidestep_tolerance or 0) > 0 and (self.orca_sidestep_keep_side or 0) > 0:
+            raise ValueError(
+                f"{owner}.orca_sidestep_tolerance={self.orca_sidestep_tolerance!r} and "
+                f"orca_sidestep_keep_side={self.orca_sidestep_keep_side!r} are two ways of "
+                "choosing ORCA's sidestep side: set orca_sidestep_keep_side=0 to use the tolerance"
+            )
         cap = self.block_predict_s
         if cap is not None and not (isinstance(cap, (int, float)) and cap >= 0):
             raise ValueError(
@@ -513,6 +525,8 @@ class DynamicDPFAgent(Agent):
                 overrides["sidestep_tolerance"] = params.orca_sidestep_tolerance
             if params.orca_sidestep_deg is not None:
                 overrides["sidestep_deg"] = params.orca_sidestep_deg
+            if params.orca_sidestep_keep_side is not None:
+                overrides["sidestep_keep_side"] = params.orca_sidestep_keep_side
             orca_params = ORCAParams(**overrides)
             with self.offline():
                 self._orca = ORCALocalLayer(
@@ -973,6 +987,7 @@ class DPFPlusParams(DPFParams):
     orca_time_horizon_s: float = 5.0
     join_range_cm: float = 150.0
     block_predict_s: float | None = 1.0
+    orca_sidestep_keep_side: float | None = math.inf
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -981,8 +996,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
-    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none``
-    is ``dpf``). Departures, each
+    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none:``
+    ``orca_sidestep_keep_side=none`` is ``dpf``). Departures, each
     measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -1089,6 +1104,21 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
         300x150 395/400 against 397; ``predict_s=1``, every cap at 1 s: 600x600 385/400
         against 396).
         Ablation: ``dpf_plus:block_predict_s=none``.
+
+    11. ``orca_sidestep_keep_side=inf`` (the ``orca`` agent: off): while ORCA keeps backing
+        the robot away from a body in its way, its sidestep keeps the side (left or right
+        of the preferred velocity) it took on the previous step whenever an answer moves to
+        that side (:attr:`~dpf_gym.agents.orca_agent.ORCAParams.sidestep_keep_side`).
+        Choosing afresh each step, the robot swapped sides every two or three steps while a
+        body crossed in front of it near a wall, each swap a turn of about 2.7 rad
+        (300x150 tune seed 1,000,067: 27 of its 44 rad of turning in 3 s; 13.9 -> 7.9
+        rad/m with the side kept). 1200 tune seeds per map: 300x150 1188 -> 1186/1200,
+        time 1.087 -> 1.085 x the oracle's, smoothness 2.10 -> 2.02 rad/m; 600x600 1183
+        -> 1187/1200, T 103.4 -> 104.1 s, smoothness 1.11 -> 1.05 (2371 -> 2373 of 2400).
+        A finite margin (keep the side only while its answer makes at least the best
+        progress less 0.25 or 0.5 of the preferred speed) was no better on 400 seeds per
+        map: 398 and 397 against 399 on 300x150, 396 each against 397 on 600x600.
+        Ablation: ``dpf_plus:orca_sidestep_keep_side=none``.
 
     Since issue 12i every tracker agent, ``dpf`` included, drives into the goal at full
     speed (``slowdown_radius_cm=0``; see :mod:`dpf_gym.agents.tracking`): the same successes

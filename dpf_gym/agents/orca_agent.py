@@ -126,6 +126,13 @@ class ORCAParams(SearchParams):
             preferred direction is within this of the best one counts as a tie, and the
             fastest of them is sent, among about equally fast ones the one on the side
             taken last (0: the most progress alone, ties kept in that order).
+        sidestep_keep_side: over consecutive steps on which ORCA backs away, keep the side
+            (left or right of the preferred velocity) of the previous step's answer while
+            an answer on that side makes at least the best progress less this fraction of
+            the preferred speed (0: off, every step chooses afresh; ``inf``: always keep
+            it while an answer moves to that side). The side is forgotten on the first
+            step on which ORCA does not back away. Only with ``sidestep_tolerance=0``,
+            which has its own side rule.
 
     ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
     shared safety filter stays off (``safety_filter`` must be false).
@@ -142,6 +149,7 @@ class ORCAParams(SearchParams):
     sidestep_deg: float = 60.0
     fallback_horizon_fraction: float = 0.015625
     sidestep_tolerance: float = 0.0
+    sidestep_keep_side: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -171,6 +179,17 @@ class ORCAParams(SearchParams):
             raise ValueError(
                 f"{owner}.sidestep_tolerance={tolerance!r} must be in [0, 1] (a fraction of "
                 "the preferred speed; 0: the most progress alone)"
+            )
+        keep = self.sidestep_keep_side
+        if not (isinstance(keep, (int, float)) and keep >= 0 and not math.isnan(keep)):
+            raise ValueError(
+                f"{owner}.sidestep_keep_side={keep!r} must be >= 0 (a fraction of the "
+                "preferred speed; 0: off, inf: always keep the side)"
+            )
+        if keep > 0 and tolerance > 0:
+            raise ValueError(
+                f"{owner}.sidestep_keep_side={keep!r} and sidestep_tolerance={tolerance!r} "
+                "are two ways of choosing the sidestep's side: set at most one of them"
             )
 
 
@@ -249,6 +268,9 @@ class ORCALocalLayer:
         #: the side (+1 left of the preferred velocity, -1 right, 0 none yet) of the last
         #: sidestep chosen under ``sidestep_tolerance``
         self._side = 0.0
+        #: the side (+1 left of the preferred velocity, -1 right, 0 none) kept under
+        #: ``sidestep_keep_side`` while ORCA keeps backing away
+        self._kept_side = 0.0
 
     #: slack (cm) of the candidate segments around their anchor point (see _static_obstacles)
     _CANDIDATE_SLACK_CM = 20.0
@@ -318,6 +340,7 @@ class ORCALocalLayer:
             ]
         behavior.environment_state.neighbors = neighbors
         if not neighbors:
+            self._kept_side = 0.0
             return self._orca(preferred)
         chosen = self._orca(preferred)
         fraction = params.fallback_horizon_fraction
@@ -364,6 +387,8 @@ class ORCALocalLayer:
                 for k in (1, 2):
                     if progress[k] > progress[best] + 1e-9:
                         best = k
+                if params.sidestep_keep_side > 0.0:
+                    best = self._keep_side(answers, progress, best, preferred)
                 return answers[best]
             # near the body ORCA's half-plane faces straight back along the plan, and the
             # pure retreat and a sidestep's retreat-and-slide make the same progress: the
@@ -385,7 +410,34 @@ class ORCALocalLayer:
             if abs(lateral(best)) > 1e-6:
                 self._side = 1.0 if lateral(best) > 0 else -1.0
             return answers[best]
+        self._kept_side = 0.0
         return chosen
+
+    def _keep_side(
+        self, answers: list[np.ndarray], progress: list[float], best: int, preferred: np.ndarray
+    ) -> int:
+        """``sidestep_keep_side``: the answer to send, given the most progressing one
+        (``best``). While the robot keeps backing away, the side of the previous step's
+        answer is kept if an answer on that side makes nearly as much progress: choosing
+        afresh, the robot swapped sides every two or three steps while a body crossed in
+        front of it, because each answer changes the robot's velocity and so the next
+        step's half-plane (300x150 tune seed 1,000,067: 27 of its 44 rad of turning)."""
+        lateral = [float(preferred[0] * a[1] - preferred[1] * a[0]) for a in answers]
+        kept = self._kept_side
+        if kept != 0.0:
+            same = [
+                k
+                for k in range(len(answers))
+                if lateral[k] * kept > 1e-6 and math.hypot(*answers[k]) > 1e-6
+            ]
+            if same:
+                candidate = max(same, key=lambda k: progress[k])
+                slack = self.params.sidestep_keep_side * float(preferred @ preferred)
+                if progress[candidate] >= progress[best] - slack:
+                    best = candidate
+        if abs(lateral[best]) > 1e-6:
+            self._kept_side = 1.0 if lateral[best] > 0 else -1.0
+        return best
 
     def _infeasible(self, velocity: np.ndarray) -> bool:
         """Whether ``velocity`` (ORCA's last answer) violates one of ORCA's half-planes by
