@@ -357,6 +357,7 @@ def _head_on_drive(tolerance: float, steps: int = 150):
         [((30.0, 0.0), (-6.0, 0.0), 8.0)],
         velocity=(-4.0, 0.0),
         sidestep_tolerance=tolerance,
+        sidestep_keep_side=0.0,  # the tolerance's own side rule
     )
     robot = layer.robot
     position = np.array(OPEN_GROUND)

@@ -215,14 +215,14 @@ def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents
     tied = _reset(spec, DYNAMIC_LARGE, 0)._orca.params
     assert (tied.sidestep_tolerance, tied.sidestep_keep_side) == (0.01, 0.0)
     with pytest.raises(ValueError, match="orca_sidestep_keep_side=0"):
-        DPFPlusParams(orca_sidestep_tolerance=0.01)  # the two side rules together
+        DPFPlusParams(orca_sidestep_tolerance=0.01)  # with the inherited side rule
     assert default.sidestep_deg == ORCAParams().sidestep_deg
     wide = _reset("dpf_plus:orca_sidestep_deg=90", DYNAMIC_LARGE, 0)._orca.params
     assert (wide.sidestep_deg, wide.sidestep_tolerance) == (90.0, ORCAParams().sidestep_tolerance)
-    # dpf_plus keeps the sidestep's side (departure 11); none gives back the orca agent's
-    assert default.sidestep_keep_side == float("inf")
-    agents = _reset("dpf_plus:orca_sidestep_keep_side=none", DYNAMIC_LARGE, 0)._orca.params
-    assert agents.sidestep_keep_side == ORCAParams().sidestep_keep_side
+    # the side rule (departure 11) is the orca agent's; its ablation turns it off
+    assert default.sidestep_keep_side == ORCAParams().sidestep_keep_side == float("inf")
+    ablated = _reset("dpf_plus:orca_sidestep_keep_side=0", DYNAMIC_LARGE, 0)._orca.params
+    assert ablated.sidestep_keep_side == 0.0
 
 
 def test_orca_smoothing_filters_the_orca_output():
@@ -358,7 +358,7 @@ def test_dpf_plus_defaults_and_ablation():
     spec = (
         "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
         "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:"
-        "block_predict_s=none:orca_sidestep_keep_side=none"
+        "block_predict_s=none"
     )
     env = gym.make(STATIC)
     agent = make_agent(spec, env.observation_space, env.action_space)

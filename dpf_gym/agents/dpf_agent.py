@@ -319,10 +319,15 @@ class DPFParams(SafetyParams):
                 raise ValueError(
                     f"{owner}.{name}={value!r} must be {bounds} (or none: the orca agent's default)"
                 )
-        if (self.orca_sidestep_tolerance or 0) > 0 and (self.orca_sidestep_keep_side or 0) > 0:
+        keep = self.orca_sidestep_keep_side
+        if keep is None:  # the orca agent's default
+            from dpf_gym.agents.orca_agent import ORCAParams
+
+            keep = ORCAParams.sidestep_keep_side
+        if (self.orca_sidestep_tolerance or 0) > 0 and keep > 0:
             raise ValueError(
                 f"{owner}.orca_sidestep_tolerance={self.orca_sidestep_tolerance!r} and "
-                f"orca_sidestep_keep_side={self.orca_sidestep_keep_side!r} are two ways of "
+                f"orca_sidestep_keep_side={keep!r} are two ways of "
                 "choosing ORCA's sidestep side: set orca_sidestep_keep_side=0 to use the tolerance"
             )
         cap = self.block_predict_s
@@ -987,7 +992,6 @@ class DPFPlusParams(DPFParams):
     orca_time_horizon_s: float = 5.0
     join_range_cm: float = 150.0
     block_predict_s: float | None = 1.0
-    orca_sidestep_keep_side: float | None = math.inf
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -996,8 +1000,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
-    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none:``
-    ``orca_sidestep_keep_side=none`` is ``dpf``). Departures, each
+    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none``
+    is ``dpf``). Departures, each
     measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -1105,20 +1109,21 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
         against 396).
         Ablation: ``dpf_plus:block_predict_s=none``.
 
-    11. ``orca_sidestep_keep_side=inf`` (the ``orca`` agent: off): while ORCA keeps backing
-        the robot away from a body in its way, its sidestep keeps the side (left or right
-        of the preferred velocity) it took on the previous step whenever an answer moves to
-        that side (:attr:`~dpf_gym.agents.orca_agent.ORCAParams.sidestep_keep_side`).
-        Choosing afresh each step, the robot swapped sides every two or three steps while a
-        body crossed in front of it near a wall, each swap a turn of about 2.7 rad
-        (300x150 tune seed 1,000,067: 27 of its 44 rad of turning in 3 s; 13.9 -> 7.9
-        rad/m with the side kept). 1200 tune seeds per map: 300x150 1188 -> 1186/1200,
-        time 1.087 -> 1.085 x the oracle's, smoothness 2.10 -> 2.02 rad/m; 600x600 1183
-        -> 1187/1200, T 103.4 -> 104.1 s, smoothness 1.11 -> 1.05 (2371 -> 2373 of 2400).
-        A finite margin (keep the side only while its answer makes at least the best
-        progress less 0.25 or 0.5 of the preferred speed) was no better on 400 seeds per
-        map: 398 and 397 against 399 on 300x150, 396 each against 397 on 600x600.
-        Ablation: ``dpf_plus:orca_sidestep_keep_side=none``.
+    11. The shared ORCA layer's ``sidestep_keep_side=inf`` (the ``orca`` agent's default,
+        which ``dpf_plus`` inherits, as 8.; chosen for both agents on the same seeds): while
+        ORCA keeps backing the robot away from a body in its way, its sidestep keeps the
+        side (left or right of the preferred velocity) it took on the previous step whenever
+        an answer moves to that side. Choosing afresh each step, the robot swapped sides
+        every two or three steps while a body crossed in front of it near a wall, each swap
+        a turn of about 2.7 rad (300x150 tune seed 1,000,067: 27 of its 44 rad of turning
+        in 3 s; 13.9 -> 7.9 rad/m with the side kept). 1200 tune seeds per map: 300x150
+        1188 -> 1186/1200, time 1.087 -> 1.085 x the oracle's, smoothness 2.10 -> 2.02
+        rad/m; 600x600 1183 -> 1187/1200, T 103.4 -> 104.1 s, smoothness 1.11 -> 1.05
+        (2371 -> 2373 of 2400; the ``orca`` agent 2311 -> 2322). A finite margin (keep the
+        side only while its answer makes at least the best progress less 0.25 or 0.5 of the
+        preferred speed) was no better on 400 seeds per map: 398 and 397 against 399 on
+        300x150, 396 each against 397 on 600x600.
+        Ablation: ``dpf_plus:orca_sidestep_keep_side=0``.
 
     Since issue 12i every tracker agent, ``dpf`` included, drives into the goal at full
     speed (``slowdown_radius_cm=0``; see :mod:`dpf_gym.agents.tracking`): the same successes

@@ -49,6 +49,12 @@ Departures from the paper, all forced by the benchmark:
   head-on track). Off by default: on 400 tune seeds per map it gained 0-2 episodes of 800
   for either agent at 0.001-0.03 (1-2 of 2400 at 0.01 on 1200 seeds), and it made
   ``dpf_plus`` turn more on 300x150 (docs/tuning_dpf_plus.md, 12h).
+  ``sidestep_keep_side`` (on, ``inf``, by default since issue 12k) instead keeps the side of
+  the previous step's answer while ORCA keeps backing away: choosing afresh, the robot
+  swapped sides every two or three steps while a body crossed in front of it. On 1200 tune
+  seeds per map it gained this agent 11 episodes of 2400 (300x150 1137 -> 1144, 600x600
+  1174 -> 1178; smoothness 4.48 -> 3.93 rad/m on 300x150) and ``dpf_plus`` 2
+  (docs/tuning_dpf_plus.md, 12k).
 * **Infeasible programs.** When no velocity keeps every perceived body off for the horizon
   (ORCA's linear program has no solution; seen as an answer that violates one of its own
   half-planes), RVO2 answers the velocity of least penetration, which does not depend on
@@ -139,7 +145,8 @@ class ORCAParams(SearchParams):
 
     Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md;
     ``body_margin_cm`` and ``fallback_horizon_fraction`` on 400 tune seeds per map for this
-    agent and ``dpf_plus``'s layer alike, docs/tuning_dpf_plus.md, section 12g).
+    agent and ``dpf_plus``'s layer alike, docs/tuning_dpf_plus.md, section 12g;
+    ``sidestep_keep_side`` on 1200 tune seeds per map for both, section 12k).
     """
 
     time_horizon_s: float = 8.0
@@ -149,7 +156,7 @@ class ORCAParams(SearchParams):
     sidestep_deg: float = 60.0
     fallback_horizon_fraction: float = 0.015625
     sidestep_tolerance: float = 0.0
-    sidestep_keep_side: float = 0.0
+    sidestep_keep_side: float = math.inf
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -189,7 +196,8 @@ class ORCAParams(SearchParams):
         if keep > 0 and tolerance > 0:
             raise ValueError(
                 f"{owner}.sidestep_keep_side={keep!r} and sidestep_tolerance={tolerance!r} "
-                "are two ways of choosing the sidestep's side: set at most one of them"
+                "are two ways of choosing the sidestep's side: set sidestep_keep_side=0 to "
+                "use the tolerance"
             )
 
 
