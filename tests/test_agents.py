@@ -22,6 +22,7 @@ from dpf_gym.agents.tracking import PathTracker, safety_grid
 from dpf_gym.config import MovingBodyConfig
 from dpf_gym.evaluation import run_episode
 from dpf_gym.grid import make_map_prior
+from dpf_gym.planning.smoothing import segment_is_free, segments_free
 
 #: the planners of this module (the RL agent needs a trained policy; see test_rl.py)
 PLANNERS = ("astar", "dijkstra", "pf", "dpf")
@@ -382,6 +383,40 @@ def test_tracker_follows_a_corner_without_cutting_it():
             break
     assert np.hypot(*(position - path[-1])) < 1.0
     assert tracker.speed() == 1.0  # no ramp by default: full speed into the goal
+
+
+def test_tracker_carrot_is_near_the_longest_free_look_ahead_at_a_corner():
+    """Rounding a corner, the carrot is within a sixteenth of the look-ahead of the longest
+    free one (a brute-force scan of the path at 0.05 cm), never behind a block: halving
+    the look-ahead instead left it at 7.5 of 15 cm while up to 14 cm was free, and toggled
+    between the two lengths step after step (a turn of the robot each time)."""
+    prior = make_map_prior([(50.0, 0.0, 100.0, 50.0)], 150.0, 100.0, 1.0, 10.0)
+    safe = safety_grid(prior["occupancy"], 10.0, 1.0)
+    path = np.array([[20.0, 62.0], [112.0, 62.0], [112.0, 20.0]])  # hugs the block's corner
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    lookahead = 15.0
+    tracker = PathTracker(lookahead_cm=lookahead)
+    tracker.set_safety_grid(safe, prior)
+    tracker.set_path(path)
+    position = path[0].copy()
+    shortened = 0
+    for _ in range(400):
+        action = tracker.command(position)
+        carrot = np.array(tracker.carrot_cm)
+        assert segment_is_free(safe, position, carrot, prior)
+        arcs = tracker.progress_cm + np.arange(0.0, lookahead + 1e-9, 0.05)
+        points = np.stack([np.interp(arcs, cum, path[:, 0]), np.interp(arcs, cum, path[:, 1])], 1)
+        free = segments_free(safe, np.repeat([position], len(points), 0), points, prior)
+        longest = arcs[np.flatnonzero(free)[-1]] - tracker.progress_cm
+        ahead = arcs[np.argmin(np.hypot(*(points - carrot).T))] - tracker.progress_cm
+        if longest < lookahead - 0.5:
+            shortened += 1
+            assert ahead >= longest - lookahead / 16 - 0.05, (position, ahead, longest)
+        position = position + action * 8.0 * 0.1
+        if np.hypot(*(position - path[-1])) < 1.0:
+            break
+    assert np.hypot(*(position - path[-1])) < 1.0
+    assert shortened >= 10  # the guard did shorten the look-ahead (the test is not vacuous)
 
 
 def test_tracker_ramps_down_within_slowdown_radius_only_when_asked():

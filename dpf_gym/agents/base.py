@@ -173,7 +173,8 @@ class Agent(abc.ABC):
         cpu_started = time.process_time()
         action = self._predict(observation, deterministic)
         self._charge(started, cpu_started)
-        action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), -1.0, 1.0)
+        # np.clip's semantics (NaN kept for the env to reject) at less of its call cost
+        action = np.minimum(np.maximum(np.asarray(action, dtype=np.float32).reshape(2), -1.0), 1.0)
         return action, state
 
     def stats(self) -> dict[str, Any]:

@@ -84,6 +84,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+from numba import njit
 
 from dpf_gym.agents.astar_agent import (
     SearchAgent,
@@ -201,11 +202,37 @@ class ORCAParams(SearchParams):
             )
 
 
-def _segment_distances(segments: np.ndarray, point: np.ndarray) -> np.ndarray:
-    a = segments[:, :2]
-    ab = segments[:, 2:] - a
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
-    return np.hypot(*(a + t[:, None] * ab - point).T)
+def _segment_distances(segments: np.ndarray, point: Any) -> np.ndarray:
+    """Distances (cm) from ``point`` to each segment ``(x0, y0, x1, y1)`` of ``segments``."""
+    index = np.arange(len(segments))
+    return _distances_kernel(segments, index, float(point[0]), float(point[1]))
+
+
+@njit(cache=True, nogil=True)
+def _distances_kernel(segments: np.ndarray, index: np.ndarray, x: float, y: float) -> np.ndarray:
+    out = np.empty(index.shape[0])
+    for n in range(index.shape[0]):
+        i = index[n]
+        ax = segments[i, 0]
+        ay = segments[i, 1]
+        abx = segments[i, 2] - ax
+        aby = segments[i, 3] - ay
+        t = ((x - ax) * abx + (y - ay) * aby) / max(abx * abx + aby * aby, 1e-12)
+        t = min(max(t, 0.0), 1.0)
+        out[n] = math.hypot(ax + t * abx - x, ay + t * aby - y)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _near_kernel(segments: np.ndarray, candidates: np.ndarray, x: float, y: float, reach: float):
+    """The candidates within ``reach`` of ``(x, y)`` and how far the point can move before
+    one of the candidates crosses ``reach`` (the smallest ``|distance - reach|``)."""
+    distances = _distances_kernel(segments, candidates, x, y)
+    near = candidates[distances < reach]
+    slack = np.inf
+    for d in distances:
+        slack = min(slack, abs(d - reach))
+    return near, slack
 
 
 #: per process: occupancy digest and geometry -> outline segments (a fixed map's outline is
@@ -264,9 +291,13 @@ class ORCALocalLayer:
         behavior.static_time_horizon = params.static_time_horizon_s
         behavior.orientation = 0.0
         self._behavior = behavior
+        # each navground property access costs several microseconds: the environment state
+        # (the same object for the behaviour's lifetime) is fetched once
+        self._state = behavior.environment_state
+        self._dt = robot.control_dt_s / 2.0
         self._segments_near: tuple[int, ...] = ()
-        self._anchor: np.ndarray | None = None
-        self._near_at: np.ndarray | None = None
+        self._anchor: tuple[float, float] | None = None
+        self._near_at: tuple[float, float] | None = None
         self._near_slack = 0.0
         self._candidates = np.arange(len(self._segments))
         #: steps on which ORCA backed away and a sidestep was tried
@@ -292,10 +323,10 @@ class ORCALocalLayer:
         anchor = self._anchor
         x, y = float(position[0]), float(position[1])
         if anchor is None or math.hypot(x - anchor[0], y - anchor[1]) > self._CANDIDATE_SLACK_CM:
-            self._anchor = np.array(position, dtype=np.float64)
+            self._anchor = (x, y)
             self._candidates = np.flatnonzero(
                 _segment_distances(self._segments, self._anchor) < reach + self._CANDIDATE_SLACK_CM
-            )
+            ).astype(np.int64)
             self._near_at = None  # a new candidate set: compute the near set afresh
         # the near set changes only when some segment crosses the range: each distance
         # moves by at most the robot's displacement, so while the robot is closer to where
@@ -304,15 +335,13 @@ class ORCALocalLayer:
         near_at = self._near_at
         if near_at is not None and math.hypot(x - near_at[0], y - near_at[1]) < self._near_slack:
             return
-        candidates = self._candidates
-        distances = _segment_distances(self._segments[candidates], position)
-        near = candidates[distances < reach]
-        self._near_at = np.array(position, dtype=np.float64)
-        self._near_slack = float(np.min(np.abs(distances - reach))) if len(distances) else np.inf
+        near, slack = _near_kernel(self._segments, self._candidates, x, y, reach)
+        self._near_at = (x, y)
+        self._near_slack = slack
         key = tuple(near.tolist())
         if key != self._segments_near:  # rebuild the list only when it changes
             core = self._core
-            self._behavior.environment_state.line_obstacles = [
+            self._state.line_obstacles = [
                 core.LineSegment(self._segments[i, :2], self._segments[i, 2:]) for i in near
             ]
             self._segments_near = key
@@ -330,23 +359,26 @@ class ORCALocalLayer:
         # the orientation stays the 0 set at construction (an omnidirectional robot: nothing
         # turns it, compute_cmd included), so it is not set again: each navground property
         # write costs several microseconds
-        tracked = np.flatnonzero(observation["obstacles_mask"] > 0.5)
+        # plain Python floats over the few tracked rows: a handful of numpy operations on
+        # 8-row arrays cost more than the arithmetic (the same float64 arithmetic: the
+        # float32 observation values convert exactly)
+        px, py = position.tolist()
+        vx, vy = velocity.tolist()
+        margin = params.body_margin_cm
+        relative_positions = observation["obstacles_rel_pos"].tolist()
+        velocities = observation["obstacles_vel"].tolist()
+        radii = observation["obstacles_radius"].tolist()
         neighbors = []
-        if len(tracked):
-            # one array operation per quantity, then plain floats: navground converts a
-            # list faster than a numpy row (the same float64 arithmetic as row by row)
-            centres = (position + observation["obstacles_rel_pos"][tracked]).tolist()
-            radii = (
-                observation["obstacles_radius"][tracked].astype(np.float64) + params.body_margin_cm
-            ).tolist()
-            relative = (
-                2.0 * observation["obstacles_vel"][tracked].astype(np.float64) - velocity
-            ).tolist()
-            neighbors = [
-                core.Neighbor(centres[n], radii[n], relative[n], k + 1)
-                for n, k in enumerate(tracked.tolist())
-            ]
-        behavior.environment_state.neighbors = neighbors
+        for k, seen in enumerate(observation["obstacles_mask"].tolist()):
+            if seen > 0.5:
+                rx, ry = relative_positions[k]
+                bx, by = velocities[k]
+                neighbors.append(
+                    core.Neighbor(
+                        (px + rx, py + ry), radii[k] + margin, (2.0 * bx - vx, 2.0 * by - vy), k + 1
+                    )
+                )
+        self._state.neighbors = neighbors
         if not neighbors:
             self._kept_side = 0.0
             return self._orca(preferred)
@@ -460,10 +492,18 @@ class ORCALocalLayer:
         return False
 
     def _orca(self, preferred: np.ndarray) -> np.ndarray:
-        """navground's ORCA velocity (cm/s) for a preferred velocity (cm/s)."""
-        self._behavior.target = self._core.Target.Velocity(preferred)
-        twist = self._behavior.compute_cmd(self.robot.control_dt_s / 2.0)
-        return np.asarray(twist.velocity, dtype=np.float64)
+        """navground's ORCA velocity (cm/s) for a preferred velocity (cm/s).
+
+        ``desired_velocity_towards_velocity`` is the ORCA computation that ``compute_cmd``
+        reaches for a velocity target, called directly: one binding call instead of four
+        (the target's construction and assignment, the command, its velocity). It skips the
+        target's split into direction and speed and the kinematics' speed clamp, which
+        differ from it only by float32 rounding (navground computes in float32; ORCA's
+        answer already lies within the maximum speed), and costs about half the time."""
+        return np.asarray(
+            self._behavior.desired_velocity_towards_velocity(preferred, self._dt),
+            dtype=np.float64,
+        )
 
 
 class ORCAAgent(SearchAgent):

@@ -10,8 +10,11 @@ how they plan. Each control step the tracker
 3. guards against corner cutting: if the straight segment robot -> carrot crosses a blocked
    cell of the *safety grid* (the static map inflated by the robot radius plus ``0.75``
    cell, so that every point of a free segment keeps the robot's disc off the blocks), the
-   look-ahead is halved until the segment is free; if none is free the carrot is the
-   robot's projection onto the path (drive back onto it);
+   carrot is the farthest of ``GUARD_STEPS`` (16) evenly spaced look-aheads whose segment
+   is free, then half the shortest; if none is free it is the robot's projection onto the
+   path (drive back onto it). Earlier releases halved the look-ahead instead: rounding a
+   corner, the carrot then jumped between the full and the half look-ahead step after
+   step, and each jump turned the robot (docs/tuning_dpf_plus.md, 12l);
 4. sets the speed: full speed (``speed_fraction`` of the maximum); with
    ``slowdown_radius_cm > 0`` it falls linearly to ``min_speed_fraction`` within that arc
    length of the goal. The default is no ramp (0): the env ends the episode once the robot
@@ -28,6 +31,7 @@ numba kernel per step.
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import math
 from collections.abc import Mapping
@@ -45,6 +49,10 @@ __all__ = ["PathTracker", "StaticMap", "safety_grid"]
 #: extra inflation (in cells) of the safety grid: a cell centre at clearance >= r + 0.75
 #: cell keeps every point of the cell (at most sqrt(2)/2 cell away) at clearance >= r.
 SAFETY_CELLS = 0.75
+
+#: look-aheads the corner guard tries, evenly spaced up to ``lookahead_cm`` (see step 3 of
+#: the module docstring)
+GUARD_STEPS = 16
 
 
 def safety_grid(occupancy: np.ndarray, robot_radius_cm: float, resolution_cm: float) -> np.ndarray:
@@ -248,16 +256,14 @@ def _track_kernel(
     if has_free:
         x0 = (px - origin_x) / res
         y0 = (py - origin_y) / res
-        step = lookahead
-        found = False
-        for _ in range(6):
+        # the farthest of GUARD_STEPS evenly spaced look-aheads whose segment is free, then
+        # half the shortest of them, else the projection itself
+        for k in range(GUARD_STEPS, -1, -1):
+            step = lookahead * k / GUARD_STEPS if k > 0 else 0.5 * lookahead / GUARD_STEPS
             cx, cy = _point_at(path, cum, arc + step)
             if _segment_free_cells(free, x0, y0, (cx - origin_x) / res, (cy - origin_y) / res):
-                found = True
-                break
-            step *= 0.5
-        if not found:
-            cx, cy = _point_at(path, cum, arc)
+                return arc, cx, cy, off
+        cx, cy = _point_at(path, cum, arc)
     return arc, cx, cy, off
 
 
@@ -391,6 +397,9 @@ class RouteSamples:
         arcs = np.linspace(0.0, total, n)
         self.spacing_cm = total / (n - 1) if n > 1 else 0.0
         self.arc_cm = arcs
+        # the same arcs as Python floats: ``ahead`` runs every step, and bisect on a list
+        # finds the indices np.searchsorted does at a fraction of its call cost
+        self._arcs = arcs.tolist()
         if len(path) > 1:
             self.samples_cm = np.ascontiguousarray(
                 np.stack([np.interp(arcs, cum, path[:, 0]), np.interp(arcs, cum, path[:, 1])], 1)
@@ -401,6 +410,6 @@ class RouteSamples:
 
     def ahead(self, progress_cm: float, horizon_cm: float) -> tuple[np.ndarray, np.ndarray]:
         """Samples within ``horizon_cm`` ahead of arc ``progress_cm`` and their arc ahead."""
-        lo = int(np.searchsorted(self.arc_cm, progress_cm, side="left"))
-        hi = int(np.searchsorted(self.arc_cm, progress_cm + horizon_cm, side="right"))
+        lo = bisect.bisect_left(self._arcs, progress_cm)
+        hi = bisect.bisect_right(self._arcs, progress_cm + horizon_cm)
         return self.samples_cm[lo:hi], self.arc_cm[lo:hi] - progress_cm
