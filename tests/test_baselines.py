@@ -238,17 +238,22 @@ def test_orca_layer_static_segments_equal_a_test_of_every_segment():
     # the segments within range that testing all of them gives, all along a long drive
     pytest.importorskip("navground")
     from dpf_gym.agents.base import RobotFacts
-    from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams, _segment_distances
+    from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
 
     env = gym.make(DYNAMIC_LARGE)
     _, info = env.reset(seed=1_000_000)
     layer = ORCALocalLayer(info["map_prior"], RobotFacts.from_info(info), ORCAParams(), 8)
+    a = layer._segments[:, :2]
+    ab = layer._segments[:, 2:] - a
     rng = np.random.default_rng(0)
     seen = set()
     for t in np.linspace(0.0, 1.0, 600):  # corner to corner, 1.4 cm a step, with jitter
         position = np.array([10.0 + 580.0 * t, 590.0 - 580.0 * t]) + rng.normal(0.0, 1.0, 2)
         layer._static_obstacles(position)
-        everything = _segment_distances(layer._segments, position) < layer.params.neighbor_range_cm
+        # the reference: every segment's distance, in numpy, independently of the layer
+        along = np.clip(((position - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0, 1)
+        distances = np.hypot(*(a + along[:, None] * ab - position).T)
+        everything = distances < layer.params.neighbor_range_cm
         assert layer._segments_near == tuple(np.flatnonzero(everything).tolist())
         seen.add(layer._segments_near)
     assert len(seen) > 10  # the drive crossed many different neighbourhoods
@@ -256,6 +261,32 @@ def test_orca_layer_static_segments_equal_a_test_of_every_segment():
 
 #: a point of open ground on the 600x600 map: nothing static within 50 cm
 OPEN_GROUND = (170.0, 190.0)
+
+
+def test_orca_layer_velocity_is_navgrounds_compute_cmd_for_a_velocity_target():
+    # the layer calls ORCA's velocity computation directly (one binding call); it must give
+    # what navground's public compute_cmd gives for the same velocity target, up to
+    # navground's float32 rounding, with bodies and static segments in play
+    pytest.importorskip("navground")
+    layer, observation = _layer_and_observation(
+        1.0, [((30.0, 5.0), (-5.0, 0.0), 8.0), ((-20.0, 25.0), (2.0, -4.0), 6.0)], (3.0, 1.0)
+    )
+    observation["position"][:] = (60.0, 300.0)  # near the map's west edge: static segments
+    layer.command(observation, np.array([4.0, 0.0]))  # loads the bodies and the segments
+    assert layer._segments_near and len(layer._state.neighbors) == 2
+    core = layer._core
+    rng = np.random.default_rng(3)
+    changed = 0
+    for _ in range(300):
+        preferred = rng.uniform(-8.0, 8.0, 2)
+        if np.hypot(*preferred) > 8.0:
+            continue
+        direct = layer._orca(preferred)
+        layer._behavior.target = core.Target.Velocity(preferred)
+        public = np.asarray(layer._behavior.compute_cmd(layer.robot.control_dt_s / 2.0).velocity)
+        np.testing.assert_allclose(direct, public, rtol=0, atol=1e-5)
+        changed += not np.allclose(direct, preferred, atol=1e-3)
+    assert changed > 20  # ORCA did alter many of the preferred velocities
 
 
 def _layer_and_observation(fraction: float, bodies, velocity=(0.0, 0.0), **params):
