@@ -357,8 +357,8 @@ class ORCALocalLayer:
         behavior.position = position
         behavior.velocity = velocity
         # the orientation stays the 0 set at construction (an omnidirectional robot: nothing
-        # turns it, compute_cmd included), so it is not set again: each navground property
-        # write costs several microseconds
+        # turns it, and ORCA's velocity computation does not read it), so it is not set
+        # again: each navground property write costs several microseconds
         # plain Python floats over the few tracked rows: a handful of numpy operations on
         # 8-row arrays cost more than the arithmetic (the same float64 arithmetic: the
         # float32 observation values convert exactly)
