@@ -352,6 +352,56 @@ def test_first_conflict_space_time():
     assert first_conflict(samples, arcs, 0.0, 0.0, rel, still, radius, none, 10, 0, 8, 2)[0] == -1
 
 
+def test_conflict_ahead_is_the_first_conflict_of_the_samples_within_the_horizon():
+    """The per-step check of ``dpf_plus``, ``orca`` and A*: the samples between the robot's
+    arc and the horizon, the first in path order whose constant-velocity body meets it,
+    checked against a plain Python loop over the definition on random paths and bodies."""
+    from dpf_gym.agents.tracking import RouteSamples
+    from dpf_gym.planning.obstacles import conflict_ahead
+
+    rng = np.random.default_rng(3)
+    rr, margin, speed, predict = 10.0, 2.0, 25.0, 1.5
+    hits = 0
+    for _ in range(300):
+        route = RouteSamples(rng.uniform(0, 200, size=(5, 2)), 4.0)
+        samples, arcs = route.samples_cm, route.arc_cm
+        progress = float(rng.uniform(-5, route.length_cm + 5))
+        if rng.random() < 0.2:  # exactly on a sample's arc: that sample is checked
+            progress = float(arcs[rng.integers(len(arcs))])
+        horizon = float(rng.uniform(0, 120))
+        rx, ry = (float(v) for v in rng.uniform(0, 200, 2))
+        n = 6
+        rel = rng.uniform(-80, 80, size=(n, 2)).astype(np.float32)
+        vel = rng.uniform(-30, 30, size=(n, 2)).astype(np.float32)
+        radius = rng.uniform(3, 15, size=n).astype(np.float32)
+        mask = (rng.random(n) < 0.7).astype(np.float32)
+        expected = (-1, -1)
+        checked = [i for i in range(len(arcs)) if progress <= arcs[i] <= progress + horizon]
+        for i in checked:
+            t = min((arcs[i] - progress) / speed, predict)
+            found = [
+                k
+                for k in range(n)
+                if mask[k] > 0.5
+                and math.hypot(
+                    samples[i, 0] - (rx + rel[k, 0] + vel[k, 0] * t),
+                    samples[i, 1] - (ry + rel[k, 1] + vel[k, 1] * t),
+                )
+                < radius[k] + rr + margin
+            ]
+            if found:
+                expected = (i, found[0])
+                break
+        index, body, lo, hi = conflict_ahead(
+            samples, arcs, progress, horizon, rx, ry, rel, vel, radius, mask, rr, margin,
+            speed, predict,
+        )  # fmt: skip
+        assert (int(index), int(body)) == expected
+        assert list(range(lo, hi)) == checked
+        hits += expected[0] >= 0
+    assert 30 < hits < 270  # both outcomes were exercised
+
+
 def test_stamp_discs_blocks_swept_disc_only():
     free = np.ones((50, 50), dtype=bool)
     out = stamp_discs(free, [[10.0, 10.0]], [3.0], np.zeros(2), 1.0, [[10.0, 0.0]], 1.0)

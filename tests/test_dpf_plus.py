@@ -235,8 +235,10 @@ def test_orca_smoothing_filters_the_orca_output():
     agent._orca.command = lambda observation, preferred: next(outputs)
     px, py = (float(v) for v in obs["position"])
     speed = agent.robot.max_speed_cm_s
-    first = agent._tracker_command(obs, px, py) * speed
-    second = agent._tracker_command(obs, px, py) * speed
+    agent._tracker.update(obs["position"])  # the carrot of this step, as _predict sets it
+    seen = bool(obs["obstacles_mask"].any())
+    first = agent._tracker_command(obs, px, py, seen) * speed
+    second = agent._tracker_command(obs, px, py, seen) * speed
     np.testing.assert_allclose(first, [10.0, 0.0], rtol=1e-6)  # nothing to blend with yet
     np.testing.assert_allclose(second, [5.0, 5.0], rtol=1e-6)  # 0.5 * new + 0.5 * previous
 

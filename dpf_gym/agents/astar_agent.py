@@ -36,7 +36,7 @@ import numpy as np
 from dpf_gym.agents.base import Agent, AgentParams
 from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
-from dpf_gym.planning.obstacles import perceived_conflict, stamp_perceived
+from dpf_gym.planning.obstacles import perceived_conflict_ahead, stamp_perceived
 from dpf_gym.planning.search import path_to_cm, shortest_path
 from dpf_gym.planning.smoothing import shortcut_path
 
@@ -205,13 +205,15 @@ class SearchAgent(Agent):
         interval = params.replan_interval_s / self.robot.control_dt_s
         if self._steps_since_replan < interval:
             return False
-        samples, arcs = self._route.ahead(self._tracker.progress_cm, params.block_horizon_cm)
-        if len(samples) == 0:
-            return False
-        index, _body = perceived_conflict(
-            samples,
-            arcs,
-            observation["position"],
+        position = observation["position"]
+        route = self._route
+        index, _, _, _ = perceived_conflict_ahead(
+            route.samples_cm,
+            route.arc_cm,
+            self._tracker.progress_cm,
+            params.block_horizon_cm,
+            float(position[0]),
+            float(position[1]),
             observation,
             self._map.robot_radius_cm,
             params.block_margin_cm,

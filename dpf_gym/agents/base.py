@@ -173,8 +173,12 @@ class Agent(abc.ABC):
         cpu_started = time.process_time()
         action = self._predict(observation, deterministic)
         self._charge(started, cpu_started)
-        # np.clip's semantics (NaN kept for the env to reject) at less of its call cost
-        action = np.minimum(np.maximum(np.asarray(action, dtype=np.float32).reshape(2), -1.0), 1.0)
+        # np.clip's semantics (NaN kept for the env to reject: Python's max and min return
+        # their first argument when a comparison with NaN fails) on two Python floats,
+        # which cost a fraction of numpy's calls on a 2-vector (float32 -> float -> float32
+        # is exact)
+        x, y = np.asarray(action, dtype=np.float32).reshape(2).tolist()
+        action = np.array([min(max(x, -1.0), 1.0), min(max(y, -1.0), 1.0)], dtype=np.float32)
         return action, state
 
     def stats(self) -> dict[str, Any]:

@@ -85,7 +85,11 @@ from dpf_gym.planning.alternatives import (
     candidate_paths,
 )
 from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
-from dpf_gym.planning.obstacles import perceived_conflict, perceived_wait, stamp_perceived
+from dpf_gym.planning.obstacles import (
+    perceived_conflict_ahead,
+    perceived_wait,
+    stamp_perceived,
+)
 from dpf_gym.planning.smoothing import segments_free, taut_path
 
 __all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]  # safe_velocity: re-exported
@@ -695,16 +699,22 @@ class DynamicDPFAgent(Agent):
         px, py = float(position[0]), float(position[1])
         tracker = self._tracker
         tracker.update(position)
-        self._remaining_log.append(self._route.length_cm - tracker.progress_cm)
+        route = self._route
+        self._remaining_log.append(route.length_cm - tracker.progress_cm)
         mask = observation["obstacles_mask"]
-        if mask.any() and self._candidates:
-            if self._blocked(observation, self._route, tracker.progress_cm):
+        seen = any(mask.tolist())  # mask.any() at a fraction of its call cost on 8 rows
+        if seen and self._candidates:
+            if self._blocked(observation, route, tracker.progress_cm):
                 self._blocked_steps += 1
                 self._on_block(observation)
             else:
                 self._blocked_steps = 0
         if params.local_controller != "potential_field":
-            return self._tracker_command(observation, px, py)
+            # a switch or a replan just replaced the route: project onto the new one
+            # (otherwise the projection and carrot of this step stand)
+            if self._route is not route:
+                tracker.update(position)
+            return self._tracker_command(observation, px, py, seen)
         cx, cy = tracker.carrot_cm
         field = self._map.field
         velocity = observation["velocity"]
@@ -752,19 +762,22 @@ class DynamicDPFAgent(Agent):
         scale = 1.0 / max_speed
         return np.array([want_x * scale, want_y * scale], dtype=np.float32)
 
-    def _tracker_command(self, observation: dict[str, np.ndarray], px: float, py: float):
+    def _tracker_command(
+        self, observation: dict[str, np.ndarray], px: float, py: float, seen: bool
+    ) -> np.ndarray:
         """``local_controller="tracker"``: the shared pure-pursuit tracker on the selected
-        route (re-projected, since a switch may just have replaced it), then the safety
-        filter; no potential-field forces, so no zig-zag near block corners."""
+        route (its carrot for this step), then the safety filter or the ORCA layer; no
+        potential-field forces, so no zig-zag near block corners. ``seen``: whether the
+        observation holds a perceived body."""
         tracker = self._tracker
-        cx, cy = tracker.update(observation["position"])
+        cx, cy = tracker.carrot_cm
         dx, dy = cx - px, cy - py
         norm = math.hypot(dx, dy)
         if norm < 1e-9:
             return np.zeros(2, dtype=np.float32)
         max_speed = self.robot.max_speed_cm_s
         speed = tracker.speed() * max_speed
-        if self._yield_to_crossing(observation, px, py):
+        if seen and self._yield_to_crossing(observation, px, py):
             speed *= self.params.yield_speed_fraction  # type: ignore[attr-defined]
         want_x, want_y = dx / norm * speed, dy / norm * speed
         if self._orca is not None:
@@ -774,37 +787,41 @@ class DynamicDPFAgent(Agent):
             if b > 0.0 and self._last_command is not None:
                 want_x, want_y = _blend((want_x, want_y), self._last_command, b)
             self._last_command = (want_x, want_y)
-        elif self._safety is not None and observation["obstacles_mask"].any():
+        elif self._safety is not None and seen:
             want_x, want_y = self._safety.filter(observation, want_x, want_y)
         return np.array([want_x / max_speed, want_y / max_speed], dtype=np.float32)
 
     def _yield_to_crossing(self, observation: dict[str, np.ndarray], px: float, py: float) -> bool:
-        """``yield_horizon_cm``: whether to wait for a body about to cross the route ahead."""
+        """``yield_horizon_cm``: whether to wait for a body about to cross the route ahead
+        (called only when the observation holds a perceived body)."""
         params: DPFParams = self.params  # type: ignore[assignment]
-        mask = observation["obstacles_mask"]
-        if params.yield_horizon_cm <= 0.0 or not mask.any():
+        if params.yield_horizon_cm <= 0.0:
             self._yield_steps = 0
             return False
-        samples, arcs = self._route.samples.ahead(
-            self._tracker.progress_cm, params.yield_horizon_cm
-        )
-        if len(samples) < 2:
-            self._yield_steps = 0
-            return False
-        index, body = perceived_conflict(
-            samples,
-            arcs,
-            (px, py),
+        route = self._route.samples
+        progress = self._tracker.progress_cm
+        index, body, lo, hi = perceived_conflict_ahead(
+            route.samples_cm,
+            route.arc_cm,
+            progress,
+            params.yield_horizon_cm,
+            px,
+            py,
             observation,
             self._map.robot_radius_cm,
             params.block_margin_cm,
             self._speed_cm_s,
             params.predict_s,
         )
+        if hi - lo < 2:
+            self._yield_steps = 0
+            return False
         crossing = False
-        if index >= 0 and arcs[index] >= self._map.robot_radius_cm:  # not yet in its way
-            a = samples[max(index - 1, 0)]
-            b = samples[min(index + 1, len(samples) - 1)]
+        samples = route.samples_cm
+        # not yet in its way
+        if index >= 0 and route.arc_cm[index] - progress >= self._map.robot_radius_cm:
+            a = samples[max(index - 1, lo)]
+            b = samples[min(index + 1, hi - 1)]
             tx, ty = float(b[0] - a[0]), float(b[1] - a[1])
             vx, vy = (float(v) for v in observation["obstacles_vel"][body])
             norms = math.hypot(tx, ty) * math.hypot(vx, vy)
@@ -828,13 +845,15 @@ class DynamicDPFAgent(Agent):
         self, observation: dict[str, np.ndarray], route: _Route, progress_cm: float
     ) -> bool:
         params: DPFParams = self.params  # type: ignore[assignment]
-        samples, arcs = route.samples.ahead(progress_cm, params.block_horizon_cm)
-        if len(samples) == 0:
-            return False
-        index, _ = perceived_conflict(
-            samples,
-            arcs,
-            observation["position"],
+        position = observation["position"]
+        samples = route.samples
+        index, _, _, _ = perceived_conflict_ahead(
+            samples.samples_cm,
+            samples.arc_cm,
+            float(progress_cm),
+            params.block_horizon_cm,
+            float(position[0]),
+            float(position[1]),
             observation,
             self._map.robot_radius_cm,
             params.block_margin_cm,

@@ -350,8 +350,10 @@ class ORCALocalLayer:
         """The ORCA velocity (cm/s) for a preferred velocity (cm/s)."""
         params = self.params
         core = self._core
-        position = np.asarray(observation["position"], dtype=np.float64)
-        velocity = np.asarray(observation["velocity"], dtype=np.float64)
+        # the observation's float32 arrays as they are: navground computes in float32, and
+        # float32 -> Python float (below) is exact, so a float64 copy would change nothing
+        position = observation["position"]
+        velocity = observation["velocity"]
         self._static_obstacles(position)
         behavior = self._behavior
         behavior.position = position
@@ -409,7 +411,8 @@ class ORCALocalLayer:
         """The symmetry breaking of the module docstring (``sidestep_deg``,
         ``sidestep_tolerance``)."""
         params = self.params
-        if params.sidestep_deg > 0 and float(chosen @ preferred) < 0.0:
+        cx, cy = chosen.tolist()
+        if params.sidestep_deg > 0 and cx * float(preferred[0]) + cy * float(preferred[1]) < 0.0:
             # ORCA backs away from a body in its way: try the preferred velocity turned to
             # either side and keep the result that makes the most progress along the plan
             answers = [chosen]

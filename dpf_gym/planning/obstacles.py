@@ -24,7 +24,9 @@ from numba import njit
 
 __all__ = [
     "first_conflict",
+    "conflict_ahead",
     "perceived_conflict",
+    "perceived_conflict_ahead",
     "wait_to_clear",
     "perceived_wait",
     "stamp_discs",
@@ -71,6 +73,49 @@ def first_conflict(
         if k >= 0:
             return i, k
     return -1, -1
+
+
+@njit(cache=True, nogil=True)
+def conflict_ahead(
+    samples_cm: np.ndarray,
+    arcs_cm: np.ndarray,
+    progress_cm: float,
+    horizon_cm: float,
+    robot_x: float,
+    robot_y: float,
+    rel_pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
+    mask: np.ndarray,
+    robot_radius_cm: float,
+    margin_cm: float,
+    speed_cm_s: float,
+    predict_s: float,
+):
+    """:func:`first_conflict` on the samples of a whole path that lie within
+    ``horizon_cm`` ahead of arc ``progress_cm``, found in the same call.
+
+    ``samples_cm`` and ``arcs_cm`` are a whole path's samples and their arc positions
+    (sorted); the samples checked are those with ``progress <= arc <= progress +
+    horizon``, each ``arc - progress`` ahead of the robot: exactly the slice that
+    ``bisect`` and ``first_conflict`` see, in one compiled call instead of a slice, a
+    subtraction and a call (this runs on every step of ``dpf_plus``).
+
+    Returns:
+        ``(index, body, lo, hi)``: the first conflicting sample (an index into the whole
+        arrays) and body, ``(-1, -1)`` if none; ``lo:hi`` the samples checked.
+    """
+    lo = np.searchsorted(arcs_cm, progress_cm, side="left")
+    hi = np.searchsorted(arcs_cm, progress_cm + horizon_cm, side="right")
+    for i in range(lo, hi):
+        t = min((arcs_cm[i] - progress_cm) / speed_cm_s, predict_s)
+        k = _body_at(
+            samples_cm[i, 0], samples_cm[i, 1], t, robot_x, robot_y, rel_pos, vel, radius, mask,
+            robot_radius_cm + margin_cm,
+        )  # fmt: skip
+        if k >= 0:
+            return i, k, lo, hi
+    return -1, -1, lo, hi
 
 
 @njit(cache=True, nogil=True)
@@ -256,6 +301,38 @@ def perceived_conflict(
         arc_ahead_cm,
         float(robot_xy[0]),
         float(robot_xy[1]),
+        observation["obstacles_rel_pos"],
+        observation["obstacles_vel"],
+        observation["obstacles_radius"],
+        observation["obstacles_mask"],
+        robot_radius_cm,
+        margin_cm,
+        speed_cm_s,
+        predict_s,
+    )
+
+
+def perceived_conflict_ahead(
+    samples_cm: np.ndarray,
+    arcs_cm: np.ndarray,
+    progress_cm: float,
+    horizon_cm: float,
+    robot_x: float,
+    robot_y: float,
+    observation: dict[str, np.ndarray],
+    robot_radius_cm: float,
+    margin_cm: float,
+    speed_cm_s: float,
+    predict_s: float,
+) -> tuple[int, int, int, int]:
+    """:func:`conflict_ahead` against the perceived bodies of an observation."""
+    return conflict_ahead(
+        samples_cm,
+        arcs_cm,
+        progress_cm,
+        horizon_cm,
+        robot_x,
+        robot_y,
         observation["obstacles_rel_pos"],
         observation["obstacles_vel"],
         observation["obstacles_radius"],
