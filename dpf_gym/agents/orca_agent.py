@@ -387,8 +387,11 @@ class ORCALocalLayer:
         chosen = self._orca(preferred)
         fraction = params.fallback_horizon_fraction
         # an answer equal to the preferred velocity satisfies every half-plane (RVO2 keeps
-        # the preferred velocity exactly when it is permitted): skip the test on those steps
-        unchanged = chosen[0] == preferred[0] and chosen[1] == preferred[1]
+        # the preferred velocity exactly when it is permitted): skip the test on those steps.
+        # navground computes in float32, so a kept preferred velocity comes back rounded to
+        # float32 (compared in float64, the two were equal on 1% of the steps, rounded on 68%)
+        x32, y32 = preferred.astype(np.float32).tolist()
+        unchanged = chosen[0] == x32 and chosen[1] == y32
         if fraction < 1.0 and not unchanged and self._infeasible(chosen):
             # no velocity keeps every body off for the horizon: RVO2 then answers the
             # least-penetration velocity, whatever the preferred one (squeezed between two
