@@ -20,7 +20,8 @@ Two measurements, both in this process:
    The goals are in milliseconds, which depend on the machine, so the run also times
    CartPole-v1's ``step`` (:func:`dpf_gym.bench.env_throughput.measure`, before and after
    the agents) and prints each median decision in CartPole steps, a figure that compares
-   better across machines (CartPole ran at 36k to 100k steps/s on this project's 2-core
+   better across machines; the ``interleaved`` column times a round of CartPole before
+   every episode instead, so that a slow spell hits both sides of the ratio (CartPole ran at 36k to 100k steps/s on this project's 2-core
    machines, with the same code, within one session too).
 
 Run with ``dpf-gym bench agents`` or ``python benchmarks/agent_speed.py``; ``--json PATH``
@@ -41,7 +42,7 @@ import numpy as np
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent
 from dpf_gym.agents.tracking import StaticMap
-from dpf_gym.bench.env_throughput import REFERENCE_ID
+from dpf_gym.bench.env_throughput import REFERENCE_ID, _Timer
 from dpf_gym.bench.env_throughput import measure as env_steps_per_s
 from dpf_gym.planning import build_path_net, candidate_paths, distance_field
 
@@ -156,8 +157,15 @@ def _run(env: gym.Env, agent, seed: int, steps: list[float], resets: list[float]
             break
 
 
-def measure_steps(env_id: str, name: str, episodes: int) -> dict[str, float]:
-    """Per-step decision times (ms) of one agent over whole episodes."""
+def measure_steps(
+    env_id: str, name: str, episodes: int, reference: _Timer | None = None
+) -> dict[str, float]:
+    """Per-step decision times (ms) of one agent over whole episodes.
+
+    With a ``reference`` timer (CartPole-v1), a round of its steps is timed before every
+    episode, and ``median_cartpole_steps_interleaved`` is the median over the episodes of
+    the episode's median decision time in CartPole steps of the round just before it: a
+    slow spell of a shared machine then slows the reference and the agent alike."""
     env = gym.make(env_id)
     params = {"env_id": env_id} if name == "rl" else {}  # rl plays the policy shipped for it
     agent = make_agent(name, env.observation_space, env.action_space, **params)
@@ -166,11 +174,17 @@ def measure_steps(env_id: str, name: str, episodes: int) -> dict[str, float]:
     _run(env, agent, 10_000, [], [])
     steps: list[float] = []
     resets: list[float] = []
+    ratios: list[float] = []
     for seed in range(episodes):
+        rate = reference.rate(seed) if reference is not None else 0.0
+        first = len(steps)
         _run(env, agent, seed, steps, resets)
+        ratios.append(statistics.median(steps[first:]) * rate)
     env.close()
     values = np.array(steps) * 1e3
+    interleaved = {"median_cartpole_steps_interleaved": statistics.median(ratios)}
     return {
+        **(interleaved if reference is not None else {}),
         "steps": int(len(values)),
         "median_ms": float(np.median(values)),
         "p95_ms": float(np.percentile(values, 95)),
@@ -218,9 +232,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     steps: dict[str, dict[str, dict[str, float]]] = {}
     before = env_steps_per_s(REFERENCE_ID, 5000, 5)
+    reference = _Timer(REFERENCE_ID, 2000, 0)  # a round of CartPole before every episode
     for env_id in ENVS:
         for name in args.agents:
-            steps.setdefault(env_id, {})[name] = measure_steps(env_id, name, args.episodes)
+            steps.setdefault(env_id, {})[name] = measure_steps(
+                env_id, name, args.episodes, reference
+            )
+    reference.env.close()
     cartpole = statistics.median([before, env_steps_per_s(REFERENCE_ID, 5000, 5)])
     step_ms = 1e3 / cartpole
     print(
@@ -229,7 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     print(
         f"  {'env':28s} {'agent':9s} {'steps':>6s} {'median':>9s} {'p95':>9s} {'p99':>9s} "
-        f"{'max':>9s} {'reset':>9s} {'median/CartPole step':>21s}"
+        f"{'max':>9s} {'reset':>9s} {'median/CartPole step':>21s} {'interleaved':>12s}"
     )
     for env_id, by_agent in steps.items():
         for name, figures in by_agent.items():
@@ -239,8 +257,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"{figures['median_ms']:7.3f}ms {figures['p95_ms']:7.3f}ms "
                 f"{figures['p99_ms']:7.3f}ms "
                 f"{figures['max_ms']:7.2f}ms {figures['reset_median_ms']:7.1f}ms "
-                f"{figures['median_cartpole_steps']:20.1f}x"
+                f"{figures['median_cartpole_steps']:20.1f}x "
+                f"{figures['median_cartpole_steps_interleaved']:11.1f}x"
             )
+    print(
+        "  (interleaved: each episode's median in CartPole steps of a round timed just before "
+        "it, median over the episodes)"
+    )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
             json.dump(
