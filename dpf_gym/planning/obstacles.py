@@ -25,7 +25,6 @@ from numba import njit
 __all__ = [
     "first_conflict",
     "conflict_ahead",
-    "perceived_conflict",
     "perceived_conflict_ahead",
     "wait_to_clear",
     "perceived_wait",
@@ -64,15 +63,10 @@ def first_conflict(
     Returns:
         ``(index, body)``: the first conflicting sample and body, ``(-1, -1)`` if none.
     """
-    for i in range(samples_cm.shape[0]):
-        t = min(arc_ahead_cm[i] / speed_cm_s, predict_s)
-        k = _body_at(
-            samples_cm[i, 0], samples_cm[i, 1], t, robot_x, robot_y, rel_pos, vel, radius, mask,
-            robot_radius_cm + margin_cm,
-        )  # fmt: skip
-        if k >= 0:
-            return i, k
-    return -1, -1
+    return _conflict_in(
+        samples_cm, arc_ahead_cm, 0.0, 0, samples_cm.shape[0], robot_x, robot_y, rel_pos, vel,
+        radius, mask, robot_radius_cm + margin_cm, speed_cm_s, predict_s,
+    )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
@@ -107,15 +101,29 @@ def conflict_ahead(
     """
     lo = np.searchsorted(arcs_cm, progress_cm, side="left")
     hi = np.searchsorted(arcs_cm, progress_cm + horizon_cm, side="right")
+    i, k = _conflict_in(
+        samples_cm, arcs_cm, progress_cm, lo, hi, robot_x, robot_y, rel_pos, vel, radius, mask,
+        robot_radius_cm + margin_cm, speed_cm_s, predict_s,
+    )  # fmt: skip
+    return i, k, lo, hi
+
+
+@njit(cache=True, nogil=True)
+def _conflict_in(
+    samples, arcs, origin, lo, hi, robot_x, robot_y, rel_pos, vel, radius, mask, clearance_cm,
+    speed_cm_s, predict_s,
+):  # fmt: skip
+    """The first sample of ``lo:hi`` (``arcs[i] - origin`` ahead of the robot) and the body
+    in conflict with it, ``(-1, -1)`` if none."""
     for i in range(lo, hi):
-        t = min((arcs_cm[i] - progress_cm) / speed_cm_s, predict_s)
+        t = min((arcs[i] - origin) / speed_cm_s, predict_s)
         k = _body_at(
-            samples_cm[i, 0], samples_cm[i, 1], t, robot_x, robot_y, rel_pos, vel, radius, mask,
-            robot_radius_cm + margin_cm,
+            samples[i, 0], samples[i, 1], t, robot_x, robot_y, rel_pos, vel, radius, mask,
+            clearance_cm,
         )  # fmt: skip
         if k >= 0:
-            return i, k, lo, hi
-    return -1, -1, lo, hi
+            return i, k
+    return -1, -1
 
 
 @njit(cache=True, nogil=True)
@@ -281,35 +289,6 @@ def carve_disc(
     window = out[r0 : r1 + 1, c0 : c1 + 1]
     window[inside] = allowed[r0 : r1 + 1, c0 : c1 + 1][inside]
     return out
-
-
-def perceived_conflict(
-    samples_cm: np.ndarray,
-    arc_ahead_cm: np.ndarray,
-    robot_xy: tuple[float, float],
-    observation: dict[str, np.ndarray],
-    robot_radius_cm: float,
-    margin_cm: float,
-    speed_cm_s: float,
-    predict_s: float,
-) -> tuple[int, int]:
-    """:func:`first_conflict` of the perceived bodies of an observation (its ``obstacles_*``
-    arrays) with the path ahead, the robot at ``robot_xy``: ``(sample, body)`` or
-    ``(-1, -1)``."""
-    return first_conflict(
-        samples_cm,
-        arc_ahead_cm,
-        float(robot_xy[0]),
-        float(robot_xy[1]),
-        observation["obstacles_rel_pos"],
-        observation["obstacles_vel"],
-        observation["obstacles_radius"],
-        observation["obstacles_mask"],
-        robot_radius_cm,
-        margin_cm,
-        speed_cm_s,
-        predict_s,
-    )
 
 
 def perceived_conflict_ahead(
