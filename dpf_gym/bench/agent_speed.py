@@ -20,9 +20,10 @@ Two measurements, both in this process:
    The goals are in milliseconds, which depend on the machine, so the run also times
    CartPole-v1's ``step`` (:func:`dpf_gym.bench.env_throughput.measure`, before and after
    the agents) and prints each median decision in CartPole steps, a figure that compares
-   better across machines; the ``interleaved`` column times a round of CartPole before
-   every episode instead, so that a slow spell hits both sides of the ratio (CartPole ran at 36k to 100k steps/s on this project's 2-core
-   machines, with the same code, within one session too).
+   better across machines (CartPole ran at 36k to 100k steps/s on this project's 2-core
+   machines, with the same code, within one session too); the ``interleaved`` column
+   times a round of CartPole before every episode instead, so that a slow spell of the
+   machine hits both sides of the ratio.
 
 Run with ``dpf-gym bench agents`` or ``python benchmarks/agent_speed.py``; ``--json PATH``
 also writes the figures as JSON.
@@ -42,7 +43,7 @@ import numpy as np
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent
 from dpf_gym.agents.tracking import StaticMap
-from dpf_gym.bench.env_throughput import REFERENCE_ID, _Timer
+from dpf_gym.bench.env_throughput import REFERENCE_ID, StepTimer
 from dpf_gym.bench.env_throughput import measure as env_steps_per_s
 from dpf_gym.planning import build_path_net, candidate_paths, distance_field
 
@@ -158,7 +159,7 @@ def _run(env: gym.Env, agent, seed: int, steps: list[float], resets: list[float]
 
 
 def measure_steps(
-    env_id: str, name: str, episodes: int, reference: _Timer | None = None
+    env_id: str, name: str, episodes: int, reference: StepTimer | None = None
 ) -> dict[str, float]:
     """Per-step decision times (ms) of one agent over whole episodes.
 
@@ -232,7 +233,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     steps: dict[str, dict[str, dict[str, float]]] = {}
     before = env_steps_per_s(REFERENCE_ID, 5000, 5)
-    reference = _Timer(REFERENCE_ID, 2000, 0)  # a round of CartPole before every episode
+    reference = StepTimer(REFERENCE_ID, 2000, 0)  # a round of CartPole before every episode
     for env_id in ENVS:
         for name in args.agents:
             steps.setdefault(env_id, {})[name] = measure_steps(

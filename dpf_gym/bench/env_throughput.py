@@ -26,12 +26,12 @@ import time
 
 import gymnasium as gym
 
-__all__ = ["measure", "measure_interleaved", "main"]
+__all__ = ["StepTimer", "measure", "measure_interleaved", "main"]
 
 REFERENCE_ID = "CartPole-v1"
 
 
-class _Timer:
+class StepTimer:
     """One env and its pre-drawn actions, timed ``steps`` steps at a time."""
 
     def __init__(self, env_id: str, steps: int, seed: int, **kwargs) -> None:
@@ -56,7 +56,7 @@ class _Timer:
 
 def measure(env_id: str, steps: int, repeats: int, seed: int = 0, **kwargs) -> float:
     """Median steps/s of ``env_id`` over ``repeats`` runs of ``steps`` random steps."""
-    timer = _Timer(env_id, steps, seed, **kwargs)
+    timer = StepTimer(env_id, steps, seed, **kwargs)
     rates = [timer.rate(repeat) for repeat in range(repeats)]
     timer.env.close()
     return statistics.median(rates)
@@ -71,11 +71,11 @@ def measure_interleaved(
 ) -> list[dict[str, float | str]]:
     """Interleaved rounds of CartPole-v1 and ``env_ids``: median steps/s and ratio per id
     (each id also with the stuck rule off, labelled ``ID (stuck_window_s=0)``)."""
-    timers = {env_id: _Timer(env_id, steps, seed) for env_id in [REFERENCE_ID, *env_ids]}
+    timers = {env_id: StepTimer(env_id, steps, seed) for env_id in [REFERENCE_ID, *env_ids]}
     if also_without_stuck:
         suffix, options = NO_STUCK
         for env_id in env_ids:
-            timers[env_id + suffix] = _Timer(env_id, steps, seed, **options)
+            timers[env_id + suffix] = StepTimer(env_id, steps, seed, **options)
     rates: dict[str, list[float]] = {env_id: [] for env_id in timers}
     for repeat in range(repeats):
         for env_id, timer in timers.items():
