@@ -31,7 +31,6 @@ numba kernel per step.
 
 from __future__ import annotations
 
-import bisect
 import hashlib
 import math
 from collections.abc import Mapping
@@ -397,9 +396,6 @@ class RouteSamples:
         arcs = np.linspace(0.0, total, n)
         self.spacing_cm = total / (n - 1) if n > 1 else 0.0
         self.arc_cm = arcs
-        # the same arcs as Python floats: ``ahead`` runs every step, and bisect on a list
-        # finds the indices np.searchsorted does at a fraction of its call cost
-        self._arcs = arcs.tolist()
         if len(path) > 1:
             self.samples_cm = np.ascontiguousarray(
                 np.stack([np.interp(arcs, cum, path[:, 0]), np.interp(arcs, cum, path[:, 1])], 1)
@@ -409,7 +405,11 @@ class RouteSamples:
         self.length_cm = total
 
     def ahead(self, progress_cm: float, horizon_cm: float) -> tuple[np.ndarray, np.ndarray]:
-        """Samples within ``horizon_cm`` ahead of arc ``progress_cm`` and their arc ahead."""
-        lo = bisect.bisect_left(self._arcs, progress_cm)
-        hi = bisect.bisect_right(self._arcs, progress_cm + horizon_cm)
+        """Samples within ``horizon_cm`` ahead of arc ``progress_cm`` and their arc ahead.
+
+        Off the per-step path since issue 12m (the per-step checks use
+        :func:`~dpf_gym.planning.obstacles.conflict_ahead` on the whole arrays); the
+        switch costs call it."""
+        lo = int(np.searchsorted(self.arc_cm, progress_cm, side="left"))
+        hi = int(np.searchsorted(self.arc_cm, progress_cm + horizon_cm, side="right"))
         return self.samples_cm[lo:hi], self.arc_cm[lo:hi] - progress_cm
