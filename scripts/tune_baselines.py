@@ -1,13 +1,24 @@
 """Tune the ORCA, DWA and D* Lite baselines on the TUNE split (never on test seeds).
 
-Sweeps a few key parameters of each agent on ``split_seeds("tune", N)`` of
-Dynamic600x600-v0 and prints one Markdown table per agent (success and collision rate with
-Wilson 95% intervals, mean SPL, mean travel time on successes, mean decision time per
-step). The defaults in each agent's ``Params`` are the row this prints as chosen: highest
-success, then fewest collisions, then shortest mean travel time. Deterministic: the same
-command prints the same table (except the timing column).
+Sweeps a few key parameters of each agent on the first N seeds of ``split_seeds("tune")``
+of each dynamic map and prints one Markdown table per agent: per map, successes with a
+Wilson 95% interval, collisions and mean travel time over the successes; then, over every
+episode of both maps, the successes against the agent's current defaults on the same seeds
+(the seeds only this row solved / only the defaults solved, exact McNemar p), the mean SPL
+and the decision time per step. The chosen row stays the defaults unless some row solves
+more seeds at McNemar p < 0.05; then it is the one of those with the most successes, then
+the fewest collisions, then the shortest travel time (the maps' mean travel times added
+up). A lead of one or two episodes in 800 is noise, and moving the defaults on it would be
+choosing on noise. Each grid holds its agent's defaults and values beyond them on each side
+where one makes sense.
 
-    python scripts/tune_baselines.py --episodes 20 > docs/tuning_baselines.md
+    python scripts/tune_baselines.py --episodes 400 --agents orca --workers 2
+    python scripts/tune_baselines.py --episodes 200 --agents dwa,dstar_lite --workers 2
+
+Episodes run on the local process pool of ``dpf-gym compare`` (``--workers``) and are
+appended to ``OUT/<agent>.csv`` as they finish; an interrupted run resumes from there
+(``--out``, default ``tune_baselines/``). The records, and so the tables, are the same for
+any worker count (except the decision-time column, wall-clock on this machine).
 """
 
 from __future__ import annotations
@@ -20,26 +31,44 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import dpf_gym  # noqa: E402, F401
-from dpf_gym.evaluation import run_episode  # noqa: E402
-from dpf_gym.evaluation.stats import wilson_interval  # noqa: E402
+from dpf_gym.agents import AGENTS  # noqa: E402
+from dpf_gym.evaluation.backends import make_backend, run_jobs  # noqa: E402
+from dpf_gym.evaluation.plan import Job  # noqa: E402
+from dpf_gym.evaluation.stats import mcnemar_exact, wilson_interval  # noqa: E402
 from dpf_gym.seeds import split_seeds  # noqa: E402
 
-#: agent -> {parameter: values}; every combination runs
-GRIDS: dict[str, dict[str, tuple]] = {
-    "orca": {
-        "replan": ("never", "on_block"),
-        "time_horizon_s": (2.0, 4.0, 8.0),
-        "body_margin_cm": (1.0, 3.0),
-    },
-    "dwa": {"horizon_s": (1.5, 2.0), "body_margin_cm": (6.0, 9.0), "w_clearance": (0.2, 0.5)},
-    "dstar_lite": {
-        "safety_filter": (True, False),
-        "switch_gain_cm": (0.0, 20.0, float("inf")),
-    },
+#: the maps a setting is chosen on (both dynamic maps of the paper)
+ENVS = ("dpf_gym/Dynamic300x150-v0", "dpf_gym/Dynamic600x600-v0")
+
+#: agent -> grids of {parameter: values}; every combination of each grid runs. ORCA's
+#: replanning on a block lost most 300x150 episodes at every horizon and margin of a
+#: 3-seed trial (and 20-25% of 600x600's in the earlier 20-seed sweep), so it gets two
+#: settings, not the whole grid.
+GRIDS: dict[str, list[dict[str, tuple]]] = {
+    "orca": [
+        {
+            "replan": ("never",),
+            "time_horizon_s": (3.0, 4.0, 5.0, 8.0, 12.0),
+            "body_margin_cm": (1.0, 2.0, 3.0, 4.0),
+        },
+        {"replan": ("on_block",), "time_horizon_s": (5.0, 8.0), "body_margin_cm": (2.0,)},
+    ],
+    "dwa": [
+        {
+            "horizon_s": (2.0, 3.0),
+            "body_margin_cm": (4.0, 6.0),
+            "w_clearance": (0.5, 1.0),
+        }
+    ],
+    "dstar_lite": [
+        {
+            "safety_filter": (True, False),
+            "switch_gain_cm": (0.0, 20.0, float("inf")),
+        }
+    ],
 }
 
 
@@ -48,43 +77,80 @@ def _spec(agent: str, values: dict) -> str:
     return ":".join([agent, *parts])
 
 
-def tune(agent: str, env_id: str, episodes: int) -> list[dict]:
-    """One row per parameter combination of ``GRIDS[agent]``."""
-    grid = GRIDS[agent]
+def _short(env_id: str) -> str:
+    return env_id.split("/")[-1].removesuffix("-v0").removeprefix("Dynamic")
+
+
+def tune(agent: str, envs: tuple[str, ...], episodes: int, workers: int, out: Path) -> list[dict]:
+    """One row per parameter combination of ``GRIDS[agent]``, over ``envs``."""
     seeds = [int(s) for s in split_seeds("tune", episodes)]
-    env = gym.make(env_id)
+    specs = [
+        _spec(agent, dict(zip(grid, combo)))
+        for grid in GRIDS[agent]
+        for combo in itertools.product(*grid.values())
+    ]
+    jobs = [Job(env, spec, seed) for spec in specs for env in envs for seed in seeds]
+    out.mkdir(parents=True, exist_ok=True)
+    records = run_jobs(jobs, out / f"{agent}.csv", make_backend("local", workers), what="tuning")
+    default = _default_spec(agent)
+    won = {(r.env_id, r.seed) for r in records if r.agent == default and r.outcome == "success"}
+    by_key = {(r.env_id, r.agent): [] for r in records}
+    for r in records:
+        by_key[(r.env_id, r.agent)].append(r)
     rows = []
-    try:
-        for combo in itertools.product(*grid.values()):
-            values = dict(zip(grid, combo))
-            spec = _spec(agent, values)
-            records = [run_episode(env_id, spec, seed, env=env) for seed in seeds]
-            n = len(records)
-            wins = sum(r.outcome == "success" for r in records)
-            hits = sum(r.outcome == "collision" for r in records)
-            times = [r.travel_time_s for r in records if r.outcome == "success"]
-            steps = sum(r.steps for r in records)
-            rows.append(
-                {
-                    "spec": spec,
-                    "values": values,
-                    "success": wins / n,
-                    "success_ci": wilson_interval(wins, n),
-                    "collision": hits / n,
-                    "collision_ci": wilson_interval(hits, n),
-                    "spl": float(np.mean([r.spl for r in records])),
-                    "time_s": float(np.mean(times)) if times else float("nan"),
-                    "decide_ms": 1e3 * sum(r.plan_time_online_s for r in records) / max(steps, 1),
-                }
-            )
-    finally:
-        env.close()
+    for spec in specs:
+        row = {"spec": spec, "maps": {}}
+        every = []
+        for env in envs:
+            rs = by_key[(env, spec)]
+            every += rs
+            wins = sum(r.outcome == "success" for r in rs)
+            times = [r.travel_time_s for r in rs if r.outcome == "success"]
+            row["maps"][env] = {
+                "success": wins,
+                "n": len(rs),
+                "ci": wilson_interval(wins, len(rs)),
+                "collision": sum(r.outcome == "collision" for r in rs),
+                "other": sum(r.outcome in ("stuck", "timeout") for r in rs),
+                "time_s": float(np.mean(times)) if times else float("nan"),
+            }
+        steps = sum(r.steps for r in every)
+        row["success"] = sum(m["success"] for m in row["maps"].values())
+        row["collision"] = sum(m["collision"] for m in row["maps"].values())
+        row["time_s"] = sum(m["time_s"] for m in row["maps"].values())
+        mine = {(r.env_id, r.seed) for r in every if r.outcome == "success"}
+        row["only"], row["only_default"] = len(mine - won), len(won - mine)
+        row["p"] = mcnemar_exact(row["only"], row["only_default"])
+        row["default"] = spec == default
+        row["spl"] = float(np.mean([r.spl for r in every]))
+        row["decide_ms"] = 1e3 * sum(r.plan_time_online_s for r in every) / max(steps, 1)
+        rows.append(row)
     return rows
 
 
+def _default_spec(agent: str) -> str:
+    """The grid's spec with the agent's current ``Params`` defaults (every grid holds it)."""
+    defaults = AGENTS[agent].Params()
+    for grid in GRIDS[agent]:
+        values = {name: getattr(defaults, name) for name in grid}
+        if all(values[name] in grid[name] for name in grid):
+            return _spec(agent, values)
+    raise SystemExit(f"no grid of {agent} holds its defaults; add them to GRIDS")
+
+
+#: a setting replaces the defaults only if its success lead over them on the same seeds is
+#: beyond noise: exact McNemar p below this (a lead of 1-3 of 800 is not)
+SIGNIFICANT_P = 0.05
+
+
 def _best(rows: list[dict]) -> dict:
+    """The defaults' row, unless a row with more successes beats them at p < SIGNIFICANT_P;
+    among those, the most successes, then fewest collisions, then shortest travel time."""
+    better = [r for r in rows if r["only"] > r["only_default"] and r["p"] < SIGNIFICANT_P]
+    if not better:
+        return next(r for r in rows if r["default"])
     return min(
-        rows,
+        better,
         key=lambda r: (
             -r["success"],
             r["collision"],
@@ -95,37 +161,58 @@ def _best(rows: list[dict]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="dpf_gym/Dynamic600x600-v0")
-    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--env", action="append", help=f"a map (repeatable; default {ENVS})")
+    parser.add_argument("--episodes", type=int, default=200, help="tune seeds per map")
     parser.add_argument("--agents", default=",".join(GRIDS))
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=Path("tune_baselines"))
     args = parser.parse_args(argv)
+    envs = tuple(args.env or ENVS)
+    unknown = [a for a in args.agents.split(",") if a not in GRIDS]
+    if unknown:
+        parser.error(f"no grid for {unknown}; agents with a grid: {', '.join(GRIDS)}")
+    env_flags = "".join(f" --env {env}" for env in envs) if args.env else ""
     print(
-        f"# Baseline tuning on the tune split\n\n`python scripts/tune_baselines.py --env {args.env} "
-        f'--episodes {args.episodes}`: seeds `split_seeds("tune", {args.episodes})` of '
-        f"`{args.env}`. Chosen: highest success, then fewest collisions, then shortest travel "
-        "time. Decision time is wall-clock per step on this machine.\n"
+        f"`python scripts/tune_baselines.py --episodes {args.episodes} --agents {args.agents}"
+        f"{env_flags}`: the first {args.episodes} seeds of the tune split on each of "
+        f"{', '.join(f'`{e}`' for e in envs)}. Chosen: the defaults, unless a row solves more "
+        "seeds than they do at McNemar p < 0.05; then, of those, the most successes over the "
+        "maps, fewest collisions, shortest travel time. Decision time is wall-clock per step "
+        "on this machine.\n"
     )
     for agent in args.agents.split(","):
         started = time.perf_counter()
-        rows = tune(agent, args.env, args.episodes)
+        rows = tune(agent, envs, args.episodes, args.workers, args.out)
         best = _best(rows)
+        names = [_short(env) for env in envs]
         print(f"## {agent}\n")
         print(
-            "| spec | success [95% CI] | collision [95% CI] | SPL | travel time (s) | decision (ms/step) |"
+            "| spec | "
+            + " | ".join(f"{n} ok [95% CI] | {n} coll / stuck, timeout | {n} T (s)" for n in names)
+            + " | all ok | vs defaults (only / only defaults, p) | SPL | decision (ms/step) |"
         )
-        print("|---|---|---|---|---|---|")
+        print("|---|" + "---|---|---|" * len(envs) + "---|---|---|---|")
         for row in rows:
-            mark = " **(chosen)**" if row is best else ""
-            lo, hi = row["success_ci"]
-            clo, chi = row["collision_ci"]
+            mark = (" (defaults)" if row["default"] else "") + (
+                " **(chosen)**" if row is best else ""
+            )
+            cells = []
+            for env in envs:
+                m = row["maps"][env]
+                lo, hi = m["ci"]
+                cells.append(
+                    f"{m['success']}/{m['n']} [{lo:.2f}, {hi:.2f}] | {m['collision']} / {m['other']} | "
+                    f"{m['time_s']:.1f}"
+                )
             print(
-                f"| `{row['spec']}`{mark} | {row['success']:.2f} [{lo:.2f}, {hi:.2f}] | "
-                f"{row['collision']:.2f} [{clo:.2f}, {chi:.2f}] | {row['spl']:.3f} | "
-                f"{row['time_s']:.1f} | {row['decide_ms']:.2f} |"
+                f"| `{row['spec']}`{mark} | "
+                + " | ".join(cells)
+                + f" | {row['success']} | {row['only']} / {row['only_default']}, "
+                f"p {row['p']:.2f} | {row['spl']:.3f} | {row['decide_ms']:.2f} |"
             )
         print(
-            f"\n({len(rows)} settings x {args.episodes} episodes in "
-            f"{time.perf_counter() - started:.0f} s)\n",
+            f"\n({len(rows)} settings x {len(envs)} maps x {args.episodes} episodes in "
+            f"{time.perf_counter() - started:.0f} s on {args.workers} worker(s))\n",
             flush=True,
         )
     return 0

@@ -24,7 +24,8 @@ Departures from the paper:
 * the paper's robot always moves along the current optimal path; this one keeps the path
   it follows while that stays free unless the new one is shorter by more than
   ``switch_gain_cm``. The default 0 is nearly the paper's rule and won on the tune split
-  (90% success against 70% for ``inf``); ``switch_gain_cm=inf`` (switch only when the
+  (378 of 400 on 200 seeds per dynamic map, against 363 for 20 and 291 for ``inf``;
+  docs/tuning_baselines.md); ``switch_gain_cm=inf`` (switch only when the
   followed path is blocked) is what gets the robot past a body that patrols across the
   corridor of the shortest route, where re-choosing the optimum every step flips it
   between two routes until the stuck rule ends the episode (tests/test_baselines.py);

@@ -144,8 +144,9 @@ class ORCAParams(SearchParams):
     ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
     shared safety filter stays off (``safety_filter`` must be false).
 
-    Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md;
-    ``body_margin_cm`` and ``fallback_horizon_fraction`` on 400 tune seeds per map for this
+    Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md:
+    ``replan``, ``time_horizon_s`` and ``body_margin_cm`` re-swept on 400 tune seeds per
+    dynamic map after every layer change below; ``body_margin_cm`` and ``fallback_horizon_fraction`` on 400 tune seeds per map for this
     agent and ``dpf_plus``'s layer alike, docs/tuning_dpf_plus.md, section 12g;
     ``sidestep_keep_side`` on 1200 tune seeds per map for both, section 12k).
     """
