@@ -171,6 +171,10 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [a for a in args.agents.split(",") if a not in GRIDS]
     if unknown:
         parser.error(f"no grid for {unknown}; agents with a grid: {', '.join(GRIDS)}")
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1 (tune seeds per map), got {args.episodes}")
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
     env_flags = "".join(f" --env {env}" for env in envs) if args.env else ""
     print(
         f"`python scripts/tune_baselines.py --episodes {args.episodes} --agents {args.agents}"
