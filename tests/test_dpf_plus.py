@@ -161,6 +161,8 @@ def test_blend_is_a_convex_combination_of_previous_and_new():
         ("yield_speed_fraction", -0.5),
         ("orca_time_horizon_s", -1.0),
         ("orca_body_margin_cm", -1.0),
+        ("orca_static_time_horizon_s", 0.0),
+        ("orca_static_time_horizon_s", float("nan")),
         ("orca_fallback_horizon_fraction", 0.0),
         ("orca_fallback_horizon_fraction", 1.5),
         ("orca_sidestep_tolerance", -0.1),
@@ -223,6 +225,10 @@ def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents
     assert default.sidestep_keep_side == ORCAParams().sidestep_keep_side == float("inf")
     ablated = _reset("dpf_plus:orca_sidestep_keep_side=0", DYNAMIC_LARGE, 0)._orca.params
     assert ablated.sidestep_keep_side == 0.0
+    assert default.static_time_horizon_s == ORCAParams().static_time_horizon_s
+    walls = _reset("dpf_plus:orca_static_time_horizon_s=0.5", DYNAMIC_LARGE, 0)._orca
+    assert walls.params.static_time_horizon_s == 0.5
+    assert walls._behavior.static_time_horizon == pytest.approx(0.5)  # what navground reads
 
 
 def test_orca_smoothing_filters_the_orca_output():
