@@ -89,10 +89,10 @@ def tune(agent: str, envs: tuple[str, ...], episodes: int, workers: int, out: Pa
         for grid in GRIDS[agent]
         for combo in itertools.product(*grid.values())
     ]
+    default = _default_spec(agent)  # before any episode: a grid without it fails at once
     jobs = [Job(env, spec, seed) for spec in specs for env in envs for seed in seeds]
     out.mkdir(parents=True, exist_ok=True)
     records = run_jobs(jobs, out / f"{agent}.csv", make_backend("local", workers), what="tuning")
-    default = _default_spec(agent)
     won = {(r.env_id, r.seed) for r in records if r.agent == default and r.outcome == "success"}
     by_key = {(r.env_id, r.agent): [] for r in records}
     for r in records:
