@@ -499,3 +499,33 @@ def test_orca_fallback_fraction_out_of_range_names_the_field(value):
 
     with pytest.raises(ValueError, match="fallback_horizon_fraction"):
         ORCAParams(fallback_horizon_fraction=value)
+
+
+def test_orca_wall_horizon_is_shortened_only_while_no_body_is_near():
+    # static_time_horizon_clear_s: navground's wall horizon is the short one while every
+    # perceived body's surface is at least clear_distance_cm from the robot, the usual one
+    # as soon as one comes closer; off by default (the horizon never changes)
+    pytest.importorskip("navground")
+    preferred = np.array([5.0, 0.0])
+    far = [((60.0, 0.0), (0.0, 0.0), 8.0)]  # surface 52 cm away
+    near = [((30.0, 0.0), (0.0, 0.0), 8.0)]  # surface 22 cm away
+    layer, _ = _layer_and_observation(1.0, [], static_time_horizon_clear_s=0.5)
+    for bodies, horizon in ((far, 0.5), (near, 1.0), ([], 0.5), (near, 1.0), (far, 0.5)):
+        _, observation = _layer_and_observation(1.0, bodies)
+        layer.command(observation, preferred)
+        assert layer._behavior.static_time_horizon == pytest.approx(horizon)
+    wide, _ = _layer_and_observation(1.0, [], static_time_horizon_clear_s=0.5, clear_distance_cm=60)
+    _, observation = _layer_and_observation(1.0, far)
+    wide.command(observation, preferred)
+    assert wide._behavior.static_time_horizon == pytest.approx(1.0)  # 52 cm < 60 cm
+    default, observation = _layer_and_observation(1.0, [])
+    default.command(observation, preferred)
+    assert default._behavior.static_time_horizon == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("field", ["static_time_horizon_clear_s", "clear_distance_cm"])
+def test_orca_wall_horizon_fields_bad_values_name_the_field(field):
+    from dpf_gym.agents.orca_agent import ORCAParams
+
+    with pytest.raises(ValueError, match=field):
+        ORCAParams(**{field: -1.0})

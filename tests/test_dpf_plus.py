@@ -163,6 +163,8 @@ def test_blend_is_a_convex_combination_of_previous_and_new():
         ("orca_body_margin_cm", -1.0),
         ("orca_static_time_horizon_s", 0.0),
         ("orca_static_time_horizon_s", float("nan")),
+        ("orca_static_time_horizon_clear_s", -0.5),
+        ("orca_clear_distance_cm", -1.0),
         ("orca_fallback_horizon_fraction", 0.0),
         ("orca_fallback_horizon_fraction", 1.5),
         ("orca_sidestep_tolerance", -0.1),
@@ -229,6 +231,11 @@ def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents
     walls = _reset("dpf_plus:orca_static_time_horizon_s=0.5", DYNAMIC_LARGE, 0)._orca
     assert walls.params.static_time_horizon_s == 0.5
     assert walls._behavior.static_time_horizon == pytest.approx(0.5)  # what navground reads
+    assert default.static_time_horizon_clear_s == ORCAParams().static_time_horizon_clear_s == 0
+    clear = _reset(
+        "dpf_plus:orca_static_time_horizon_clear_s=0.75:orca_clear_distance_cm=30", DYNAMIC_LARGE, 0
+    )._orca.params
+    assert (clear.static_time_horizon_clear_s, clear.clear_distance_cm) == (0.75, 30.0)
 
 
 def test_orca_smoothing_filters_the_orca_output():

@@ -197,6 +197,13 @@ class DPFParams(SafetyParams):
         orca_static_time_horizon_s: with ``local_controller="orca"``: ORCA's horizon
             against the static outline (``None`` = the ``orca`` agent's default,
             :attr:`~dpf_gym.agents.orca_agent.ORCAParams.static_time_horizon_s`).
+        orca_static_time_horizon_clear_s: with ``local_controller="orca"``: ORCA's wall
+            horizon while no perceived body is within ``orca_clear_distance_cm`` (``None`` =
+            the ``orca`` agent's default, off:
+            :attr:`~dpf_gym.agents.orca_agent.ORCAParams.static_time_horizon_clear_s`).
+        orca_clear_distance_cm: with ``local_controller="orca"``: see
+            :attr:`~dpf_gym.agents.orca_agent.ORCAParams.clear_distance_cm` (``None`` = its
+            default).
         orca_body_margin_cm: with ``local_controller="orca"``: the clearance ORCA adds to
             each perceived body's radius (``None`` = the ``orca`` agent's default,
             :attr:`~dpf_gym.agents.orca_agent.ORCAParams.body_margin_cm`).
@@ -253,6 +260,8 @@ class DPFParams(SafetyParams):
     orca_smoothing: float = 0.0
     orca_time_horizon_s: float = 0.0
     orca_static_time_horizon_s: float | None = None
+    orca_static_time_horizon_clear_s: float | None = None
+    orca_clear_distance_cm: float | None = None
     orca_body_margin_cm: float | None = None
     orca_fallback_horizon_fraction: float | None = None
     orca_sidestep_tolerance: float | None = None
@@ -317,6 +326,8 @@ class DPFParams(SafetyParams):
         # the ORCA layer's fields: None means the orca agent's default
         for name, valid, bounds in (
             ("orca_static_time_horizon_s", lambda v: v > 0, "> 0"),
+            ("orca_static_time_horizon_clear_s", lambda v: v >= 0, ">= 0 (0 = off)"),
+            ("orca_clear_distance_cm", lambda v: v >= 0, ">= 0"),
             ("orca_body_margin_cm", lambda v: v >= 0, ">= 0"),
             ("orca_fallback_horizon_fraction", lambda v: 0 < v <= 1, "in (0, 1] (1 = off)"),
             ("orca_sidestep_tolerance", lambda v: 0 <= v <= 1, "in [0, 1]"),
@@ -533,6 +544,10 @@ class DynamicDPFAgent(Agent):
                 overrides["time_horizon_s"] = params.orca_time_horizon_s
             if params.orca_static_time_horizon_s is not None:
                 overrides["static_time_horizon_s"] = params.orca_static_time_horizon_s
+            if params.orca_static_time_horizon_clear_s is not None:
+                overrides["static_time_horizon_clear_s"] = params.orca_static_time_horizon_clear_s
+            if params.orca_clear_distance_cm is not None:
+                overrides["clear_distance_cm"] = params.orca_clear_distance_cm
             if params.orca_body_margin_cm is not None:
                 overrides["body_margin_cm"] = params.orca_body_margin_cm
             if params.orca_fallback_horizon_fraction is not None:

@@ -120,6 +120,11 @@ class ORCAParams(SearchParams):
     Attributes:
         time_horizon_s: ORCA's horizon against the perceived bodies (s).
         static_time_horizon_s: ORCA's horizon against the static blocks (s).
+        static_time_horizon_clear_s: ORCA's horizon against the static blocks on steps
+            on which no perceived body's surface is within ``clear_distance_cm`` of the
+            robot's centre (s; 0: off, ``static_time_horizon_s`` on every step). Measured
+            for ``dpf_plus`` at 0.75 s (docs/tuning_dpf_plus.md, 12n); off by default.
+        clear_distance_cm: see ``static_time_horizon_clear_s`` (cm).
         body_margin_cm: clearance added to each perceived body's radius (cm).
         neighbor_range_cm: static segments and bodies farther than this are ignored (cm).
         sidestep_deg: when ORCA's velocity points backwards from the preferred one, also
@@ -153,6 +158,8 @@ class ORCAParams(SearchParams):
 
     time_horizon_s: float = 8.0
     static_time_horizon_s: float = 1.0
+    static_time_horizon_clear_s: float = 0.0
+    clear_distance_cm: float = 40.0
     body_margin_cm: float = 2.0
     neighbor_range_cm: float = 150.0
     sidestep_deg: float = 60.0
@@ -174,7 +181,12 @@ class ORCAParams(SearchParams):
             static_time_horizon_s=self.static_time_horizon_s,
             neighbor_range_cm=self.neighbor_range_cm,
         )
-        _check_non_negative(owner, body_margin_cm=self.body_margin_cm)
+        _check_non_negative(
+            owner,
+            body_margin_cm=self.body_margin_cm,
+            static_time_horizon_clear_s=self.static_time_horizon_clear_s,
+            clear_distance_cm=self.clear_distance_cm,
+        )
         if not (isinstance(self.sidestep_deg, (int, float)) and 0 <= self.sidestep_deg < 180):
             raise ValueError(f"{owner}.sidestep_deg={self.sidestep_deg!r} must be in [0, 180)")
         fraction = self.fallback_horizon_fraction
@@ -296,6 +308,8 @@ class ORCALocalLayer:
         # (the same object for the behaviour's lifetime) is fetched once
         self._state = behavior.environment_state
         self._dt = robot.control_dt_s / 2.0
+        #: the wall horizon navground holds now (``static_time_horizon_clear_s``)
+        self._static_horizon = params.static_time_horizon_s
         self._segments_near: tuple[int, ...] = ()
         self._anchor: tuple[float, float] | None = None
         self._near_at: tuple[float, float] | None = None
@@ -372,16 +386,28 @@ class ORCALocalLayer:
         velocities = observation["obstacles_vel"].tolist()
         radii = observation["obstacles_radius"].tolist()
         neighbors = []
+        # the nearest perceived body surface (robot centre to surface), for the wall horizon
+        nearest = math.inf
         for k, seen in enumerate(observation["obstacles_mask"].tolist()):
             if seen > 0.5:
                 rx, ry = relative_positions[k]
                 bx, by = velocities[k]
+                nearest = min(nearest, math.hypot(rx, ry) - radii[k])
                 neighbors.append(
                     core.Neighbor(
                         (px + rx, py + ry), radii[k] + margin, (2.0 * bx - vx, 2.0 * by - vy), k + 1
                     )
                 )
         self._state.neighbors = neighbors
+        if params.static_time_horizon_clear_s > 0.0:
+            wanted = (
+                params.static_time_horizon_s
+                if nearest < params.clear_distance_cm
+                else params.static_time_horizon_clear_s
+            )
+            if wanted != self._static_horizon:  # one navground write, only on a change
+                behavior.static_time_horizon = wanted
+                self._static_horizon = wanted
         if not neighbors:
             self._kept_side = 0.0
             return self._orca(preferred)
