@@ -98,6 +98,20 @@ _SAMPLE_SPACING_CM = 4.0
 _WAIT_STEP_S = 0.5  # resolution of the predicted wait of switch_cost="time"
 
 
+#: the ORCA layer's fields that DPFParams passes through as ``orca_<name>`` (None = the
+#: ``orca`` agent's default); ``orca_time_horizon_s`` (0 = default) is handled on its own
+_ORCA_LAYER_FIELDS: tuple[str, ...] = (
+    "static_time_horizon_s",
+    "static_time_horizon_clear_s",
+    "clear_distance_cm",
+    "body_margin_cm",
+    "fallback_horizon_fraction",
+    "sidestep_tolerance",
+    "sidestep_deg",
+    "sidestep_keep_side",
+)
+
+
 @dataclass(frozen=True)
 class DPFParams(SafetyParams):
     """Parameters of Dynamic D-PF (defaults tuned on train-split seeds; units in the names).
@@ -542,22 +556,11 @@ class DynamicDPFAgent(Agent):
             overrides: dict[str, float] = {}
             if params.orca_time_horizon_s > 0.0:
                 overrides["time_horizon_s"] = params.orca_time_horizon_s
-            if params.orca_static_time_horizon_s is not None:
-                overrides["static_time_horizon_s"] = params.orca_static_time_horizon_s
-            if params.orca_static_time_horizon_clear_s is not None:
-                overrides["static_time_horizon_clear_s"] = params.orca_static_time_horizon_clear_s
-            if params.orca_clear_distance_cm is not None:
-                overrides["clear_distance_cm"] = params.orca_clear_distance_cm
-            if params.orca_body_margin_cm is not None:
-                overrides["body_margin_cm"] = params.orca_body_margin_cm
-            if params.orca_fallback_horizon_fraction is not None:
-                overrides["fallback_horizon_fraction"] = params.orca_fallback_horizon_fraction
-            if params.orca_sidestep_tolerance is not None:
-                overrides["sidestep_tolerance"] = params.orca_sidestep_tolerance
-            if params.orca_sidestep_deg is not None:
-                overrides["sidestep_deg"] = params.orca_sidestep_deg
-            if params.orca_sidestep_keep_side is not None:
-                overrides["sidestep_keep_side"] = params.orca_sidestep_keep_side
+            # every other orca_* field is ORCAParams' field of the same name, None = its default
+            for name in _ORCA_LAYER_FIELDS:
+                value = getattr(params, f"orca_{name}")
+                if value is not None:
+                    overrides[name] = value
             orca_params = ORCAParams(**overrides)
             with self.offline():
                 self._orca = ORCALocalLayer(
