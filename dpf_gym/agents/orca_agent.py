@@ -151,8 +151,9 @@ class ORCAParams(SearchParams):
 
     Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md:
     ``replan``, ``time_horizon_s`` and ``body_margin_cm`` re-swept on 400 tune seeds per
-    dynamic map after every layer change below; ``body_margin_cm`` and ``fallback_horizon_fraction`` on 400 tune seeds per map for this
-    agent and ``dpf_plus``'s layer alike, docs/tuning_dpf_plus.md, section 12g;
+    dynamic map after every layer change below; ``body_margin_cm`` and
+    ``fallback_horizon_fraction`` on 400 tune seeds per map for this agent and
+    ``dpf_plus``'s layer alike, docs/tuning_dpf_plus.md, section 12g;
     ``sidestep_keep_side`` on 1200 tune seeds per map for both, section 12k).
     """
 
@@ -385,26 +386,26 @@ class ORCALocalLayer:
         relative_positions = observation["obstacles_rel_pos"].tolist()
         velocities = observation["obstacles_vel"].tolist()
         radii = observation["obstacles_radius"].tolist()
+        mask = observation["obstacles_mask"].tolist()
+        seen_rows = [k for k, seen in enumerate(mask) if seen > 0.5]
         neighbors = []
-        # the nearest perceived body surface (robot centre to surface), for the wall horizon
-        nearest = math.inf
-        for k, seen in enumerate(observation["obstacles_mask"].tolist()):
-            if seen > 0.5:
-                rx, ry = relative_positions[k]
-                bx, by = velocities[k]
-                nearest = min(nearest, math.hypot(rx, ry) - radii[k])
-                neighbors.append(
-                    core.Neighbor(
-                        (px + rx, py + ry), radii[k] + margin, (2.0 * bx - vx, 2.0 * by - vy), k + 1
-                    )
+        for k in seen_rows:
+            rx, ry = relative_positions[k]
+            bx, by = velocities[k]
+            neighbors.append(
+                core.Neighbor(
+                    (px + rx, py + ry), radii[k] + margin, (2.0 * bx - vx, 2.0 * by - vy), k + 1
                 )
+            )
         self._state.neighbors = neighbors
         if params.static_time_horizon_clear_s > 0.0:
-            wanted = (
-                params.static_time_horizon_s
-                if nearest < params.clear_distance_cm
-                else params.static_time_horizon_clear_s
+            # a perceived body surface within the distance of the robot's centre; tested only
+            # with the option on, so the default step pays nothing for it
+            near = any(
+                math.hypot(*relative_positions[k]) - radii[k] < params.clear_distance_cm
+                for k in seen_rows
             )
+            wanted = params.static_time_horizon_s if near else params.static_time_horizon_clear_s
             if wanted != self._static_horizon:  # one navground write, only on a change
                 behavior.static_time_horizon = wanted
                 self._static_horizon = wanted
