@@ -231,7 +231,11 @@ def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents
     walls = _reset("dpf_plus:orca_static_time_horizon_s=0.5", DYNAMIC_LARGE, 0)._orca
     assert walls.params.static_time_horizon_s == 0.5
     assert walls._behavior.static_time_horizon == pytest.approx(0.5)  # what navground reads
-    assert default.static_time_horizon_clear_s == ORCAParams().static_time_horizon_clear_s == 0
+    # departure 12: dpf_plus shortens the wall horizon away from bodies; the orca agent does not
+    assert default.static_time_horizon_clear_s == 0.75
+    assert ORCAParams().static_time_horizon_clear_s == 0
+    off = _reset("dpf_plus:orca_static_time_horizon_clear_s=0", DYNAMIC_LARGE, 0)._orca.params
+    assert off.static_time_horizon_clear_s == 0
     clear = _reset(
         "dpf_plus:orca_static_time_horizon_clear_s=0.75:orca_clear_distance_cm=30", DYNAMIC_LARGE, 0
     )._orca.params
@@ -373,7 +377,7 @@ def test_dpf_plus_defaults_and_ablation():
     spec = (
         "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
         "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:"
-        "block_predict_s=none"
+        "block_predict_s=none:orca_static_time_horizon_clear_s=none"
     )
     env = gym.make(STATIC)
     agent = make_agent(spec, env.observation_space, env.action_space)

@@ -1036,6 +1036,7 @@ class DPFPlusParams(DPFParams):
     orca_time_horizon_s: float = 5.0
     join_range_cm: float = 150.0
     block_predict_s: float | None = 1.0
+    orca_static_time_horizon_clear_s: float | None = 0.75
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -1044,8 +1045,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     Every departure from ``dpf`` (the paper's method) is a parameter of :class:`DPFParams`,
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
-    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none``
-    is ``dpf``). Departures, each
+    ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none:``
+    ``orca_static_time_horizon_clear_s=none`` is ``dpf``). Departures, each
     measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -1168,6 +1169,18 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
         preferred speed) was no better on 400 seeds per map: 398 and 397 against 399 on
         300x150, 396 each against 397 on 600x600.
         Ablation: ``dpf_plus:orca_sidestep_keep_side=0``.
+
+    12. ``orca_static_time_horizon_clear_s=0.75`` (the ``orca`` agent keeps it off): ORCA's
+        horizon against the static outline is 0.75 s instead of the layer's 1 s on the steps
+        where no perceived body's surface is within ``orca_clear_distance_cm`` (40 cm) of the
+        robot's centre; near a body the 1 s horizon stays. The shorter wall horizon lets the
+        robot cut corners and hold its line along the walls of the narrow 300x150 map, but
+        used on every step (``orca_static_time_horizon_s=0.75``) it doubled the collisions
+        on 600x600 (1177 against 1187/1200, 22 against 11). 1200 tune seeds per map:
+        300x150 1187 -> 1189/1200, time 1.086 -> 1.081 x the oracle's, smoothness 1.92 ->
+        1.93 rad/m; 600x600 1187 -> 1187/1200 (400 seeds: the same actions, bit for bit, on
+        397/400). For the ``orca`` agent it changes nothing (300x150, 400 seeds: 381 both),
+        so its default stays off. Ablation: ``dpf_plus:orca_static_time_horizon_clear_s=0``.
 
     Since issue 12i every tracker agent, ``dpf`` included, drives into the goal at full
     speed (``slowdown_radius_cm=0``; see :mod:`dpf_gym.agents.tracking`): the same successes
