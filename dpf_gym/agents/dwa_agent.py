@@ -83,7 +83,11 @@ class DWAParams(AgentParams):
         clearance_cap_cm: clearance above which the clearance term saturates (cm).
         off_plan_penalty_cm: extra cost-to-go of cells inside the planning margin (cm).
 
-    Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md).
+    Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md):
+    18 settings of ``horizon_s`` (2-4 s), ``body_margin_cm`` (2-6 cm) and ``w_clearance`` on
+    200 tune seeds per dynamic map, by the rule ``dpf_plus``'s departures were chosen by.
+    3 s and 4 cm were level there and faster (362 against 359 of 400), but behind on 1200
+    seeds per map (2155 against 2165 of 2400), so these defaults stayed.
     """
 
     margin_cm: float = 2.0
