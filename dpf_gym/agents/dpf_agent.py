@@ -78,6 +78,7 @@ from dpf_gym.agents.safety import (
     safe_velocity,
 )
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
+from dpf_gym.agents.turn_memory import TurnMemory
 from dpf_gym.planning.alternatives import (
     CandidateSet,
     PathNet,
@@ -165,6 +166,13 @@ class DPFParams(SafetyParams):
         wait_horizon_s: with ``switch_cost="time"``: how far ahead in time the bodies'
             constant-velocity prediction is looked at; it bounds the predicted wait (see
             :func:`~dpf_gym.planning.obstacles.wait_to_clear`).
+        turn_memory: learn, over the episode and from the observations alone, where each
+            perceived body turned back (:class:`~dpf_gym.agents.turn_memory.TurnMemory`),
+            and predict it turning there again in the blocking, yield and wait tests
+            (instead of constant velocity throughout). Off in ``dpf`` and ``dpf_plus``:
+            on 400 tune seeds per map it changed nothing beyond noise (300x150 399/400 both,
+            1.084x against 1.085x the oracle's time, 1.90 against 1.92 rad/m; 600x600
+            396 against 397/400; docs/tuning_dpf_plus.md, 12o).
         reevaluate_s: least time between two cost re-evaluations while blocked (s).
         replan_after_s: blocked this long without a better alternative: replan (s).
         switching: switch to another candidate when a body blocks the path (the paper's
@@ -287,6 +295,7 @@ class DPFParams(SafetyParams):
     local_controller: Literal["potential_field", "tracker", "orca"] = "potential_field"
     switch_cost: Literal["eq6", "time"] = "eq6"
     wait_horizon_s: float = 15.0
+    turn_memory: bool = False
 
     def candidate_kwargs(self) -> dict[str, float]:
         """The :func:`~dpf_gym.planning.candidate_paths` options these parameters set."""
@@ -320,7 +329,7 @@ class DPFParams(SafetyParams):
                 "'potential_field' (the paper's), 'tracker' (the shared pure pursuit) or "
                 "'orca' (the tracker's command through the orca agent's ORCA layer)"
             )
-        for name in ("switching", "replan"):
+        for name in ("switching", "replan", "turn_memory"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{owner}.{name}={getattr(self, name)!r} must be true or false")
         if not isinstance(self.taut_passes, int) or self.taut_passes < 0:
@@ -579,6 +588,7 @@ class DynamicDPFAgent(Agent):
         self._last_command: tuple[float, float] | None = None
         self._blocked_steps = 0
         self._yield_steps = 0
+        self._turn_memory = TurnMemory(self.robot.control_dt_s) if params.turn_memory else None
         window = int(round(params.switch_after_s / self.robot.control_dt_s)) + 1
         self._remaining_log: deque[float] = deque(maxlen=window)
         self._last_eval_step = -(10**9)
@@ -728,6 +738,10 @@ class DynamicDPFAgent(Agent):
         self._remaining_log.append(route.length_cm - tracker.progress_cm)
         mask = observation["obstacles_mask"]
         seen = any(mask.tolist())  # mask.any() at a fraction of its call cost on 8 rows
+        if self._turn_memory is not None:  # every step, so that its clock runs
+            turns = self._turn_memory.observe(observation)
+            if seen:
+                observation = {**observation, "obstacles_turn_cm": turns}
         if seen and self._candidates:
             if self._blocked(observation, route, tracker.progress_cm):
                 self._blocked_steps += 1

@@ -65,7 +65,7 @@ def first_conflict(
     """
     return _conflict_in(
         samples_cm, arc_ahead_cm, 0.0, 0, samples_cm.shape[0], robot_x, robot_y, rel_pos, vel,
-        radius, mask, robot_radius_cm + margin_cm, speed_cm_s, predict_s,
+        radius, mask, robot_radius_cm + margin_cm, speed_cm_s, predict_s, _no_turns(mask),
     )  # fmt: skip
 
 
@@ -99,11 +99,23 @@ def conflict_ahead(
         ``(index, body, lo, hi)``: the first conflicting sample (an index into the whole
         arrays) and body, ``(-1, -1)`` if none; ``lo:hi`` the samples checked.
     """
+    return _conflict_ahead(
+        samples_cm, arcs_cm, progress_cm, horizon_cm, robot_x, robot_y, rel_pos, vel, radius,
+        mask, robot_radius_cm, margin_cm, speed_cm_s, predict_s, _no_turns(mask),
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _conflict_ahead(
+    samples_cm, arcs_cm, progress_cm, horizon_cm, robot_x, robot_y, rel_pos, vel, radius, mask,
+    robot_radius_cm, margin_cm, speed_cm_s, predict_s, turns,
+):  # fmt: skip
+    """:func:`conflict_ahead` with each body's turn points (:func:`_body_at`)."""
     lo = np.searchsorted(arcs_cm, progress_cm, side="left")
     hi = np.searchsorted(arcs_cm, progress_cm + horizon_cm, side="right")
     i, k = _conflict_in(
         samples_cm, arcs_cm, progress_cm, lo, hi, robot_x, robot_y, rel_pos, vel, radius, mask,
-        robot_radius_cm + margin_cm, speed_cm_s, predict_s,
+        robot_radius_cm + margin_cm, speed_cm_s, predict_s, turns,
     )  # fmt: skip
     return i, k, lo, hi
 
@@ -111,7 +123,7 @@ def conflict_ahead(
 @njit(cache=True, nogil=True)
 def _conflict_in(
     samples, arcs, origin, lo, hi, robot_x, robot_y, rel_pos, vel, radius, mask, clearance_cm,
-    speed_cm_s, predict_s,
+    speed_cm_s, predict_s, turns,
 ):  # fmt: skip
     """The first sample of ``lo:hi`` (``arcs[i] - origin`` ahead of the robot) and the body
     in conflict with it, ``(-1, -1)`` if none."""
@@ -119,7 +131,7 @@ def _conflict_in(
         t = min((arcs[i] - origin) / speed_cm_s, predict_s)
         k = _body_at(
             samples[i, 0], samples[i, 1], t, robot_x, robot_y, rel_pos, vel, radius, mask,
-            clearance_cm,
+            clearance_cm, turns,
         )  # fmt: skip
         if k >= 0:
             return i, k
@@ -127,14 +139,40 @@ def _conflict_in(
 
 
 @njit(cache=True, nogil=True)
-def _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance_cm):
-    """The first perceived body whose constant-velocity position at ``t`` is closer to
-    ``(x, y)`` than its radius plus ``clearance_cm``, or -1."""
+def _no_turns(mask):
+    """Turn points for :func:`_body_at` that no body reaches: constant velocity throughout."""
+    return np.full((mask.shape[0], 2), np.inf)
+
+
+@njit(cache=True, nogil=True)
+def _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance_cm, turns):
+    """The first perceived body whose predicted position at ``t`` is closer to ``(x, y)``
+    than its radius plus ``clearance_cm``, or -1.
+
+    A body keeps its velocity until it has gone ``turns[k, 0]`` cm along it, where it turns
+    back; if ``turns[k, 1]`` (the distance back to a turn point behind it) is finite too, it
+    shuttles between the two points. Infinite distances (:func:`_no_turns`) give constant
+    velocity, computed exactly as before turn points existed.
+    """
     for k in range(mask.shape[0]):
         if mask[k] < 0.5:
             continue
-        bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
-        by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
+        ahead = turns[k, 0]
+        speed = math.hypot(vel[k, 0], vel[k, 1]) if ahead < math.inf else 0.0
+        travelled = speed * t
+        if travelled <= ahead:  # always without a turn point ahead: no hypot then
+            bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
+            by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
+        else:
+            behind = turns[k, 1]
+            if behind < math.inf:
+                span = ahead + behind
+                phase = (travelled + behind) % (2.0 * span)
+                offset = (phase if phase <= span else 2.0 * span - phase) - behind
+            else:
+                offset = 2.0 * ahead - travelled
+            bx = robot_x + rel_pos[k, 0] + vel[k, 0] / speed * offset
+            by = robot_y + rel_pos[k, 1] + vel[k, 1] / speed * offset
         limit = radius[k] + clearance_cm
         if (x - bx) ** 2 + (y - by) ** 2 < limit * limit:
             return k
@@ -177,6 +215,18 @@ def wait_to_clear(
     Returns:
         The wait in seconds, in ``[0, horizon_s]``.
     """
+    return _wait_to_clear(
+        samples_cm, arc_ahead_cm, robot_x, robot_y, rel_pos, vel, radius, mask,
+        robot_radius_cm, margin_cm, speed_cm_s, horizon_s, step_s, _no_turns(mask),
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _wait_to_clear(
+    samples_cm, arc_ahead_cm, robot_x, robot_y, rel_pos, vel, radius, mask, robot_radius_cm,
+    margin_cm, speed_cm_s, horizon_s, step_s, turns,
+):  # fmt: skip
+    """:func:`wait_to_clear` with each body's turn points (:func:`_body_at`)."""
     if not (step_s > 0.0 and speed_cm_s > 0.0):
         raise ValueError("wait_to_clear: step_s and speed_cm_s must be > 0 (a wait grid, a speed)")
     clearance = robot_radius_cm + margin_cm
@@ -188,7 +238,8 @@ def wait_to_clear(
             if t > horizon_s:
                 break
             x, y = samples_cm[i, 0], samples_cm[i, 1]
-            if _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance) >= 0:
+            k = _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance, turns)
+            if k >= 0:
                 clear = False
                 break
         if clear:
@@ -304,8 +355,12 @@ def perceived_conflict_ahead(
     speed_cm_s: float,
     predict_s: float,
 ) -> tuple[int, int, int, int]:
-    """:func:`conflict_ahead` against the perceived bodies of an observation."""
-    return conflict_ahead(
+    """:func:`conflict_ahead` against the perceived bodies of an observation; with
+    ``obstacles_turn_cm`` in it (a ``(K, 2)`` array: how far each body goes along its
+    velocity before it turns back, and how far behind it its other turn point lies; inf
+    where none is known), each body is predicted to turn there."""
+    mask = observation["obstacles_mask"]
+    return _conflict_ahead(
         samples_cm,
         arcs_cm,
         progress_cm,
@@ -315,12 +370,20 @@ def perceived_conflict_ahead(
         observation["obstacles_rel_pos"],
         observation["obstacles_vel"],
         observation["obstacles_radius"],
-        observation["obstacles_mask"],
+        mask,
         robot_radius_cm,
         margin_cm,
         speed_cm_s,
         predict_s,
+        _turns_of(observation),
     )
+
+
+def _turns_of(observation: dict[str, np.ndarray]) -> np.ndarray:
+    turns = observation.get("obstacles_turn_cm")
+    if turns is None:
+        return _no_turns(observation["obstacles_mask"])
+    return turns
 
 
 def perceived_wait(
@@ -335,9 +398,10 @@ def perceived_wait(
     step_s: float,
 ) -> float:
     """:func:`wait_to_clear` against the perceived bodies of an observation (its
-    ``obstacles_*`` arrays), the robot at ``robot_xy``."""
+    ``obstacles_*`` arrays, turn points as in :func:`perceived_conflict_ahead`), the robot at
+    ``robot_xy``."""
     return float(
-        wait_to_clear(
+        _wait_to_clear(
             samples_cm,
             arc_ahead_cm,
             float(robot_xy[0]),
@@ -351,6 +415,7 @@ def perceived_wait(
             speed_cm_s,
             horizon_s,
             step_s,
+            _turns_of(observation),
         )
     )
 
