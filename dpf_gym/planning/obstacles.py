@@ -379,10 +379,18 @@ def perceived_conflict_ahead(
     )
 
 
+#: the no-turn array per body count, made once (the kernels only read it)
+_NO_TURNS: dict[int, np.ndarray] = {}
+
+
 def _turns_of(observation: dict[str, np.ndarray]) -> np.ndarray:
     turns = observation.get("obstacles_turn_cm")
     if turns is None:
-        return _no_turns(observation["obstacles_mask"])
+        k = observation["obstacles_mask"].shape[0]
+        turns = _NO_TURNS.get(k)
+        if turns is None:
+            turns = _NO_TURNS[k] = np.full((k, 2), np.inf)
+            turns.flags.writeable = False
     return turns
 
 
