@@ -9,6 +9,10 @@
 * :func:`wait_to_clear` is the shortest wait before setting off along the path ahead after
   which no perceived body, at constant velocity, is in conflict with it (the same test):
   the predicted delay that ``dpf_plus`` weighs against a detour when a body blocks its route.
+* Both take, through :func:`perceived_conflict_ahead` and :func:`perceived_wait`, optional
+  turn points (``obstacles_turn_cm``, learnt by :class:`~dpf_gym.agents.turn_memory.TurnMemory`
+  from the observations): a body is then predicted to turn back where it was seen turning.
+  Without them the prediction is constant velocity, computed exactly as it always was.
 * :func:`stamp_discs` writes bodies into a copy of a free grid as temporary obstacles
   (discs, optionally swept along a short constant-velocity prediction), for replanning.
 * :func:`carve_disc` frees the cells around a point that the base grid allows, so a search
