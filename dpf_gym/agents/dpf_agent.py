@@ -209,6 +209,21 @@ class DPFParams(SafetyParams):
         yield_max_s: longest uninterrupted wait before a crossing; then the robot goes on.
         yield_speed_fraction: while yielding, the preferred speed as a fraction of the
             tracker's (0 = stop, the behaviour of ``yield_horizon_cm`` before this field).
+        yield_stand_margin_cm: the yield of ``yield_horizon_cm`` ends once the first
+            conflict is less than a robot radius ahead (the robot counts as already in the
+            body's way). With this set, the robot yields on there as long as standing still
+            is safe: every perceived body's constant-velocity track over ``predict_s``
+            passes no nearer to the robot's centre than the robot's radius, the body's and
+            this margin (cm; none = off). A robot that sees a body coming down a lane
+            only once it is beside the lane then stands while the body passes, instead of
+            pressing on into ORCA's retreat (docs/tuning_dpf_plus.md, 12p: on 300x150 it turns 0.08 rad/m less
+            with the 2 s bound and up to 0.32 rad/m less with longer ones, but it is two
+            episodes behind on 1200 tune seeds and the longer waits cost time; off in
+            ``dpf_plus`` by the tuning rule). navground's ORCA returns zero for a zero
+            preferred velocity, so the standing robot does not dodge: the test is what
+            keeps it safe.
+        yield_stand_max_s: the longest uninterrupted wait of a yield that stands
+            (``yield_stand_margin_cm``; none = ``yield_max_s``).
         orca_smoothing: with ``local_controller="orca"``: weight of the previous command in
             a first-order filter of the ORCA layer's output, ``(1 - b) * new + b * previous``
             (0 = off; ``command_smoothing`` is the potential-field controller's and does not
@@ -279,6 +294,8 @@ class DPFParams(SafetyParams):
     yield_horizon_cm: float = 0.0
     yield_max_s: float = 5.0
     yield_speed_fraction: float = 0.0
+    yield_stand_margin_cm: float | None = None
+    yield_stand_max_s: float | None = None
     orca_smoothing: float = 0.0
     orca_time_horizon_s: float = 0.0
     orca_static_time_horizon_s: float | None = None
@@ -378,6 +395,14 @@ class DPFParams(SafetyParams):
             raise ValueError(
                 f"{owner}.block_predict_s={cap!r} must be >= 0 (s), or none for predict_s"
             )
+        for name, value, floor in (
+            ("yield_stand_margin_cm", self.yield_stand_margin_cm, 0.0),
+            ("yield_stand_max_s", self.yield_stand_max_s, 0.0),
+        ):
+            if value is not None and not (
+                isinstance(value, (int, float)) and not isinstance(value, bool) and value >= floor
+            ):
+                raise ValueError(f"{owner}.{name}={value!r} must be >= {floor:g}, or none (off)")
         for name in ("orca_smoothing", "yield_speed_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < 1):
@@ -857,20 +882,54 @@ class DynamicDPFAgent(Agent):
             return False
         crossing = False
         samples = route.samples_cm
-        # not yet in its way
-        if index >= 0 and route.arc_cm[index] - progress >= self._map.robot_radius_cm:
+        # not yet in its way, or (yield_stand_margin_cm) safe to stand where it is
+        ahead = index >= 0 and route.arc_cm[index] - progress >= self._map.robot_radius_cm
+        standing = (
+            index >= 0
+            and not ahead
+            and params.yield_stand_margin_cm is not None
+            and self._safe_to_stand(observation, params.yield_stand_margin_cm)
+        )
+        if ahead or standing:
             a = samples[max(index - 1, lo)]
             b = samples[min(index + 1, hi - 1)]
             tx, ty = float(b[0] - a[0]), float(b[1] - a[1])
             vx, vy = (float(v) for v in observation["obstacles_vel"][body])
             norms = math.hypot(tx, ty) * math.hypot(vx, vy)
             crossing = norms > 1e-9 and abs(tx * vx + ty * vy) < math.sqrt(0.5) * norms
-        if crossing and self._yield_steps * self.robot.control_dt_s < params.yield_max_s:
+        cap = params.yield_max_s
+        if standing and params.yield_stand_max_s is not None:
+            cap = params.yield_stand_max_s
+        if crossing and self._yield_steps * self.robot.control_dt_s < cap:
             self._yield_steps += 1
             return True
         if not crossing:
             self._yield_steps = 0
         return False
+
+    def _safe_to_stand(self, observation: dict[str, np.ndarray], margin: float) -> bool:
+        """Whether every perceived body, at its constant velocity over ``predict_s``, stays
+        at least the robot's radius, its own and ``margin`` (cm) from the robot's centre
+        (``yield_stand_margin_cm``)."""
+        seen = observation["obstacles_mask"] > 0.5
+        rel = observation["obstacles_rel_pos"][seen].astype(np.float64)
+        vel = observation["obstacles_vel"][seen].astype(np.float64)
+        speed2 = np.einsum("ij,ij->i", vel, vel)
+        # time of each body's closest approach, within [0, predict_s]
+        t = np.zeros(len(rel))
+        moving = speed2 > 1e-12
+        t[moving] = np.clip(
+            -np.einsum("ij,ij->i", rel[moving], vel[moving]) / speed2[moving],
+            0.0,
+            self.params.predict_s,
+        )
+        nearest = np.hypot(*(rel + vel * t[:, None]).T)
+        reach = (
+            self._map.robot_radius_cm
+            + observation["obstacles_radius"][seen].astype(np.float64)
+            + margin
+        )
+        return bool(np.all(nearest >= reach))
 
     def _stalled(self, window_s: float) -> bool:
         """``switch_after_s``: the remaining route shrank by less than half the cruising
