@@ -2,12 +2,13 @@
 
 ``yield_horizon_cm`` stops the robot before a body crossing its route, and gives up once the
 first conflict is less than a robot radius ahead (the robot counts as already in the body's
-way). With ``yield_stand_margin_cm`` the robot yields on there exactly when standing still is
-safe: the body's constant-velocity track passes at least the robot's radius, the body's and
-the margin from the robot's centre, and so does every other perceived body's. Checked here on a straight route in an open world, with
-the closest approach worked out by hand (a body driving north along a lane ``dx`` east of
-the robot passes it at ``dx``), and the wait's bound; both options are off by default and
-bad values are refused.
+way). With ``yield_stand_margin_cm`` the robot yields on there exactly when standing still
+is safe: the body's constant-velocity track passes at least the robot's radius, the body's
+and the margin from the robot's centre, and so does every other perceived body's. Checked
+here on a straight route in an open world, with the closest approach worked out by hand (a
+body driving north along a lane ``dx`` east of the robot passes it at ``dx``), and the
+wait's bound; both options are off by default, and bad values or a bound without the
+standing yield are refused.
 """
 
 from __future__ import annotations
@@ -137,4 +138,13 @@ def test_off_by_default_for_dpf_and_dpf_plus():
 @pytest.mark.parametrize("value", [-1.0, "near", True, float("nan")])
 def test_bad_values_are_refused_by_name(field, value):
     with pytest.raises(ValueError, match=field):
-        DPFPlusParams(**{field: value})
+        # with a valid margin beside a bad bound, so that the bound's own check is reached
+        DPFPlusParams(**({"yield_stand_margin_cm": 2.0} | {field: value}))
+
+
+def test_a_bound_without_the_standing_yield_is_refused(world):
+    with pytest.raises(ValueError, match="yield_stand_max_s=5.*set yield_stand_margin_cm"):
+        DPFPlusParams(yield_stand_max_s=5.0)
+    env, _, _ = world
+    with pytest.raises(ValueError, match="yield_stand_margin_cm"):
+        make_agent("dpf_plus:yield_stand_max_s=5", env.observation_space, env.action_space)

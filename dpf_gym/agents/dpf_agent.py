@@ -216,14 +216,14 @@ class DPFParams(SafetyParams):
             passes no nearer to the robot's centre than the robot's radius, the body's and
             this margin (cm; none = off). A robot that sees a body coming down a lane
             only once it is beside the lane then stands while the body passes, instead of
-            pressing on into ORCA's retreat (docs/tuning_dpf_plus.md, 12p: on 300x150 it turns 0.08 rad/m less
-            with the 2 s bound and up to 0.32 rad/m less with longer ones, but it is two
-            episodes behind on 1200 tune seeds and the longer waits cost time; off in
-            ``dpf_plus`` by the tuning rule). navground's ORCA returns zero for a zero
+            pressing on into ORCA's retreat. navground's ORCA returns zero for a zero
             preferred velocity, so the standing robot does not dodge: the test is what
-            keeps it safe.
+            keeps it safe. docs/tuning_dpf_plus.md, 12p: on 300x150 it turns 0.08 rad/m
+            less with the 2 s bound and up to 0.32 rad/m less with longer ones, but over
+            1200 tune seeds per map it is three episodes behind (2373 against 2376 of
+            2400) and the longer waits cost time, so ``dpf_plus`` leaves it off.
         yield_stand_max_s: the longest uninterrupted wait of a yield that stands
-            (``yield_stand_margin_cm``; none = ``yield_max_s``).
+            (``yield_stand_margin_cm``, which it needs; none = ``yield_max_s``).
         orca_smoothing: with ``local_controller="orca"``: weight of the previous command in
             a first-order filter of the ORCA layer's output, ``(1 - b) * new + b * previous``
             (0 = off; ``command_smoothing`` is the potential-field controller's and does not
@@ -403,6 +403,11 @@ class DPFParams(SafetyParams):
                 isinstance(value, (int, float)) and not isinstance(value, bool) and value >= floor
             ):
                 raise ValueError(f"{owner}.{name}={value!r} must be >= {floor:g}, or none (off)")
+        if self.yield_stand_max_s is not None and self.yield_stand_margin_cm is None:
+            raise ValueError(
+                f"{owner}.yield_stand_max_s={self.yield_stand_max_s!r} bounds the yield that "
+                "stands, which is off: set yield_stand_margin_cm too (e.g. 2)"
+            )
         for name in ("orca_smoothing", "yield_speed_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value < 1):
