@@ -87,6 +87,7 @@ from dpf_gym.planning.alternatives import (
 )
 from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
 from dpf_gym.planning.obstacles import (
+    constant_velocity_cpa,
     perceived_conflict_ahead,
     perceived_wait,
     stamp_perceived,
@@ -97,6 +98,7 @@ __all__ = ["DynamicDPFAgent", "DPFParams", "safe_velocity"]  # safe_velocity: re
 
 _SAMPLE_SPACING_CM = 4.0
 _WAIT_STEP_S = 0.5  # resolution of the predicted wait of switch_cost="time"
+_STANDING = np.zeros((1, 2))  # the robot velocity of yield_stand_margin_cm's test
 
 
 #: the ORCA layer's fields that DPFParams passes through as ``orca_<name>`` (None = the
@@ -914,27 +916,21 @@ class DynamicDPFAgent(Agent):
 
     def _safe_to_stand(self, observation: dict[str, np.ndarray], margin: float) -> bool:
         """Whether every perceived body, at its constant velocity over ``predict_s``, stays
-        at least the robot's radius, its own and ``margin`` (cm) from the robot's centre
-        (``yield_stand_margin_cm``)."""
+        at least the robot's radius, its own and ``margin`` (cm) from the standing robot's
+        centre (``yield_stand_margin_cm``)."""
         seen = observation["obstacles_mask"] > 0.5
-        rel = observation["obstacles_rel_pos"][seen].astype(np.float64)
-        vel = observation["obstacles_vel"][seen].astype(np.float64)
-        speed2 = np.einsum("ij,ij->i", vel, vel)
-        # time of each body's closest approach, within [0, predict_s]
-        t = np.zeros(len(rel))
-        moving = speed2 > 1e-12
-        t[moving] = np.clip(
-            -np.einsum("ij,ij->i", rel[moving], vel[moving]) / speed2[moving],
-            0.0,
+        _, distance = constant_velocity_cpa(
+            observation["obstacles_rel_pos"][seen],
+            observation["obstacles_vel"][seen],
+            _STANDING,
             self.params.predict_s,
         )
-        nearest = np.hypot(*(rel + vel * t[:, None]).T)
         reach = (
             self._map.robot_radius_cm
             + observation["obstacles_radius"][seen].astype(np.float64)
             + margin
         )
-        return bool(np.all(nearest >= reach))
+        return bool(np.all(distance[:, 0] >= reach))
 
     def _stalled(self, window_s: float) -> bool:
         """``switch_after_s``: the remaining route shrank by less than half the cruising

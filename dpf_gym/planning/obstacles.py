@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "constant_velocity_cpa",
     "first_conflict",
     "conflict_ahead",
     "perceived_conflict_ahead",
@@ -452,3 +453,32 @@ def stamp_perceived(
     return stamp_discs(
         free, centres, radii, origin_cm, resolution_cm, observation["obstacles_vel"][valid], sweep_s
     )
+
+
+def constant_velocity_cpa(
+    rel_pos: np.ndarray, body_vel: np.ndarray, robot_velocities: np.ndarray, horizon_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-velocity closest approach of ``k`` bodies to a robot, for ``m`` robot
+    velocities: ``(t, distance)``, both ``(k, m)``.
+
+    ``rel_pos`` ``(k, 2)``: body centres relative to the robot; ``body_vel`` ``(k, 2)``;
+    ``robot_velocities`` ``(m, 2)``. With ``p`` the relative position and ``w`` the relative
+    velocity (body minus robot), the closest approach is at ``t = clip(-p.w / |w|^2, 0,
+    horizon_s)`` (0 when ``|w|`` is ~0: a body moving away is closest now) and ``distance =
+    |p + w t|`` is the centre distance then. Plain numpy, no per-body loop (used by the
+    closest-approach rows of :class:`~dpf_gym.rl.wrappers.ObservationEncoder`, by
+    :class:`~dpf_gym.rl.wrappers.RiskShaping` and by D-PF's ``yield_stand_margin_cm``).
+    """
+    rel_pos = np.asarray(rel_pos, dtype=np.float64)
+    w = (
+        np.asarray(body_vel, dtype=np.float64)[:, None, :]
+        - np.asarray(robot_velocities, dtype=np.float64)[None, :, :]
+    )  # (k, m, 2)
+    p = rel_pos[:, None, :]  # (k, 1, 2)
+    ww = np.sum(w * w, axis=-1)
+    pw = np.sum(p * w, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ww > 1e-9, -pw / np.where(ww > 1e-9, ww, 1.0), 0.0)
+    t = np.clip(t, 0.0, float(horizon_s))
+    closest = p + w * t[..., None]
+    return t, np.sqrt(np.sum(closest * closest, axis=-1))

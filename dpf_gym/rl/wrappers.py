@@ -133,6 +133,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from dpf_gym.planning.obstacles import constant_velocity_cpa  # re-exported here
 from dpf_gym.seeds import SPLITS
 
 __all__ = [
@@ -617,34 +618,6 @@ class ObservationEncoder:
         features = np.stack([tau, gap], axis=-1)  # (k, 3, 2)
         features[~mask] = 1.0
         return features.ravel()
-
-
-def constant_velocity_cpa(
-    rel_pos: np.ndarray, body_vel: np.ndarray, robot_velocities: np.ndarray, horizon_s: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Constant-velocity closest approach of ``k`` bodies to a robot, for ``m`` robot
-    velocities: ``(t, distance)``, both ``(k, m)``.
-
-    ``rel_pos`` ``(k, 2)``: body centres relative to the robot; ``body_vel`` ``(k, 2)``;
-    ``robot_velocities`` ``(m, 2)``. With ``p`` the relative position and ``w`` the relative
-    velocity (body minus robot), the closest approach is at ``t = clip(-p.w / |w|^2, 0,
-    horizon_s)`` (0 when ``|w|`` is ~0: a body moving away is closest now) and ``distance =
-    |p + w t|`` is the centre distance then. Plain numpy, no per-body loop (used by the
-    encoder's closest-approach rows and by :class:`RiskShaping`).
-    """
-    rel_pos = np.asarray(rel_pos, dtype=np.float64)
-    w = (
-        np.asarray(body_vel, dtype=np.float64)[:, None, :]
-        - np.asarray(robot_velocities, dtype=np.float64)[None, :, :]
-    )  # (k, m, 2)
-    p = rel_pos[:, None, :]  # (k, 1, 2)
-    ww = np.sum(w * w, axis=-1)
-    pw = np.sum(p * w, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(ww > 1e-9, -pw / np.where(ww > 1e-9, ww, 1.0), 0.0)
-    t = np.clip(t, 0.0, float(horizon_s))
-    closest = p + w * t[..., None]
-    return t, np.sqrt(np.sum(closest * closest, axis=-1))
 
 
 class _RouteGuide:
