@@ -182,13 +182,15 @@ def paired_comparison(
     env_id: str,
     n_resamples: int = DEFAULT_RESAMPLES,
     seed: int = 0,
+    metrics: Sequence[str] = PAIRED_METRICS,
 ) -> dict[str, Any]:
     """``agent`` against ``reference`` on the seeds both ran on ``env_id``.
 
     Returns the number of common seeds, the 2x2 success table (``both``, ``only_agent``,
     ``only_reference``, ``neither``), the exact McNemar p-value, and for each of
     :data:`PAIRED_METRICS` the mean of ``agent - reference`` over the seeds both succeeded
-    on, with its percentile-bootstrap 95% interval.
+    on, with its percentile-bootstrap 95% interval (``metrics``: other record fields
+    instead, e.g. ``smoothness``).
     """
     mine = {r.seed: r for r in records if r.env_id == env_id and r.agent == agent}
     theirs = {r.seed: r for r in records if r.env_id == env_id and r.agent == reference}
@@ -202,7 +204,7 @@ def paired_comparison(
         if a and b:
             both.append(s)
     differences = {}
-    for name in PAIRED_METRICS:
+    for name in metrics:
         values = [getattr(mine[s], name) - getattr(theirs[s], name) for s in both]
         low, high = bootstrap_mean_ci(values, 0.95, n_resamples, seed)
         differences[name] = {
