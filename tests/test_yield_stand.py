@@ -154,6 +154,9 @@ def test_a_bound_without_the_standing_yield_is_refused(world):
     with pytest.raises(ValueError, match="yield_stand_max_s=5.*set yield_stand_margin_cm"):
         DPFPlusParams(yield_stand_margin_cm=None, yield_stand_max_s=5.0)
     env, _, _ = world
-    for spec in ("dpf:yield_stand_max_s=5", "dpf_plus:yield_stand_margin_cm=none:yield_stand_max_s=5"):
+    for spec in (
+        "dpf:yield_stand_max_s=5",
+        "dpf_plus:yield_stand_margin_cm=none:yield_stand_max_s=5",
+    ):
         with pytest.raises(ValueError, match="yield_stand_margin_cm"):
             make_agent(spec, env.observation_space, env.action_space)
