@@ -7,8 +7,8 @@ is safe: the body's constant-velocity track passes at least the robot's radius, 
 and the margin from the robot's centre, and so does every other perceived body's. Checked
 here on a straight route in an open world, with the closest approach worked out by hand (a
 body driving north along a lane ``dx`` east of the robot passes it at ``dx``), and the
-wait's bound; ``dpf_plus`` stands by default (2 cm, its departure 13) and ``dpf`` does not,
-and bad values or a bound without the standing yield are refused.
+wait's bound; both options are off by default, and bad values or a bound without the
+standing yield are refused.
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def _yields(agent, obs) -> bool:
 
 @pytest.mark.parametrize("margin", [0.0, 2.0, 4.0])
 def test_the_robot_stands_exactly_when_the_lane_passes_clear_of_it(world, margin):
-    plain = _agent(world, "dpf_plus:yield_stand_margin_cm=none")
+    default = _agent(world, "dpf_plus")
     standing = _agent(world, f"dpf_plus:yield_stand_margin_cm={margin}")
     reach = ROBOT_RADIUS_CM + BODY_RADIUS_CM + margin
     for dx in (reach - 1.0, reach - 0.1, reach + 0.1, reach + 1.0):
@@ -85,7 +85,7 @@ def test_the_robot_stands_exactly_when_the_lane_passes_clear_of_it(world, margin
         # radius ahead, so the plain yield has given up
         for dy in (-6.0, -9.0, -12.0):
             obs = _lane_body(world, dx, dy)
-            assert not _yields(plain, obs), (dx, dy)
+            assert not _yields(default, obs), (dx, dy)
             assert _yields(standing, obs) == (dx >= reach), (margin, dx, dy)
 
 
@@ -111,7 +111,7 @@ def test_any_perceived_body_that_would_reach_the_standing_robot_ends_the_wait(
 
 def test_a_crossing_further_ahead_is_yielded_to_either_way(world):
     obs = _lane_body(world, 40.0, -30.0)
-    assert _yields(_agent(world, "dpf_plus:yield_stand_margin_cm=none"), obs)
+    assert _yields(_agent(world, "dpf_plus"), obs)
     assert _yields(_agent(world, "dpf_plus:yield_stand_margin_cm=2"), obs)
 
 
@@ -129,15 +129,9 @@ def test_a_standing_wait_is_bounded(world, spec, seconds):
     assert waits == round(seconds / agent.robot.control_dt_s)
 
 
-def test_on_for_dpf_plus_and_off_for_dpf_by_default(world):
-    assert DPFParams().yield_stand_margin_cm is None and DPFParams().yield_stand_max_s is None
-    assert DPFPlusParams().yield_stand_margin_cm == 2.0
-    assert DPFPlusParams().yield_stand_max_s is None
-    # dpf_plus's default stands where the body passes clear by 2 cm, and not nearer
-    agent = _agent(world, "dpf_plus")
-    assert _yields(agent, _lane_body(world, 20.5, -9.0))
-    assert not _yields(agent, _lane_body(world, 19.5, -9.0))
-    assert not _yields(_agent(world, "dpf"), _lane_body(world, 20.5, -9.0))
+def test_off_by_default_for_dpf_and_dpf_plus():
+    for params in (DPFParams(), DPFPlusParams()):
+        assert params.yield_stand_margin_cm is None and params.yield_stand_max_s is None
 
 
 @pytest.mark.parametrize("field", ["yield_stand_margin_cm", "yield_stand_max_s"])
@@ -150,13 +144,7 @@ def test_bad_values_are_refused_by_name(field, value):
 
 def test_a_bound_without_the_standing_yield_is_refused(world):
     with pytest.raises(ValueError, match="yield_stand_max_s=5.*set yield_stand_margin_cm"):
-        DPFParams(yield_stand_max_s=5.0)
-    with pytest.raises(ValueError, match="yield_stand_max_s=5.*set yield_stand_margin_cm"):
-        DPFPlusParams(yield_stand_margin_cm=None, yield_stand_max_s=5.0)
+        DPFPlusParams(yield_stand_max_s=5.0)
     env, _, _ = world
-    for spec in (
-        "dpf:yield_stand_max_s=5",
-        "dpf_plus:yield_stand_margin_cm=none:yield_stand_max_s=5",
-    ):
-        with pytest.raises(ValueError, match="yield_stand_margin_cm"):
-            make_agent(spec, env.observation_space, env.action_space)
+    with pytest.raises(ValueError, match="yield_stand_margin_cm"):
+        make_agent("dpf_plus:yield_stand_max_s=5", env.observation_space, env.action_space)

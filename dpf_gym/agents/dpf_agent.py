@@ -220,11 +220,13 @@ class DPFParams(SafetyParams):
             only once it is beside the lane then stands while the body passes, instead of
             pressing on into ORCA's retreat. navground's ORCA returns zero for a zero
             preferred velocity, so the standing robot does not dodge: the test is what
-            keeps it safe. ``dpf_plus`` sets 2 cm (its departure 13); ``dpf`` leaves it
-            off. docs/tuning_dpf_plus.md, 12p and 12q: on 2000 tune seeds per map the
-            same successes within one episode and the same time within noise, 0.105 (300x150)
-            and 0.018 (600x600) rad/m less turning; longer bounds turn up to 0.32 rad/m
-            less but cost time.
+            keeps it safe. docs/tuning_dpf_plus.md, 12p-12q: with the 2 s bound, over
+            2000 tune seeds per map, paired on the same seeds, it turns 0.105 rad/m less on
+            300x150 and 0.018 less on 600x600 at the same time within noise, but solves
+            one episode fewer (3939 against 3940 of 4000); longer bounds turn up to
+            0.32 rad/m less and cost time. By the rule every agent's defaults are chosen
+            by (more successes beyond noise, or at least as many and faster), ``dpf_plus``
+            leaves it off.
         yield_stand_max_s: the longest uninterrupted wait of a yield that stands
             (``yield_stand_margin_cm``, which it needs; none = ``yield_max_s``).
         orca_smoothing: with ``local_controller="orca"``: weight of the previous command in
@@ -1112,7 +1114,6 @@ class DPFPlusParams(DPFParams):
     join_range_cm: float = 150.0
     block_predict_s: float | None = 1.0
     orca_static_time_horizon_clear_s: float | None = 0.75
-    yield_stand_margin_cm: float | None = 2.0
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -1122,7 +1123,7 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
     ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none:``
-    ``orca_static_time_horizon_clear_s=none:yield_stand_margin_cm=none`` is ``dpf``). Departures, each
+    ``orca_static_time_horizon_clear_s=none`` is ``dpf``). Departures, each
     measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -1257,25 +1258,6 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
         1.93 rad/m; 600x600 1187 -> 1187/1200 (400 seeds: the same actions, bit for bit, on
         397/400). For the ``orca`` agent it changes nothing (300x150, 400 seeds: 381 both),
         so its default stays off. Ablation: ``dpf_plus:orca_static_time_horizon_clear_s=0``.
-
-    13. ``yield_stand_margin_cm=2`` (``dpf``: off): the yield of 5. no longer gives up once
-        the first conflict is within a robot radius ahead, as long as standing still is
-        safe (every perceived body's constant-velocity track over ``predict_s`` passes at
-        least the robot's radius, the body's and 2 cm from the robot's centre), still
-        bounded by ``yield_max_s``. On 300x150 the robot often first perceives a body
-        coming down a lane when it is already beside the lane; giving up there, it pressed
-        on and ORCA backed it away up the corridor ahead of the body (tune seed 1,000,067:
-        12.8 rad of turning over 27 cm). 2000 tune seeds per map
-        (``scripts/paired_tune.py``, paired on the same seeds): 300x150 1973 -> 1973/2000,
-        time +0.0007 [-0.0003, +0.0016] of the default's, smoothness -0.105 [-0.125,
-        -0.085] rad/m, length -1.0 cm; 600x600 1967 -> 1966/2000, time +0.0011 [-0.0002,
-        +0.0024], smoothness -0.018 [-0.028, -0.008] rad/m, length -4.8 cm (exact McNemar
-        on the 21 seeds only one solved: p = 1). Taken by 12q's reading of the rule:
-        successes level within noise, time level within noise, less turning beyond it
-        (on the first 1200 seeds alone it was three behind, and 12p left it off). Longer
-        bounds (``yield_stand_max_s`` 4-10 s, or 3-6 s of standing per episode) turn up
-        to 0.3 rad/m less on 300x150 but cost 0.003-0.013 of the oracle's time.
-        Ablation: ``dpf_plus:yield_stand_margin_cm=none``.
 
     Since issue 12i every tracker agent, ``dpf`` included, drives into the goal at full
     speed (``slowdown_radius_cm=0``; see :mod:`dpf_gym.agents.tracking`): the same successes
