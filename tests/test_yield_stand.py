@@ -49,6 +49,9 @@ def world(tmp_path_factory):
 
 def _agent(world, spec: str):
     env, observation, info = world
+    # the open world's route has the clearance in which dpf_plus does not wait at all
+    # (yield_open_clearance_cm, tests/test_yield_open.py); these tests are about the wait
+    spec += ":yield_open_clearance_cm=none"
     agent = make_agent(spec, env.observation_space, env.action_space)
     agent.reset(observation, agent_reset_info(info, agent))
     # the route runs straight east from the robot, which stands at its start

@@ -229,6 +229,11 @@ class DPFParams(SafetyParams):
             leaves it off.
         yield_stand_max_s: the longest uninterrupted wait of a yield that stands
             (``yield_stand_margin_cm``, which it needs; none = ``yield_max_s``).
+        yield_open_clearance_cm: the robot does not wait before a crossing (the yield of
+            ``yield_horizon_cm``) where the map prior's clearance at the first conflict is
+            at least this (cm; none = off): there the local layer has room to go round the
+            body. Nearer the blocks it waits as before. ``dpf_plus`` sets 50 cm (its
+            departure 13); ``dpf`` leaves it off.
         orca_smoothing: with ``local_controller="orca"``: weight of the previous command in
             a first-order filter of the ORCA layer's output, ``(1 - b) * new + b * previous``
             (0 = off; ``command_smoothing`` is the potential-field controller's and does not
@@ -301,6 +306,7 @@ class DPFParams(SafetyParams):
     yield_speed_fraction: float = 0.0
     yield_stand_margin_cm: float | None = None
     yield_stand_max_s: float | None = None
+    yield_open_clearance_cm: float | None = None
     orca_smoothing: float = 0.0
     orca_time_horizon_s: float = 0.0
     orca_static_time_horizon_s: float | None = None
@@ -403,6 +409,7 @@ class DPFParams(SafetyParams):
         for name, value, floor in (
             ("yield_stand_margin_cm", self.yield_stand_margin_cm, 0.0),
             ("yield_stand_max_s", self.yield_stand_max_s, 0.0),
+            ("yield_open_clearance_cm", self.yield_open_clearance_cm, 0.0),
         ):
             if value is not None and not (
                 isinstance(value, (int, float)) and not isinstance(value, bool) and value >= floor
@@ -910,6 +917,13 @@ class DynamicDPFAgent(Agent):
         cap = params.yield_max_s
         if standing and params.yield_stand_max_s is not None:
             cap = params.yield_stand_max_s
+        if (
+            crossing
+            and params.yield_open_clearance_cm is not None
+            and self._prior_clearance_cm(samples[index]) >= params.yield_open_clearance_cm
+        ):
+            self._yield_steps = 0
+            return False  # in the open: ORCA goes round the body
         if crossing and self._yield_steps * self.robot.control_dt_s < cap:
             self._yield_steps += 1
             return True
@@ -934,6 +948,14 @@ class DynamicDPFAgent(Agent):
             + margin
         )
         return bool(np.all(distance[:, 0] >= reach))
+
+    def _prior_clearance_cm(self, point_cm: np.ndarray) -> float:
+        """The map prior's clearance (cm, from the static field) at the cell of ``point_cm``."""
+        field = self._map.field
+        h, w = field.clearance_cm.shape
+        col = int((float(point_cm[0]) - field.origin_cm[0]) / field.resolution_cm)
+        row = int((float(point_cm[1]) - field.origin_cm[1]) / field.resolution_cm)
+        return float(field.clearance_cm[min(max(row, 0), h - 1), min(max(col, 0), w - 1)])
 
     def _stalled(self, window_s: float) -> bool:
         """``switch_after_s``: the remaining route shrank by less than half the cruising
@@ -1114,6 +1136,7 @@ class DPFPlusParams(DPFParams):
     join_range_cm: float = 150.0
     block_predict_s: float | None = 1.0
     orca_static_time_horizon_clear_s: float | None = 0.75
+    yield_open_clearance_cm: float | None = 50.0
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -1123,7 +1146,7 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
     ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none:``
-    ``orca_static_time_horizon_clear_s=none`` is ``dpf``). Departures, each
+    ``orca_static_time_horizon_clear_s=none:yield_open_clearance_cm=none`` is ``dpf``). Departures, each
     measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -1258,6 +1281,22 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
         1.93 rad/m; 600x600 1187 -> 1187/1200 (400 seeds: the same actions, bit for bit, on
         397/400). For the ``orca`` agent it changes nothing (300x150, 400 seeds: 381 both),
         so its default stays off. Ablation: ``dpf_plus:orca_static_time_horizon_clear_s=0``.
+
+    13. ``yield_open_clearance_cm=50`` (``dpf``: off): the robot does not wait before a
+        crossing (5.) where the map prior's clearance at the first conflict is 50 cm or
+        more; nearer the blocks it waits as before. 5. was taken for side impacts while
+        crossing a body's lane next to a block; in the open ORCA has room to go round the
+        body, and the waits cost 600x600 about 5 s an episode (12q: dropping every wait
+        that would run out before the body crossed, which is nearly all of them, was 5%
+        faster, but lost 16 of 4000 episodes). 2000 tune seeds of 600x600, paired
+        (``scripts/paired_tune.py``): 1967 -> 1969/2000, time -0.0238 [-0.0258, -0.0219]
+        of the default's (-2.5 s), -9.8 cm, smoothness -0.251 [-0.268, -0.235] rad/m
+        (screened on 800 of those seeds with a first draft that still waited for a body
+        that would cross within the wait: 40 cm 775 against 780, 50 cm 782, 60 cm 782 and
+        slower than 50). 300x150 is unchanged, action for action: its clearance is at most 48
+        cm. Random-v0, den312d, room-32-32-4 and the dense-block family, 200 tune seeds
+        each: 181, 162, 141, 159 against 179, 163, 141, 159.
+        Ablation: ``dpf_plus:yield_open_clearance_cm=none``.
 
     Since issue 12i every tracker agent, ``dpf`` included, drives into the goal at full
     speed (``slowdown_radius_cm=0``; see :mod:`dpf_gym.agents.tracking`): the same successes
