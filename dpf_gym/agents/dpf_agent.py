@@ -85,7 +85,12 @@ from dpf_gym.planning.alternatives import (
     build_path_net,
     candidate_paths,
 )
-from dpf_gym.planning.fields import moving_path_potential, moving_repulsion, static_repulsion
+from dpf_gym.planning.fields import (
+    moving_path_potential,
+    moving_repulsion,
+    sample_grid,
+    static_repulsion,
+)
 from dpf_gym.planning.obstacles import (
     constant_velocity_cpa,
     perceived_conflict_ahead,
@@ -952,10 +957,16 @@ class DynamicDPFAgent(Agent):
     def _prior_clearance_cm(self, point_cm: np.ndarray) -> float:
         """The map prior's clearance (cm, from the static field) at the cell of ``point_cm``."""
         field = self._map.field
-        h, w = field.clearance_cm.shape
-        col = int((float(point_cm[0]) - field.origin_cm[0]) / field.resolution_cm)
-        row = int((float(point_cm[1]) - field.origin_cm[1]) / field.resolution_cm)
-        return float(field.clearance_cm[min(max(row, 0), h - 1), min(max(col, 0), w - 1)])
+        return float(
+            sample_grid(
+                field.clearance_cm,
+                float(point_cm[0]),
+                float(point_cm[1]),
+                field.origin_cm[0],
+                field.origin_cm[1],
+                field.resolution_cm,
+            )
+        )
 
     def _stalled(self, window_s: float) -> bool:
         """``switch_after_s``: the remaining route shrank by less than half the cruising
