@@ -378,7 +378,7 @@ def test_dpf_plus_defaults_and_ablation():
         "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
         "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:"
         "block_predict_s=none:orca_static_time_horizon_clear_s=none:"
-        "yield_open_clearance_cm=none"
+        "yield_open_clearance_cm=none:traffic_weight=0"
     )
     env = gym.make(STATIC)
     agent = make_agent(spec, env.observation_space, env.action_space)

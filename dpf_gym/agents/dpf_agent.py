@@ -239,6 +239,19 @@ class DPFParams(SafetyParams):
             at least this (cm; none = off): there the local layer has room to go round the
             body. Nearer the blocks it waits as before. ``dpf_plus`` sets 50 cm (its
             departure 13); ``dpf`` leaves it off.
+        traffic_weight: weight of the traffic prior in the route costs (eq. 6 and
+            ``switch_cost="time"``; 0 = off), by the prior learnt on ``train`` seeds of this
+            very map (:mod:`dpf_gym.agents.traffic`, ``scripts/learn_traffic.py``; on a map
+            without one the agent plans as with 0). With ``traffic_field="delay"`` each cm of
+            route adds this many times the time the robot was seen to lose per cm there, in
+            cm at full speed; with ``"contact"``, this many times the expected number of
+            bodies within contact reach. ``dpf_plus`` sets 0.5 (its departure 14); ``dpf``
+            leaves it off.
+        traffic_shrink: how strongly a rarely observed cell of the traffic prior is pulled
+            towards the map's mean: pseudo-cm driven at the mean pace (``"delay"``) or
+            pseudo-steps in view at the mean rate (``"contact"``).
+        traffic_field: what of the traffic prior the route costs add: ``"delay"`` (time lost
+            per cm driven there) or ``"contact"`` (bodies within contact reach).
         orca_smoothing: with ``local_controller="orca"``: weight of the previous command in
             a first-order filter of the ORCA layer's output, ``(1 - b) * new + b * previous``
             (0 = off; ``command_smoothing`` is the potential-field controller's and does not
@@ -312,6 +325,9 @@ class DPFParams(SafetyParams):
     yield_stand_margin_cm: float | None = None
     yield_stand_max_s: float | None = None
     yield_open_clearance_cm: float | None = None
+    traffic_weight: float = 0.0
+    traffic_shrink: float = 100.0
+    traffic_field: Literal["delay", "contact"] = "delay"
     orca_smoothing: float = 0.0
     orca_time_horizon_s: float = 0.0
     orca_static_time_horizon_s: float | None = None
@@ -355,6 +371,11 @@ class DPFParams(SafetyParams):
             raise ValueError(
                 f"{owner}.switch_cost={self.switch_cost!r} must be 'eq6' (the paper's cost) "
                 "or 'time' (remaining length plus the predicted wait at cruising speed)"
+            )
+        if self.traffic_field not in ("delay", "contact"):
+            raise ValueError(
+                f"{owner}.traffic_field={self.traffic_field!r} must be 'delay' (time lost per "
+                "cm driven) or 'contact' (bodies within contact reach)"
             )
         if self.local_controller not in ("potential_field", "tracker", "orca"):
             raise ValueError(
@@ -460,6 +481,8 @@ class DPFParams(SafetyParams):
             switch_after_s=self.switch_after_s,
             reevaluate_s=self.reevaluate_s,
             replan_after_s=self.replan_after_s,
+            traffic_weight=self.traffic_weight,
+            traffic_shrink=self.traffic_shrink,
         )
 
 
@@ -525,6 +548,33 @@ def _local_force(
 # --------------------------------------------------------------------------- routes
 
 
+_traffic_grids: dict[tuple, np.ndarray | None] = {}
+
+
+def _traffic_cost_grid(
+    map_prior: Any, weight: float, prior: float, kind: str, max_speed_cm_s: float
+) -> np.ndarray | None:
+    """``weight`` times the shipped traffic prior's grid of this map (``kind`` ``"delay"``
+    or ``"contact"``), or ``None`` where no prior was learnt on it (cached per map and
+    parameters)."""
+    from dpf_gym.agents.traffic import find_traffic_prior, map_key
+
+    key = (map_key(map_prior), float(weight), float(prior), kind, float(max_speed_cm_s))
+    if key not in _traffic_grids:
+        learnt = find_traffic_prior(map_prior)
+        grid = None
+        if learnt is not None:
+            if kind == "delay":
+                grid = learnt.delay_grid(map_prior, max_speed_cm_s, prior)
+            else:
+                grid = learnt.contact_grid(map_prior, prior)
+            grid = float(weight) * grid
+        if len(_traffic_grids) >= 8:
+            _traffic_grids.pop(next(iter(_traffic_grids)))
+        _traffic_grids[key] = grid
+    return _traffic_grids[key]
+
+
 class _Route:
     """A polyline being followed, with samples and the static ``f_obs`` per sample.
 
@@ -541,6 +591,7 @@ class _Route:
         base: int,
         base_shift: float = 0.0,
         join_arc: float = 0.0,
+        traffic: np.ndarray | None = None,
     ) -> None:
         self.path_cm = np.ascontiguousarray(path_cm, dtype=np.float64)
         self.samples = RouteSamples(self.path_cm, _SAMPLE_SPACING_CM)
@@ -548,6 +599,10 @@ class _Route:
         u = static_potential[cells[:, 0], cells[:, 1]] * self.samples.spacing_cm
         # static f_obs still ahead of each sample: reverse cumulative sum
         self.static_ahead = np.concatenate([np.cumsum(u[::-1])[::-1][1:], [0.0]])
+        self.traffic_ahead: np.ndarray | None = None
+        if traffic is not None:  # the traffic prior's cost (cm), ahead of each sample
+            w = traffic[cells[:, 0], cells[:, 1]] * self.samples.spacing_cm
+            self.traffic_ahead = np.concatenate([np.cumsum(w[::-1])[::-1][1:], [0.0]])
         self.base = base
         self.base_shift = base_shift
         self.join_arc = join_arc
@@ -559,6 +614,13 @@ class _Route:
     def static_cost_from(self, arc_cm: float) -> float:
         index = min(int(arc_cm / max(self.samples.spacing_cm, 1e-9)), len(self.static_ahead) - 1)
         return float(self.static_ahead[max(index, 0)])
+
+    def traffic_cost_from(self, arc_cm: float) -> float:
+        """The traffic prior's cost of the route past ``arc_cm`` (0 without a prior)."""
+        if self.traffic_ahead is None:
+            return 0.0
+        index = min(int(arc_cm / max(self.samples.spacing_cm, 1e-9)), len(self.traffic_ahead) - 1)
+        return float(self.traffic_ahead[max(index, 0)])
 
     def static_costs_from(self, arcs_cm: np.ndarray) -> np.ndarray:
         """:meth:`static_cost_from` at many arcs (>= 0) at once."""
@@ -605,6 +667,16 @@ class DynamicDPFAgent(Agent):
                 params.k_rep_cm2, params.static_d0_cm, params.rho_min_cm
             )
         self._safety = make_safety_filter(static_map, self.robot, params)
+        self._traffic = None
+        if params.traffic_weight > 0.0:
+            with self.offline():
+                self._traffic = _traffic_cost_grid(
+                    info["map_prior"],
+                    params.traffic_weight,
+                    params.traffic_shrink,
+                    params.traffic_field,
+                    self.robot.max_speed_cm_s,
+                )
         self._orca = None
         if params.local_controller == "orca":
             from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
@@ -667,7 +739,9 @@ class DynamicDPFAgent(Agent):
             self._stats["stuck"] = True
             self._candidates: list[np.ndarray] = []
             self._net = build_path_net([], self._plan_free, static_map.prior)
-            self._set_route(_Route(start[None, :], self._potential, static_map, -1))
+            self._set_route(
+                _Route(start[None, :], self._potential, static_map, -1, traffic=self._traffic)
+            )
             self._publish_plan()
             return
         self._candidate_set: CandidateSet = candidates
@@ -685,7 +759,7 @@ class DynamicDPFAgent(Agent):
             **params.path_net_kwargs(),
         )
         self._routes = [
-            _Route(path, self._potential, static_map, index)
+            _Route(path, self._potential, static_map, index, traffic=self._traffic)
             for index, path in enumerate(self._candidates)
         ]
         # eq. 6 over the candidates, with the bodies perceived now
@@ -743,7 +817,8 @@ class DynamicDPFAgent(Agent):
         params: DPFParams = self.params  # type: ignore[assignment]
         samples, arcs = route.samples.ahead(progress_cm, params.block_horizon_cm)
         moving = self._moving_cost(samples, arcs, observation)
-        return (route.length_cm - progress_cm) + route.static_cost_from(progress_cm) + moving
+        static = route.static_cost_from(progress_cm) + route.traffic_cost_from(progress_cm)
+        return (route.length_cm - progress_cm) + static + moving
 
     def _time_cost(
         self, route: _Route, progress_cm: float, observation: dict[str, np.ndarray]
@@ -754,7 +829,7 @@ class DynamicDPFAgent(Agent):
         next ``block_horizon_cm`` of it clear, looked at over ``wait_horizon_s``) times the
         speed."""
         params: DPFParams = self.params  # type: ignore[assignment]
-        length = route.length_cm - progress_cm
+        length = route.length_cm - progress_cm + route.traffic_cost_from(progress_cm)
         if not observation["obstacles_mask"].any():
             return length
         samples, arcs = route.samples.ahead(progress_cm, params.block_horizon_cm)
@@ -1108,6 +1183,7 @@ class DynamicDPFAgent(Agent):
                 j,
                 base_shift=join_arc_j - head_length,
                 join_arc=head_length,
+                traffic=self._traffic,
             )
             yield option, best[2], kind
 
@@ -1129,7 +1205,7 @@ class DynamicDPFAgent(Agent):
         self._stats["replans"] += 1
         self._blocked_steps = 0
         if path is not None:
-            self._set_route(_Route(path, self._potential, self._map, -1))
+            self._set_route(_Route(path, self._potential, self._map, -1, traffic=self._traffic))
 
 
 @dataclass(frozen=True)
@@ -1148,6 +1224,7 @@ class DPFPlusParams(DPFParams):
     block_predict_s: float | None = 1.0
     orca_static_time_horizon_clear_s: float | None = 0.75
     yield_open_clearance_cm: float | None = 50.0
+    traffic_weight: float = 0.5
 
 
 class DynamicDPFPlusAgent(DynamicDPFAgent):
@@ -1157,7 +1234,8 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     so ``dpf_plus`` is ``dpf`` with other defaults and each change has its ablation
     (``dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:``
     ``yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:block_predict_s=none:``
-    ``orca_static_time_horizon_clear_s=none:yield_open_clearance_cm=none`` is ``dpf``). Departures, each
+    ``orca_static_time_horizon_clear_s=none:yield_open_clearance_cm=none:traffic_weight=0`` is
+    ``dpf``). Departures, each
     measured with ``scripts/tune_dpf_plus.py`` on the first 200 ``tune`` seeds (docs/tuning_dpf_plus.md;
     successes out of 200, mean travel time T over the successes):
 
@@ -1308,6 +1386,25 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
         cm. Random-v0, den312d, room-32-32-4 and the dense-block family, 200 tune seeds
         each: 181, 162, 141, 159 against 179, 163, 141, 159.
         Ablation: ``dpf_plus:yield_open_clearance_cm=none``.
+
+    14. ``traffic_weight=0.5`` (``dpf``: 0): the route costs of switching (and eq. 6 at
+        reset) add half the time the robot was seen to lose per cm of each route, by a
+        traffic prior (:mod:`dpf_gym.agents.traffic`) learnt from ``dpf_plus``'s own
+        observations on 600 ``train`` seeds of each preset dynamic map
+        (``scripts/learn_traffic.py``, three rounds, the later two planning with the prior
+        so far so that the robot also drives the corridors it would not pick). On 300x150
+        the slow routes are those through the lane of the box patrolling x = 110 cm, where
+        a constant-velocity prediction sees the box leave and not come back. The prior only
+        applies on the map it was learnt on; elsewhere the agent plans as with 0.
+        Screened on the first 1200 tune seeds of each map (0.25-4; the bodies' contact
+        density instead of the lost time: level or better on 300x150, two to five episodes
+        behind on 600x600, where it sent the robot down the south-east corridor), confirmed
+        on the next 2000 per map, paired (``scripts/paired_tune.py``): 300x150 1959 ->
+        1962/2000, time -0.0198 [-0.0242, -0.0157] of the default's (-0.87 s),
+        smoothness -0.144 [-0.184, -0.105] rad/m; 600x600 1969 -> 1970/2000, time
+        -0.0001 [-0.0004, +0.0001], smoothness -0.008 rad/m. It acts through switching:
+        in the initial choice alone it changed no episode of 1200 (eq. 6's static term
+        outweighs it). Ablation: ``dpf_plus:traffic_weight=0``.
 
     Since issue 12i every tracker agent, ``dpf`` included, drives into the goal at full
     speed (``slowdown_radius_cm=0``; see :mod:`dpf_gym.agents.tracking`): the same successes
