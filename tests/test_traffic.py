@@ -18,6 +18,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from scenario_world import open_scenario, scenario_text
 
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import dpf_agent, make_agent, traffic
@@ -27,26 +28,13 @@ from dpf_gym.evaluation.runner import agent_reset_info, run_episode
 
 # two corridors from the west to the east side around a central block: north (y 110-150)
 # and south (y 0-40), of the same length
-TWO_WAYS = """\
-name: two_ways
-map: {size_cm: [300, 150], blocks: [[60, 40, 240, 110]]}
-robot: {radius_cm: 10, max_speed_cm_s: 8}
-start_cm: [20, 75]
-goal_cm: [280, 75]
-jitter_cm: 0
-moving: []
-max_episode_steps: 600
-"""
+TWO_WAYS = scenario_text("two_ways", "[[60, 40, 240, 110]]", (20, 75), (280, 75))
 
 
 @pytest.fixture(scope="module")
 def two_ways(tmp_path_factory):
-    path = tmp_path_factory.mktemp("traffic") / "world.yaml"
-    path.write_text(TWO_WAYS)
-    env = gym.make("dpf_gym/Scenario-v0", scenario=str(path))
-    observation, info = env.reset(seed=0)
-    yield env, observation, info
-    env.close()
+    with open_scenario(tmp_path_factory, TWO_WAYS, "traffic") as world:
+        yield world
 
 
 def _observation(position, bodies=()):

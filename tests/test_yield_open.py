@@ -10,9 +10,9 @@ route in an open world (clearance 75 cm on the route's middle) and in a 40 cm co
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
+from scenario_world import open_scenario
 
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent
@@ -41,26 +41,16 @@ CASES = [
 ]
 
 
-def _world(tmp_path_factory, text):
-    path = tmp_path_factory.mktemp("yield_open") / "world.yaml"
-    path.write_text(text)
-    env = gym.make("dpf_gym/Scenario-v0", scenario=str(path))
-    observation, info = env.reset(seed=0)
-    return env, observation, info
-
-
 @pytest.fixture(scope="module")
 def open_world(tmp_path_factory):
-    world = _world(tmp_path_factory, OPEN)
-    yield world
-    world[0].close()
+    with open_scenario(tmp_path_factory, OPEN, "yield_open") as world:
+        yield world
 
 
 @pytest.fixture(scope="module")
 def corridor(tmp_path_factory):
-    world = _world(tmp_path_factory, CORRIDOR)
-    yield world
-    world[0].close()
+    with open_scenario(tmp_path_factory, CORRIDOR, "yield_open") as world:
+        yield world
 
 
 def _agent(world, spec: str):

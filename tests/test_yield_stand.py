@@ -13,9 +13,9 @@ standing yield are refused.
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
+from scenario_world import open_scenario, scenario_text
 
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent
@@ -25,26 +25,13 @@ from dpf_gym.evaluation.runner import agent_reset_info
 ROBOT_RADIUS_CM = 10.0
 BODY_RADIUS_CM = 8.0
 LANE_SPEED_CM_S = 7.8
-OPEN_WORLD = """\
-name: open
-map: {size_cm: [300, 150], blocks: []}
-robot: {radius_cm: 10, max_speed_cm_s: 8}
-start_cm: [40, 75]
-goal_cm: [280, 75]
-jitter_cm: 0
-moving: []
-max_episode_steps: 600
-"""
+OPEN_WORLD = scenario_text("open", "[]", (40, 75), (280, 75))
 
 
 @pytest.fixture(scope="module")
 def world(tmp_path_factory):
-    path = tmp_path_factory.mktemp("yield_stand") / "open.yaml"
-    path.write_text(OPEN_WORLD)
-    env = gym.make("dpf_gym/Scenario-v0", scenario=str(path))
-    observation, info = env.reset(seed=0)
-    yield env, observation, info
-    env.close()
+    with open_scenario(tmp_path_factory, OPEN_WORLD, "yield_stand") as opened:
+        yield opened
 
 
 def _agent(world, spec: str):
