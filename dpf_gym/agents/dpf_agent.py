@@ -552,14 +552,15 @@ _traffic_grids: dict[tuple, np.ndarray | None] = {}
 
 
 def _traffic_cost_grid(
-    map_prior: Any, weight: float, prior: float, kind: str, max_speed_cm_s: float
+    static_map: StaticMap, weight: float, prior: float, kind: str, max_speed_cm_s: float
 ) -> np.ndarray | None:
     """``weight`` times the shipped traffic prior's grid of this map (``kind`` ``"delay"``
     or ``"contact"``), or ``None`` where no prior was learnt on it (cached per map and
     parameters)."""
-    from dpf_gym.agents.traffic import find_traffic_prior, map_key
+    from dpf_gym.agents.traffic import find_traffic_prior
 
-    key = (map_key(map_prior), float(weight), float(prior), kind, float(max_speed_cm_s))
+    map_prior = static_map.prior
+    key = (static_map.map_key, float(weight), float(prior), kind, float(max_speed_cm_s))
     if key not in _traffic_grids:
         learnt = find_traffic_prior(map_prior)
         grid = None
@@ -596,13 +597,10 @@ class _Route:
         self.path_cm = np.ascontiguousarray(path_cm, dtype=np.float64)
         self.samples = RouteSamples(self.path_cm, _SAMPLE_SPACING_CM)
         cells = static_map.cells(self.samples.samples_cm)
-        u = static_potential[cells[:, 0], cells[:, 1]] * self.samples.spacing_cm
-        # static f_obs still ahead of each sample: reverse cumulative sum
-        self.static_ahead = np.concatenate([np.cumsum(u[::-1])[::-1][1:], [0.0]])
-        self.traffic_ahead: np.ndarray | None = None
-        if traffic is not None:  # the traffic prior's cost (cm), ahead of each sample
-            w = traffic[cells[:, 0], cells[:, 1]] * self.samples.spacing_cm
-            self.traffic_ahead = np.concatenate([np.cumsum(w[::-1])[::-1][1:], [0.0]])
+        # static f_obs still ahead of each sample
+        self.static_ahead = self._ahead(static_potential, cells)
+        # the traffic prior's cost (cm) still ahead of each sample
+        self.traffic_ahead = None if traffic is None else self._ahead(traffic, cells)
         self.base = base
         self.base_shift = base_shift
         self.join_arc = join_arc
@@ -611,16 +609,22 @@ class _Route:
     def length_cm(self) -> float:
         return self.samples.length_cm
 
+    def _ahead(self, per_cm: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """A per-cell cost (per cm) summed over the samples ahead of each sample: reverse
+        cumulative sum."""
+        u = per_cm[cells[:, 0], cells[:, 1]] * self.samples.spacing_cm
+        return np.concatenate([np.cumsum(u[::-1])[::-1][1:], [0.0]])
+
+    def _at(self, ahead: np.ndarray, arc_cm: float) -> float:
+        index = min(int(arc_cm / max(self.samples.spacing_cm, 1e-9)), len(ahead) - 1)
+        return float(ahead[max(index, 0)])
+
     def static_cost_from(self, arc_cm: float) -> float:
-        index = min(int(arc_cm / max(self.samples.spacing_cm, 1e-9)), len(self.static_ahead) - 1)
-        return float(self.static_ahead[max(index, 0)])
+        return self._at(self.static_ahead, arc_cm)
 
     def traffic_cost_from(self, arc_cm: float) -> float:
         """The traffic prior's cost of the route past ``arc_cm`` (0 without a prior)."""
-        if self.traffic_ahead is None:
-            return 0.0
-        index = min(int(arc_cm / max(self.samples.spacing_cm, 1e-9)), len(self.traffic_ahead) - 1)
-        return float(self.traffic_ahead[max(index, 0)])
+        return 0.0 if self.traffic_ahead is None else self._at(self.traffic_ahead, arc_cm)
 
     def static_costs_from(self, arcs_cm: np.ndarray) -> np.ndarray:
         """:meth:`static_cost_from` at many arcs (>= 0) at once."""
@@ -671,7 +675,7 @@ class DynamicDPFAgent(Agent):
         if params.traffic_weight > 0.0:
             with self.offline():
                 self._traffic = _traffic_cost_grid(
-                    info["map_prior"],
+                    static_map,
                     params.traffic_weight,
                     params.traffic_shrink,
                     params.traffic_field,

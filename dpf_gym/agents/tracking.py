@@ -61,6 +61,18 @@ def safety_grid(occupancy: np.ndarray, robot_radius_cm: float, resolution_cm: fl
     return ~inflate(occupancy, robot_radius_cm + SAFETY_CELLS * resolution_cm, resolution_cm)
 
 
+def map_key(map_prior: Mapping[str, Any]) -> str:
+    """A hex digest of what identifies a fixed map: the prior's occupancy, resolution and
+    origin (the same map in every episode of a fixed-map env, another for each random one)."""
+    occupancy = np.asarray(map_prior["occupancy"], dtype=bool)
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(np.packbits(occupancy).tobytes())
+    digest.update(np.asarray(occupancy.shape, dtype=np.int64).tobytes())
+    digest.update(np.asarray([float(map_prior["resolution_cm"])], dtype=np.float64).tobytes())
+    digest.update(np.asarray(map_prior["origin_cm"], dtype=np.float64).tobytes())
+    return digest.hexdigest()
+
+
 class StaticMap:
     """What a planner derives from ``info["map_prior"]``: one distance transform, three grids.
 
@@ -88,14 +100,9 @@ class StaticMap:
         self.origin_cm = np.asarray(map_prior["origin_cm"], dtype=np.float64)
         self.robot_radius_cm = float(map_prior["robot_radius_cm"])
         self.margin_cm = float(margin_cm)
-        key = (
-            hashlib.blake2b(np.packbits(occupancy).tobytes(), digest_size=16).digest(),
-            occupancy.shape,
-            self.resolution_cm,
-            tuple(self.origin_cm),
-            self.robot_radius_cm,
-            self.margin_cm,
-        )
+        #: identifies the fixed map (:func:`map_key`), e.g. for its traffic prior
+        self.map_key = map_key(map_prior)
+        key = (self.map_key, self.robot_radius_cm, self.margin_cm)
         self._key = key
         cached = StaticMap._cache.get(key)
         if cached is None:

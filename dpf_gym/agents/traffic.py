@@ -33,7 +33,6 @@ cell's row to the view counts. Files are ``.npz`` under ``dpf_gym/data/traffic/`
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from collections.abc import Mapping
@@ -43,6 +42,8 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+
+from dpf_gym.agents.tracking import map_key
 
 __all__ = [
     "TRAFFIC_DIR",
@@ -58,17 +59,6 @@ TRAFFIC_DIR = Path(__file__).resolve().parent.parent / "data" / "traffic"
 CELL_CM = 10.0
 _UM_PER_CM = 10_000
 _FORMAT = 1
-
-
-def map_key(map_prior: Mapping[str, Any]) -> str:
-    """A hex digest of what identifies a fixed map: its occupancy, resolution and origin."""
-    occupancy = np.asarray(map_prior["occupancy"], dtype=bool)
-    digest = hashlib.blake2b(digest_size=16)
-    digest.update(np.packbits(occupancy).tobytes())
-    digest.update(np.asarray(occupancy.shape, dtype=np.int64).tobytes())
-    digest.update(np.asarray([float(map_prior["resolution_cm"])], dtype=np.float64).tobytes())
-    digest.update(np.asarray(map_prior["origin_cm"], dtype=np.float64).tobytes())
-    return digest.hexdigest()
 
 
 @njit(cache=True)
