@@ -1,8 +1,11 @@
 """Learn a traffic prior (:mod:`dpf_gym.agents.traffic`) of a fixed-map env from an
 agent's own observations on ``train`` seeds, and write it where the agents find it.
 
-    python scripts/learn_traffic.py dpf_gym/Dynamic300x150-v0 --episodes 1000
-    python scripts/learn_traffic.py dpf_gym/Dynamic600x600-v0 --episodes 1000
+    python scripts/learn_traffic.py dpf_gym/Dynamic300x150-v0
+    python scripts/learn_traffic.py dpf_gym/Dynamic600x600-v0
+
+(600 train seeds in three rounds by default: the shipped priors, 47 s and 123 s on two
+workers.) An interrupted or refused run leaves a prior already there as it was.
 
 The learning agent is ``dpf_plus`` without a prior (``--agent`` to change it). A robot
 sees only around the routes it drives, and ``dpf_plus`` alone nearly always drives the
@@ -19,7 +22,10 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,7 +33,7 @@ import gymnasium as gym
 
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import dpf_agent, traffic
-from dpf_gym.agents.traffic import TRAFFIC_DIR, TrafficCounter
+from dpf_gym.agents.traffic import TRAFFIC_DIR, TrafficCounter, map_key
 from dpf_gym.evaluation.runner import run_episode
 from dpf_gym.seeds import split_seeds
 
@@ -40,17 +46,28 @@ def _learn(env_id: str, agent: str, seeds: list[int], directory: Path) -> Traffi
     _obs, info = env.reset(seed=seeds[0])
     tracking = env.unwrapped.config.sensors.tracking_range_cm  # the sensor's spec, not state
     counter = TrafficCounter(info["map_prior"], tracking, info["robot"]["control_dt_s"])
-    for seed in seeds:
-        counter.start_episode()
-        run_episode(env_id, agent, seed, env=env, on_step=lambda e, a, o, i: counter.observe(o))
-    env.close()
+    try:
+        for seed in seeds:
+            _obs, info = env.reset(seed=seed)
+            if map_key(info["map_prior"]) != counter.key:
+                raise ValueError(
+                    f"{env_id} has another map on train seed {seed} than on seed {seeds[0]}: "
+                    "a traffic prior needs a fixed map (e.g. dpf_gym/Dynamic300x150-v0, or a "
+                    "scenario file); random-map envs have none"
+                )
+            counter.start_episode()
+            run_episode(env_id, agent, seed, env=env, on_step=lambda e, a, o, i: counter.observe(o))
+    finally:
+        env.close()
     return counter
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("env", help="a fixed-map env id, e.g. dpf_gym/Dynamic300x150-v0")
-    parser.add_argument("--episodes", type=int, default=1000, help="train seeds (default 1000)")
+    parser.add_argument(
+        "--episodes", type=int, default=600, help="train seeds (default 600, as shipped)"
+    )
     parser.add_argument("--agent", default="dpf_plus:traffic_weight=0", help="learning agent")
     parser.add_argument(
         "--explore-agent",
@@ -72,32 +89,42 @@ def main(argv: list[str] | None = None) -> int:
     seeds = split_seeds("train", args.episodes)
     name = args.env.split("/")[-1]
     out = args.dir / f"{name}.npz"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.unlink(missing_ok=True)  # the first round learns without a prior
+    args.dir.mkdir(parents=True, exist_ok=True)
+    # learn in a folder of its own: the agents of the later rounds read the prior learnt so
+    # far from there (the first round learns without one), and a prior already at ``out``
+    # stays as it is until the new one is complete
+    work = Path(tempfile.mkdtemp(prefix=".learning-", dir=args.dir))
     began = time.perf_counter()
     total = None
-    for r in range(args.rounds):
-        agent = args.agent if r == 0 else args.explore_agent
-        part = seeds[r :: args.rounds]
-        workers = max(1, min(args.workers, len(part)))
-        chunks = [part[k::workers] for k in range(workers)]
-        if workers == 1:
-            counters = [_learn(args.env, agent, chunks[0], args.dir)]
-        else:  # fresh processes each round: they read the prior written by the last
-            with mp.get_context("spawn").Pool(workers) as pool:
-                jobs = [(args.env, agent, c, args.dir) for c in chunks]
-                counters = pool.starmap(_learn, jobs)
-        for other in counters:
-            if total is None:
-                total = other
-            else:
-                total.merge(other)
-        agents = [args.agent] + [args.explore_agent] * (args.rounds > 1)
-        prior = total.prior(
-            env_id=args.env, agents=agents, rounds=r + 1, split="train", seeds=len(seeds)
-        )
-        prior.save(out)
-        print(f"round {r + 1}: {len(part)} episodes of {agent}", flush=True)
+    try:
+        for r in range(args.rounds):
+            agent = args.agent if r == 0 else args.explore_agent
+            part = seeds[r :: args.rounds]
+            workers = max(1, min(args.workers, len(part)))
+            chunks = [part[k::workers] for k in range(workers)]
+            if workers == 1:
+                counters = [_learn(args.env, agent, chunks[0], work)]
+            else:  # fresh processes each round: they read the prior written by the last
+                with mp.get_context("spawn").Pool(workers) as pool:
+                    jobs = [(args.env, agent, c, work) for c in chunks]
+                    counters = pool.starmap(_learn, jobs)
+            for other in counters:
+                if total is None:
+                    total = other
+                else:
+                    total.merge(other)
+            agents = [args.agent] + [args.explore_agent] * (args.rounds > 1)
+            prior = total.prior(
+                env_id=args.env, agents=agents, rounds=r + 1, split="train", seeds=len(seeds)
+            )
+            prior.save(work / out.name)
+            print(f"round {r + 1}: {len(part)} episodes of {agent}", flush=True)
+        os.replace(work / out.name, out)
+    except ValueError as exc:
+        print(f"learn_traffic: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
     print(
         f"{out}: {total.episodes} train episodes, {total.steps} steps, "
         f"{total.sightings} sightings, mean body radius {prior.body_radius_cm:.1f} cm "

@@ -254,3 +254,18 @@ def test_learning_is_the_same_on_one_or_two_workers(tmp_path):
     for name in ("seen", "bodies", "time_s", "travel_cm"):
         assert np.array_equal(getattr(one, name), getattr(two, name)), name
     assert one.bodies.sum() > 0
+
+
+def test_learning_refuses_a_random_map_and_keeps_the_prior_there(tmp_path):
+    script = Path(__file__).resolve().parent.parent / "scripts" / "learn_traffic.py"
+    kept = tmp_path / "Random-v0.npz"
+    kept.write_bytes(b"an earlier prior")
+    run = subprocess.run(
+        [sys.executable, str(script), "dpf_gym/Random-v0", "--episodes", "2", "--rounds", "1",
+         "--workers", "1", "--dir", str(tmp_path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert run.returncode == 2
+    assert "another map on train seed" in run.stderr and "needs a fixed map" in run.stderr
+    assert kept.read_bytes() == b"an earlier prior"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Random-v0.npz"]  # no leftovers
