@@ -32,7 +32,7 @@ from pathlib import Path
 import gymnasium as gym
 
 import dpf_gym  # noqa: F401
-from dpf_gym.agents import dpf_agent, traffic
+from dpf_gym.agents import traffic
 from dpf_gym.agents.traffic import TRAFFIC_DIR, TrafficCounter, map_key
 from dpf_gym.evaluation.runner import run_episode
 from dpf_gym.seeds import split_seeds
@@ -41,7 +41,7 @@ from dpf_gym.seeds import split_seeds
 def _learn(env_id: str, agent: str, seeds: list[int], directory: Path) -> TrafficCounter:
     traffic.TRAFFIC_DIR = directory  # where this round's agent looks for the prior
     traffic._found.clear()  # read the prior the last round wrote
-    dpf_agent._traffic_grids.clear()
+    traffic._grids.clear()
     env = gym.make(env_id)
     _obs, info = env.reset(seed=seeds[0])
     tracking = env.unwrapped.config.sensors.tracking_range_cm  # the sensor's spec, not state

@@ -21,7 +21,7 @@ import pytest
 from scenario_world import open_scenario, scenario_text
 
 import dpf_gym  # noqa: F401
-from dpf_gym.agents import dpf_agent, make_agent, traffic
+from dpf_gym.agents import make_agent, traffic
 from dpf_gym.agents.dpf_agent import DPFParams, DPFPlusParams
 from dpf_gym.agents.traffic import CELL_CM, TrafficCounter, TrafficPrior, map_key
 from dpf_gym.evaluation.runner import agent_reset_info, run_episode
@@ -175,7 +175,7 @@ def test_shipped_priors_are_the_preset_maps_and_train_seeds():
 def prior_dir(tmp_path, monkeypatch):
     monkeypatch.setattr(traffic, "TRAFFIC_DIR", tmp_path)
     monkeypatch.setattr(traffic, "_found", {})
-    monkeypatch.setattr(dpf_agent, "_traffic_grids", {})
+    monkeypatch.setattr(traffic, "_grids", {})
     return tmp_path
 
 
@@ -194,9 +194,10 @@ def _busy_prior(info, y_cm):
 def _route_side(env, observation, info, spec):
     agent = make_agent(spec, env.observation_space, env.action_space)
     agent.reset(observation, agent_reset_info(info, agent))
-    middle = agent._route.samples.samples_cm
-    middle = middle[np.abs(middle[:, 0] - 150.0) < 20.0]
-    return "north" if middle[:, 1].mean() > 75.0 else "south"
+    path = np.asarray(agent.stats()["planned_path_cm"])
+    # the route's height where it passes the block's middle (x = 150 cm)
+    y = np.interp(150.0, path[:, 0], path[:, 1])
+    return "north" if y > 75.0 else "south"
 
 
 @pytest.mark.parametrize("field", ["delay", "contact"])
@@ -269,3 +270,31 @@ def test_learning_refuses_a_random_map_and_keeps_the_prior_there(tmp_path):
     assert "another map on train seed" in run.stderr and "needs a fixed map" in run.stderr
     assert kept.read_bytes() == b"an earlier prior"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["Random-v0.npz"]  # no leftovers
+
+
+@pytest.mark.parametrize("agent", ["astar", "orca"])
+@pytest.mark.parametrize("busy_y, expected", [(130.0, "south"), (20.0, "north")])
+def test_the_search_agents_take_the_quiet_corridor(two_ways, prior_dir, busy_y, expected, agent):
+    if agent == "orca":
+        pytest.importorskip("navground.core", reason="orca needs the baselines extra")
+    env, observation, info = two_ways
+    _busy_prior(info, busy_y).save(prior_dir / "two_ways.npz")
+    assert _route_side(env, observation, info, f"{agent}:traffic_weight=4") == expected
+
+
+def test_search_without_a_prior_plans_as_without(two_ways, prior_dir):
+    env, observation, info = two_ways
+    paths = []
+    for spec in ("astar", "astar:traffic_weight=4"):
+        agent = make_agent(spec, env.observation_space, env.action_space)
+        agent.reset(observation, agent_reset_info(info, agent))
+        paths.append(agent.stats()["planned_path_cm"])
+    assert np.array_equal(paths[0], paths[1])
+
+
+@pytest.mark.parametrize("name, bad", [("traffic_weight", -1.0), ("traffic_field", "busy")])
+def test_search_agents_refuse_bad_traffic_values(name, bad):
+    from dpf_gym.agents.astar_agent import SearchParams
+
+    with pytest.raises(ValueError, match=name):
+        SearchParams(**{name: bad})

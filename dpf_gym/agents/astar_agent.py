@@ -73,6 +73,15 @@ class SearchParams(SafetyParams):
         predict_s: cap of the constant-velocity prediction of perceived bodies (s).
         sweep_s: how far along its velocity a body is stamped as a temporary obstacle (s).
         replan_interval_s: minimum time between two replans (s).
+        traffic_weight: weight of the traffic prior (:mod:`dpf_gym.agents.traffic`, learnt
+            by ``dpf_plus`` on ``train`` seeds of this very map) in the search: a move into
+            a cell costs its length times ``1 + weight * prior``, the prior being the time
+            lost per cm there (``traffic_field="delay"``, in cm at full speed) or the bodies
+            within contact reach (``"contact"``). 0 (the default) = off; on a map without a
+            prior the search is as with 0. What ``dpf_plus``'s departure 14 adds to its
+            route costs, offered here so that the baselines can use it too.
+        traffic_shrink: see :class:`~dpf_gym.agents.dpf_agent.DPFParams`.
+        traffic_field: ``"delay"`` or ``"contact"``.
 
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
@@ -88,6 +97,9 @@ class SearchParams(SafetyParams):
     predict_s: float = 2.0
     sweep_s: float = 1.0
     replan_interval_s: float = 1.0
+    traffic_weight: float = 0.0
+    traffic_shrink: float = 100.0
+    traffic_field: Literal["delay", "contact"] = "delay"
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -105,7 +117,14 @@ class SearchParams(SafetyParams):
             predict_s=self.predict_s,
             sweep_s=self.sweep_s,
             replan_interval_s=self.replan_interval_s,
+            traffic_weight=self.traffic_weight,
+            traffic_shrink=self.traffic_shrink,
         )
+        if self.traffic_field not in ("delay", "contact"):
+            raise ValueError(
+                f"{owner}.traffic_field={self.traffic_field!r} must be 'delay' (time lost per "
+                "cm driven) or 'contact' (bodies within contact reach)"
+            )
         if not 0 < self.speed_fraction <= 1:
             raise ValueError(f"{owner}.speed_fraction={self.speed_fraction!r} must be in (0, 1]")
         if self.replan not in ("never", "on_block"):
@@ -119,8 +138,11 @@ def plan_on_grid(
     goal_cm: np.ndarray,
     method: str,
     smooth: bool = True,
+    extra_cost: np.ndarray | None = None,
 ) -> tuple[np.ndarray | None, float, int]:
-    """Search ``free`` (carved at the endpoints) and return the smoothed path in cm.
+    """Search ``free`` (carved at the endpoints) and return the smoothed path in cm;
+    ``extra_cost`` as :func:`~dpf_gym.planning.search.shortest_path`'s (a cell's added cost
+    per unit of move length).
 
     Returns ``(path_cm, grid_cost_cm, nodes_expanded)``; ``path_cm`` is None when the goal
     is unreachable. The path's first and last points are ``start_cm`` and ``goal_cm``.
@@ -130,7 +152,7 @@ def plan_on_grid(
     goal = static_map.cell(goal_cm)
     if not (grid[start] and grid[goal]):
         return None, math.inf, 0
-    result = shortest_path(grid, start, goal, method=method)
+    result = shortest_path(grid, start, goal, method=method, extra_cost=extra_cost)
     if not result.found:
         return None, math.inf, result.nodes_expanded
     path = path_to_cm(result.path, static_map.prior)
@@ -153,6 +175,18 @@ class SearchAgent(Agent):
         with self.offline():
             self._map = StaticMap(info["map_prior"], params.margin_cm)
         self._safety = make_safety_filter(self._map, self.robot, params)
+        self._traffic = None
+        if params.traffic_weight > 0.0:
+            from dpf_gym.agents.traffic import traffic_cost_grid
+
+            with self.offline():
+                self._traffic = traffic_cost_grid(
+                    self._map,
+                    params.traffic_weight,
+                    params.traffic_shrink,
+                    params.traffic_field,
+                    self.robot.max_speed_cm_s,
+                )
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         self._tracker = PathTracker(
             lookahead_cm=params.lookahead_cm,
@@ -162,13 +196,15 @@ class SearchAgent(Agent):
         self._tracker.set_safety_grid(self._map.safe_free, self._map.prior)
         self._steps_since_replan = 10**9
         start = np.asarray(observation["position"], dtype=np.float64)
+        extra = self._traffic
         path, cost, expanded = plan_on_grid(
-            self._map, self._map.plan_free, start, self._goal, self.method, params.smooth
+            self._map, self._map.plan_free, start, self._goal, self.method, params.smooth, extra
         )
         if path is None:  # the margin closed a passage: fall back to the env's grid
             path, cost, expanded2 = plan_on_grid(
-                self._map, self._map.prior_free, start, self._goal, self.method, params.smooth
-            )
+                self._map, self._map.prior_free, start, self._goal, self.method, params.smooth,
+                extra,
+            )  # fmt: skip
             expanded += expanded2
         self._stats["nodes_expanded"] += expanded
         self._stats["plan_cost_cm"] = cost
@@ -235,7 +271,7 @@ class SearchAgent(Agent):
             params.sweep_s,
         )
         path, cost, expanded = plan_on_grid(
-            self._map, free, position, self._goal, self.method, params.smooth
+            self._map, free, position, self._goal, self.method, params.smooth, self._traffic
         )
         self._stats["nodes_expanded"] += expanded
         self._stats["replans"] += 1

@@ -78,6 +78,7 @@ from dpf_gym.agents.safety import (
     safe_velocity,
 )
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
+from dpf_gym.agents.traffic import traffic_cost_grid
 from dpf_gym.agents.turn_memory import TurnMemory
 from dpf_gym.planning.alternatives import (
     CandidateSet,
@@ -548,34 +549,6 @@ def _local_force(
 # --------------------------------------------------------------------------- routes
 
 
-_traffic_grids: dict[tuple, np.ndarray | None] = {}
-
-
-def _traffic_cost_grid(
-    static_map: StaticMap, weight: float, prior: float, kind: str, max_speed_cm_s: float
-) -> np.ndarray | None:
-    """``weight`` times the shipped traffic prior's grid of this map (``kind`` ``"delay"``
-    or ``"contact"``), or ``None`` where no prior was learnt on it (cached per map and
-    parameters)."""
-    from dpf_gym.agents.traffic import find_traffic_prior
-
-    map_prior = static_map.prior
-    key = (static_map.map_key, float(weight), float(prior), kind, float(max_speed_cm_s))
-    if key not in _traffic_grids:
-        learnt = find_traffic_prior(map_prior)
-        grid = None
-        if learnt is not None:
-            if kind == "delay":
-                grid = learnt.delay_grid(map_prior, max_speed_cm_s, prior)
-            else:
-                grid = learnt.contact_grid(map_prior, prior)
-            grid = float(weight) * grid
-        if len(_traffic_grids) >= 8:
-            _traffic_grids.pop(next(iter(_traffic_grids)))
-        _traffic_grids[key] = grid
-    return _traffic_grids[key]
-
-
 class _Route:
     """A polyline being followed, with samples and the static ``f_obs`` per sample.
 
@@ -674,7 +647,7 @@ class DynamicDPFAgent(Agent):
         self._traffic = None
         if params.traffic_weight > 0.0:
             with self.offline():
-                self._traffic = _traffic_cost_grid(
+                self._traffic = traffic_cost_grid(
                     static_map,
                     params.traffic_weight,
                     params.traffic_shrink,

@@ -115,7 +115,12 @@ def navground_core() -> Any:
 @dataclass(frozen=True)
 class ORCAParams(SearchParams):
     """Parameters of the ORCA agent: the A* agent's (:class:`SearchParams`: plan margin,
-    tracker, ``replan`` around perceived bodies) plus ORCA's.
+    tracker, ``replan`` around perceived bodies, the traffic prior's weight in the A* plan)
+    plus ORCA's. ``traffic_weight`` is 4 here (the A* agent's is 0): the traffic prior that
+    ``dpf_plus`` took as its departure 14 (issue 12r), offered to ``orca`` and chosen by the
+    rule every default is chosen by (docs/tuning_baselines.md, 12r). On 2000 tune seeds of
+    Dynamic300x150 it solves 1962 against 1915, 13% faster; the prior exists only for the
+    maps it was learnt on, so elsewhere the plan is A*'s.
 
     Attributes:
         time_horizon_s: ORCA's horizon against the perceived bodies (s).
@@ -167,6 +172,7 @@ class ORCAParams(SearchParams):
     fallback_horizon_fraction: float = 0.015625
     sidestep_tolerance: float = 0.0
     sidestep_keep_side: float = math.inf
+    traffic_weight: float = 4.0
 
     def __post_init__(self) -> None:
         super().__post_init__()

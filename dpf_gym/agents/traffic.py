@@ -47,6 +47,7 @@ from dpf_gym.agents.tracking import map_key
 
 __all__ = [
     "TRAFFIC_DIR",
+    "traffic_cost_grid",
     "TrafficCounter",
     "TrafficPrior",
     "find_traffic_prior",
@@ -352,3 +353,29 @@ def find_traffic_prior(map_prior: Mapping[str, Any], directory: Path | None = No
                 break
         _found[cache_key] = found
     return _found[cache_key]
+
+
+_grids: dict[tuple, np.ndarray | None] = {}
+
+
+def traffic_cost_grid(
+    static_map: Any, weight: float, shrink: float, kind: str, max_speed_cm_s: float
+) -> np.ndarray | None:
+    """``weight`` times the shipped prior's grid of ``static_map``'s map (a
+    :class:`~dpf_gym.agents.tracking.StaticMap`; ``kind`` ``"delay"``, the time lost per cm
+    in cm at ``max_speed_cm_s``, or ``"contact"``), or ``None`` where no prior was learnt
+    on that map. Cached per map and parameters."""
+    key = (static_map.map_key, float(weight), float(shrink), kind, float(max_speed_cm_s))
+    if key not in _grids:
+        learnt = find_traffic_prior(static_map.prior)
+        grid = None
+        if learnt is not None:
+            if kind == "delay":
+                grid = learnt.delay_grid(static_map.prior, max_speed_cm_s, shrink)
+            else:
+                grid = learnt.contact_grid(static_map.prior, shrink)
+            grid = float(weight) * grid
+        if len(_grids) >= 8:
+            _grids.pop(next(iter(_grids)))
+        _grids[key] = grid
+    return _grids[key]
