@@ -120,11 +120,9 @@ class SearchParams(SafetyParams):
             traffic_weight=self.traffic_weight,
             traffic_shrink=self.traffic_shrink,
         )
-        if self.traffic_field not in ("delay", "contact"):
-            raise ValueError(
-                f"{owner}.traffic_field={self.traffic_field!r} must be 'delay' (time lost per "
-                "cm driven) or 'contact' (bodies within contact reach)"
-            )
+        from dpf_gym.agents.traffic import check_traffic_field
+
+        check_traffic_field(owner, self.traffic_field)
         if not 0 < self.speed_fraction <= 1:
             raise ValueError(f"{owner}.speed_fraction={self.speed_fraction!r} must be in (0, 1]")
         if self.replan not in ("never", "on_block"):
@@ -175,18 +173,10 @@ class SearchAgent(Agent):
         with self.offline():
             self._map = StaticMap(info["map_prior"], params.margin_cm)
         self._safety = make_safety_filter(self._map, self.robot, params)
-        self._traffic = None
-        if params.traffic_weight > 0.0:
-            from dpf_gym.agents.traffic import traffic_cost_grid
+        from dpf_gym.agents.traffic import route_traffic
 
-            with self.offline():
-                self._traffic = traffic_cost_grid(
-                    self._map,
-                    params.traffic_weight,
-                    params.traffic_shrink,
-                    params.traffic_field,
-                    self.robot.max_speed_cm_s,
-                )
+        with self.offline():
+            self._traffic = route_traffic(self._map, params, self.robot.max_speed_cm_s)
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         self._tracker = PathTracker(
             lookahead_cm=params.lookahead_cm,

@@ -78,7 +78,7 @@ from dpf_gym.agents.safety import (
     safe_velocity,
 )
 from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
-from dpf_gym.agents.traffic import traffic_cost_grid
+from dpf_gym.agents.traffic import check_traffic_field, route_traffic
 from dpf_gym.agents.turn_memory import TurnMemory
 from dpf_gym.planning.alternatives import (
     CandidateSet,
@@ -373,11 +373,7 @@ class DPFParams(SafetyParams):
                 f"{owner}.switch_cost={self.switch_cost!r} must be 'eq6' (the paper's cost) "
                 "or 'time' (remaining length plus the predicted wait at cruising speed)"
             )
-        if self.traffic_field not in ("delay", "contact"):
-            raise ValueError(
-                f"{owner}.traffic_field={self.traffic_field!r} must be 'delay' (time lost per "
-                "cm driven) or 'contact' (bodies within contact reach)"
-            )
+        check_traffic_field(owner, self.traffic_field)
         if self.local_controller not in ("potential_field", "tracker", "orca"):
             raise ValueError(
                 f"{owner}.local_controller={self.local_controller!r} must be "
@@ -644,16 +640,8 @@ class DynamicDPFAgent(Agent):
                 params.k_rep_cm2, params.static_d0_cm, params.rho_min_cm
             )
         self._safety = make_safety_filter(static_map, self.robot, params)
-        self._traffic = None
-        if params.traffic_weight > 0.0:
-            with self.offline():
-                self._traffic = traffic_cost_grid(
-                    static_map,
-                    params.traffic_weight,
-                    params.traffic_shrink,
-                    params.traffic_field,
-                    self.robot.max_speed_cm_s,
-                )
+        with self.offline():
+            self._traffic = route_traffic(static_map, params, self.robot.max_speed_cm_s)
         self._orca = None
         if params.local_controller == "orca":
             from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams

@@ -47,6 +47,8 @@ from dpf_gym.agents.tracking import map_key
 
 __all__ = [
     "TRAFFIC_DIR",
+    "check_traffic_field",
+    "route_traffic",
     "traffic_cost_grid",
     "TrafficCounter",
     "TrafficPrior",
@@ -379,3 +381,26 @@ def traffic_cost_grid(
             _grids.pop(next(iter(_grids)))
         _grids[key] = grid
     return _grids[key]
+
+
+def check_traffic_field(owner: str, field: str) -> None:
+    """Refuse, by name, a ``traffic_field`` other than ``"delay"`` or ``"contact"``."""
+    if field not in ("delay", "contact"):
+        raise ValueError(
+            f"{owner}.traffic_field={field!r} must be 'delay' (time lost per cm driven) or "
+            "'contact' (bodies within contact reach)"
+        )
+
+
+def route_traffic(static_map: Any, params: Any, max_speed_cm_s: float) -> np.ndarray | None:
+    """:func:`traffic_cost_grid` for an agent's ``traffic_weight``, ``traffic_shrink`` and
+    ``traffic_field`` parameters; ``None`` when the weight is 0 or the map has no prior."""
+    if params.traffic_weight <= 0.0:
+        return None
+    return traffic_cost_grid(
+        static_map,
+        params.traffic_weight,
+        params.traffic_shrink,
+        params.traffic_field,
+        max_speed_cm_s,
+    )
