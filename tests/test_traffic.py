@@ -298,3 +298,22 @@ def test_search_agents_refuse_bad_traffic_values(name, bad):
 
     with pytest.raises(ValueError, match=name):
         SearchParams(**{name: bad})
+
+
+def test_a_large_map_is_counted_without_a_whole_view_table():
+    # 20 m x 20 m at 1 cm: 40,000 coarse cells, whose full view table would take 1.6 GB
+    prior = {
+        "occupancy": np.zeros((2000, 2000), dtype=bool),
+        "resolution_cm": 1.0,
+        "origin_cm": np.zeros(2),
+        "robot_radius_cm": 10.0,
+    }
+    counter = TrafficCounter(prior, tracking_range_cm=150.0)
+    counter.start_episode()
+    for x in (1000.0, 1000.8):
+        counter.observe(_observation((x, 1000.0), [(1055.0, 1005.0)]))
+    learnt = counter.prior()
+    assert learnt.seen.shape == (200, 200)
+    # the cells in range: about pi * 15^2 of them, each seen twice
+    assert learnt.seen.sum() == pytest.approx(2 * np.pi * 15**2, rel=0.05)
+    assert learnt.bodies[_cell((1055, 1005))] == 2

@@ -21,13 +21,15 @@ only to episodes on the very map it was learnt on. On any other map (random worl
 MovingAI maps, a changed scenario) there is none and the agents that use one plan as
 without it.
 
-**What it gives.** :meth:`TrafficPrior.contact_grid`: per cell of the map prior, the
-expected number of bodies whose centre lies within a robot radius plus the mean body radius
-(a body in contact with a robot standing there), at a time the place is in view.
+**What it gives.** :meth:`TrafficPrior.delay_grid`: per cell of the map prior, the time
+the robot lost per cm it drove there (what ``dpf_plus`` and ``orca`` plan with);
+:meth:`TrafficPrior.contact_grid`: the expected number of bodies whose centre lies within a
+robot radius plus the mean body radius (a body in contact with a robot standing there), at
+a time the place is in view.
 
-Learning is offline and per step vectorised: the in-view cells of every robot cell are one
-precomputed boolean table (compiled line-of-sight marching), and a step adds its robot
-cell's row to the view counts. Files are ``.npz`` under ``dpf_gym/data/traffic/`` (see
+Learning is offline and per step vectorised: the in-view cells of a robot cell are one
+boolean row (compiled line-of-sight marching, computed the first time the robot stands in
+that cell), and a step adds its cell's row to the view counts. Files are ``.npz`` under ``dpf_gym/data/traffic/`` (see
 ``scripts/learn_traffic.py``).
 """
 
@@ -65,36 +67,33 @@ _FORMAT = 1
 
 
 @njit(cache=True)
-def _view_table(occupancy, resolution, origin_x, origin_y, cell_cm, n_rows, n_cols, range_cm):
-    """``table[a, b]``: the centre of coarse cell ``b`` is within ``range_cm`` of, and in
-    line of sight (over ``occupancy``) from, the centre of coarse cell ``a``."""
-    n = n_rows * n_cols
-    table = np.zeros((n, n), dtype=np.bool_)
+def _view_row(occupancy, resolution, origin_x, origin_y, cell_cm, n_cols, range_cm, a, out):
+    """``out[b]``: the centre of coarse cell ``b`` is within ``range_cm`` of, and in line of
+    sight (over ``occupancy``) from, the centre of coarse cell ``a``. Each pair is marched
+    from its lower cell index to its higher, so that the answer is the same from either
+    end."""
     occ_rows, occ_cols = occupancy.shape
     step = 0.5 * resolution
-    for a in range(n):
-        ax = origin_x + (a % n_cols + 0.5) * cell_cm
-        ay = origin_y + (a // n_cols + 0.5) * cell_cm
-        table[a, a] = True
-        for b in range(a + 1, n):
-            bx = origin_x + (b % n_cols + 0.5) * cell_cm
-            by = origin_y + (b // n_cols + 0.5) * cell_cm
-            distance = math.hypot(bx - ax, by - ay)
-            if distance > range_cm:
-                continue
-            marches = int(distance / step) + 1
-            clear = True
-            for k in range(1, marches):
-                t = k / marches
-                col = int(math.floor((ax + t * (bx - ax) - origin_x) / resolution))
-                row = int(math.floor((ay + t * (by - ay) - origin_y) / resolution))
-                if 0 <= row < occ_rows and 0 <= col < occ_cols and occupancy[row, col]:
-                    clear = False
-                    break
-            if clear:
-                table[a, b] = True
-                table[b, a] = True
-    return table
+    for b in range(out.shape[0]):
+        lo, hi = min(a, b), max(a, b)
+        ax = origin_x + (lo % n_cols + 0.5) * cell_cm
+        ay = origin_y + (lo // n_cols + 0.5) * cell_cm
+        bx = origin_x + (hi % n_cols + 0.5) * cell_cm
+        by = origin_y + (hi // n_cols + 0.5) * cell_cm
+        distance = math.hypot(bx - ax, by - ay)
+        if distance > range_cm:
+            out[b] = False
+            continue
+        marches = int(distance / step) + 1
+        clear = True
+        for k in range(1, marches):
+            t = k / marches
+            col = int(math.floor((ax + t * (bx - ax) - origin_x) / resolution))
+            row = int(math.floor((ay + t * (by - ay) - origin_y) / resolution))
+            if 0 <= row < occ_rows and 0 <= col < occ_cols and occupancy[row, col]:
+                clear = False
+                break
+        out[b] = clear
 
 
 def _coarse_shape(map_prior: Mapping[str, Any]) -> tuple[int, int]:
@@ -124,25 +123,17 @@ class TrafficCounter:
     episodes: int = 0
     radius_sum: float = 0.0
     sightings: int = 0
-    _view: np.ndarray = field(init=False, repr=False)
     _seen: np.ndarray = field(init=False, repr=False)
     _bodies: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        occupancy = np.ascontiguousarray(self.map_prior["occupancy"], dtype=np.bool_)
+        self._occupancy = np.ascontiguousarray(self.map_prior["occupancy"], dtype=np.bool_)
         self.key = map_key(self.map_prior)
         self.shape = _coarse_shape(self.map_prior)
         self.origin = np.asarray(self.map_prior["origin_cm"], dtype=np.float64)
-        self._view = _view_table(
-            occupancy,
-            float(self.map_prior["resolution_cm"]),
-            float(self.origin[0]),
-            float(self.origin[1]),
-            CELL_CM,
-            self.shape[0],
-            self.shape[1],
-            float(self.tracking_range_cm),
-        )
+        # the view from each coarse cell the robot has stood in, computed the first time
+        # (a whole table would be cells^2 booleans: 1.6 GB for a 20 m square map)
+        self._views: dict[int, np.ndarray] = {}
         n = self.shape[0] * self.shape[1]
         self._seen = np.zeros(n, dtype=np.int64)
         self._bodies = np.zeros(n, dtype=np.int64)
@@ -157,6 +148,24 @@ class TrafficCounter:
         r = np.clip(np.floor((xy[:, 1] - self.origin[1]) / CELL_CM).astype(np.int64), 0, rows - 1)
         return r * cols + c
 
+    def _view(self, cell: int) -> np.ndarray:
+        view = self._views.get(cell)
+        if view is None:
+            view = np.empty(self.shape[0] * self.shape[1], dtype=np.bool_)
+            _view_row(
+                self._occupancy,
+                float(self.map_prior["resolution_cm"]),
+                float(self.origin[0]),
+                float(self.origin[1]),
+                CELL_CM,
+                self.shape[1],
+                float(self.tracking_range_cm),
+                cell,
+                view,
+            )
+            self._views[cell] = view
+        return view
+
     def start_episode(self) -> None:
         self.episodes += 1
         self._last = None
@@ -165,7 +174,7 @@ class TrafficCounter:
         """One step's observation: its view and the bodies it tracks."""
         position = np.asarray(observation["position"], dtype=np.float64)[None, :]
         here = int(self._cells(position)[0])
-        view = self._view[here]
+        view = self._view(here)
         self._seen += view
         self.steps += 1
         if self._last is not None:  # the step just driven, charged to where it began
@@ -213,16 +222,16 @@ class TrafficCounter:
 
 @dataclass
 class TrafficPrior:
-    """A learnt traffic prior of one map (see the module). ``seen`` and ``bodies`` are per
-    ``CELL_CM`` cell, row 0 at the map's origin."""
+    """A learnt traffic prior of one map (see the module). ``seen``, ``bodies``, ``time_s``
+    and ``travel_cm`` are per ``CELL_CM`` cell, row 0 at the map's origin."""
 
     key: str
     seen: np.ndarray
     bodies: np.ndarray
     body_radius_cm: float
     meta: dict[str, Any]
-    time_s: np.ndarray | None = None
-    travel_cm: np.ndarray | None = None
+    time_s: np.ndarray
+    travel_cm: np.ndarray
 
     def rate(self, prior_steps: float = 100.0) -> np.ndarray:
         """Bodies seen per step in view, per coarse cell. A cell seen for few steps is
@@ -265,8 +274,6 @@ class TrafficPrior:
         through for few cm is shrunk towards the map's mean by ``prior_cm`` pseudo-cm at
         the mean pace (with 0, a cell never driven through loses nothing)."""
         self._check_map(map_prior)
-        if self.time_s is None or self.travel_cm is None:
-            raise ValueError("this traffic prior holds no drive times: relearn it")
         total = self.travel_cm.sum()
         pace = self.time_s.sum() / total if total > 0 else 1.0 / max_speed_cm_s
         k = float(prior_cm)
@@ -301,8 +308,8 @@ class TrafficPrior:
             bodies=self.bodies,
             body_radius_cm=np.array(self.body_radius_cm),
             meta=np.array(json.dumps(self.meta, sort_keys=True)),
-            time_s=self.time_s if self.time_s is not None else np.zeros(0),
-            travel_cm=self.travel_cm if self.travel_cm is not None else np.zeros(0),
+            time_s=self.time_s,
+            travel_cm=self.travel_cm,
         )
 
     @classmethod
