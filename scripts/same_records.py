@@ -1,6 +1,9 @@
 """Check that two runs wrote the same episodes: every record identical, timing columns aside.
 
-    python scripts/same_records.py BEFORE/records.csv AFTER/records.csv
+    python scripts/same_records.py BEFORE/records.csv AFTER/records.csv [--subset]
+
+With ``--subset``, AFTER may hold fewer episodes than BEFORE (a shorter run of the same
+command: its seeds are the first of the same split); each of its records must match.
 
 Wall-clock columns (``plan_time_*``, ``plan_cpu_s``) differ from run to run and are left out;
 every other column must match exactly, episode by episode (matched on agent, env and seed).
@@ -22,11 +25,12 @@ def _read(path: Path) -> dict[tuple[str, ...], dict[str, str]]:
         return {tuple(row[k] for k in KEY): row for row in csv.DictReader(handle)}
 
 
-def differences(before: Path, after: Path, limit: int = 20) -> list[str]:
+def differences(before: Path, after: Path, limit: int = 20, subset: bool = False) -> list[str]:
     """The first ``limit`` differences between two records files, as readable lines."""
     old, new = _read(before), _read(after)
     found: list[str] = []
-    for key in sorted(old.keys() ^ new.keys()):
+    missing = (new.keys() - old.keys()) if subset else (old.keys() ^ new.keys())
+    for key in sorted(missing):
         found.append(f"{key}: only in {'before' if key in old else 'after'}")
     for key in sorted(old.keys() & new.keys()):
         columns = (set(old[key]) | set(new[key])) - TIMING_COLUMNS
@@ -37,16 +41,18 @@ def differences(before: Path, after: Path, limit: int = 20) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = argv if argv is not None else sys.argv[1:]
+    args = list(argv if argv is not None else sys.argv[1:])
+    subset = "--subset" in args
+    args = [a for a in args if a != "--subset"]
     if len(args) != 2:
         print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
         return 2
     before, after = (Path(a) for a in args)
-    found = differences(before, after, limit=0)
+    found = differences(before, after, limit=0, subset=subset)
     if found:
         print(f"{len(found)} differences; the first:\n" + "\n".join(found[:20]))
         return 1
-    print(f"identical: {len(_read(before))} records (timing columns aside)")
+    print(f"identical: {len(_read(after))} records (timing columns aside)")
     return 0
 
 
