@@ -96,10 +96,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="then replay every failed episode and write a picture and a cause for each into "
         "OUT/explain (as dpf-gym explain OUT does)",
     )
+    parser.add_argument(
+        "--docs",
+        metavar="DIR",
+        help="then write the results pages of the docs from this run into DIR/results/ "
+        "(tables, figures, the command, split, seeds and commit) and rewrite the headline "
+        "table of the README.md beside DIR, when there is one",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     agents = args.agents.split(",") if args.agents is not None else None
+    commit = None
+    if args.docs is not None:
+        from dpf_gym.evaluation.docs_pages import repository_commit
+
+        commit = repository_commit()  # the code that runs, before the run can change it
 
     def work() -> None:
         plan = make_plan(
@@ -130,5 +142,22 @@ def run(args: argparse.Namespace) -> int:
         status = main_from_results(args.out)
         if status == 0:  # the causes per agent join the report
             append_summary_to_report(Path(args.out) / "report.md", Path(args.out) / "explain")
-        return status
+        if status != 0:
+            return status
+    if args.docs is not None:
+        write_docs(args.out, args.docs, commit)
     return 0
+
+
+def write_docs(out: str, docs: str, commit: str | None) -> None:
+    """The results pages of the docs folder ``docs`` from the compare folder ``out``, and
+    the headline of the README.md beside ``docs`` when there is one."""
+    from pathlib import Path
+
+    from dpf_gym.evaluation.docs_pages import write_results_pages
+
+    readme = Path(docs).resolve().parent / "README.md"
+    written = write_results_pages(
+        out, docs, readme=readme if readme.is_file() else None, commit=commit
+    )
+    print(f"docs: wrote {len(written)} files under {docs} ({', '.join(p.name for p in written)})")

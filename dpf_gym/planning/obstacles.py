@@ -212,8 +212,7 @@ def wait_to_clear(
     and one that sits on the robot itself gets ``horizon_s``.
 
     Args:
-        samples_cm, arc_ahead_cm, robot_x, robot_y, rel_pos, vel, radius, mask,
-        robot_radius_cm, margin_cm, speed_cm_s: as in :func:`first_conflict`.
+        samples_cm, arc_ahead_cm, robot_x, robot_y, rel_pos, vel, radius, mask, robot_radius_cm, margin_cm, speed_cm_s: as in :func:`first_conflict`.
         horizon_s: how far ahead in time the prediction is trusted (> 0).
         step_s: resolution of the wait (> 0).
 
