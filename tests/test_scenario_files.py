@@ -339,10 +339,10 @@ def test_readme_schema_block_is_a_valid_scenario():
 
     from dpf_gym.maps.scenario import parse_scenario
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme.split("## Worlds from files", 1)[1].split("\n## ", 1)[0]
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "worlds.md").read_text()
+    section = readme.split("## A YAML scenario", 1)[1].split("\n## ", 1)[0]
     blocks = re.findall(r"```yaml\n(.*?)```", section, re.S)
     assert len(blocks) == 1
-    spec = parse_scenario(yaml.safe_load(blocks[0]), source="README.md")
+    spec = parse_scenario(yaml.safe_load(blocks[0]), source="docs/worlds.md")
     assert [b.motion for b in spec.config.world.moving_bodies] == ["linear", "patrol", "crossing"]
     assert spec.max_episode_steps == 1200

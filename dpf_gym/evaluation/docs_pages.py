@@ -329,6 +329,22 @@ def _env_figures(names: Sequence[str], env_id: str) -> list[str]:
     return [n for n in names if Path(n).stem.endswith("_" + slug)]
 
 
+def _section(table: report.Table) -> str:
+    """A table as a section of a page: its title a second-level heading."""
+    return table.to_markdown().removeprefix("#")
+
+
+def _yardstick(facts: RunFacts, env_id: str) -> report.Table | None:
+    """The oracle's yardstick of ``env_id``, from the folder's records (None without them)."""
+    from dpf_gym.evaluation.oracle_join import yardstick_table
+    from dpf_gym.evaluation.records import read_records
+
+    path = Path(facts.out_dir) / "records.csv"
+    if not path.is_file():
+        return None
+    return yardstick_table(read_records(path), env_id)
+
+
 def env_page(
     facts: RunFacts, summary: Mapping[str, Any], env_id: str, figures: Sequence[str]
 ) -> str:
@@ -338,26 +354,29 @@ def env_page(
     lines = [_GENERATED, "", f"# {env_short_name(env_id)}", ""]
     lines += [*facts.provenance([env_id]), ""]
     paper_tables = (
-        ("Table I", report.STATIC_ENV, report.table_i, "table_i"),
-        ("Table II", report.DYNAMIC_ENV, report.table_ii, "table_ii"),
+        (report.STATIC_ENV, report.table_i, "table_i"),
+        (report.DYNAMIC_ENV, report.table_ii, "table_ii"),
     )
-    for label, paper_env, make_table, key in paper_tables:
+    for paper_env, make_table, key in paper_tables:
         table = make_table(stats, env_id) if env_id == paper_env else None
         if table is not None and table.rows:
-            lines += [f"## The paper's {label} beside ours", "", table.to_markdown()]
+            lines.append(_section(table))
             lines += [f"- {note}" for note in notes.get(key, [])] + [""]
     metrics = report.metrics_table(stats, env_id, with_ci=True)
     if metrics is not None:
-        lines += ["## Every agent", "", metrics.to_markdown()]
+        lines.append(_section(metrics))
         policies = summary["config"].get("policies", {}).get(env_id, {})
         lines += [f"- {agent} played {p}" for agent, p in policies.items()] + [""]
     ablation = report.ablation_table(stats, env_id)
     if ablation is not None:
-        lines += ["## Ablations", "", ablation.to_markdown()]
+        lines.append(_section(ablation))
         lines += [f"- {line}" for line in report.ablation_readings(stats, env_id)] + [""]
-    paired = report.paired_table(summary.get("paired", {}), env_id)
-    if paired is not None:
-        lines += ["## Paired comparisons", "", paired.to_markdown()]
+    for table in (
+        report.paired_table(summary.get("paired", {}), env_id),
+        _yardstick(facts, env_id),
+    ):
+        if table is not None:
+            lines.append(_section(table))
     if figures:
         lines += ["## Figures", ""]
         for name in figures:
