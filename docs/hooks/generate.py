@@ -297,7 +297,9 @@ def agent_params(name: str | None) -> str:
         raise ValueError(f"no agent {name!r}; registered: {sorted(_agents())}")
     params = _agents()[name].Params
     rows = field_rows(params, with_range=False)
-    head = f"`{name}` takes `{params.__name__}` (`{name}:KEY=VALUE` in a spec):\n\n"
+    sharing = [f"`{n}`" for n, cls in _agents().items() if cls.Params is params]
+    verb = "takes" if len(sharing) == 1 else "take"
+    head = f"{' and '.join(sharing)} {verb} `{params.__name__}` (`{name}:KEY=VALUE` in a spec):\n\n"
     return head + table(["parameter", "type", "default", "unit", "description"], rows)
 
 
