@@ -28,6 +28,11 @@ def prepare_folder(
     The message names ``option`` with the value the user gave (``given``, default ``path``),
     what is in the way and what to do.
     """
+    if not str(path).strip():
+        raise OutputPathError(
+            f"{option} is empty; give a folder name (an empty {option} would write into the "
+            "current folder)"
+        )
     folder = Path(path)
     shown = f"{option} {given if given is not None else folder}"
     blocker = _blocking_file(folder)
@@ -49,6 +54,8 @@ def prepare_folder(
 
 def prepare_parent(path: str | Path, option: str = "--out") -> Path:
     """Make sure the file ``path`` can be written: its folder exists and is writable."""
+    if not str(path).strip():
+        raise OutputPathError(f"{option} is empty; give a file name")
     file_path = Path(path)
     if file_path.is_dir():
         raise OutputPathError(f"{option} {file_path} is a folder; give a file name")

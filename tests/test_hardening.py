@@ -441,7 +441,7 @@ def test_sigterm_ends_every_worker_and_the_run_resumes(tmp_path):
     assert workers, "the compare never started its workers"
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
-    assert process.returncode == 130, err
+    assert process.returncode == 143, err
     assert "run the same command again to resume" in err
     time.sleep(1.0)
     assert not [w for w in workers if _alive(w)], "worker processes outlived the run"

@@ -19,7 +19,13 @@ from __future__ import annotations
 
 import argparse
 
-from dpf_gym.commands.options import DEFAULT_WORKERS, positive_int, run_resumable, seed_offset
+from dpf_gym.commands.options import (
+    DEFAULT_WORKERS,
+    output_path,
+    positive_int,
+    run_resumable,
+    seed_offset,
+)
 from dpf_gym.evaluation.compare import (
     make_plan,
     run_compare,
@@ -84,7 +90,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"{DEFAULT_WORKERS}, at most 8); records do not depend on it",
     )
     parser.add_argument(
-        "--out", default="results", metavar="DIR", help="results folder (default results/)"
+        "--out",
+        type=output_path(),
+        default="results",
+        metavar="DIR",
+        help="results folder (default results/)",
     )
     parser.add_argument(
         "--no-figures", action="store_true", help="skip the figures and the GIF (faster)"

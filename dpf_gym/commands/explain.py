@@ -20,7 +20,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from dpf_gym.commands.options import positive_int, seed_offset
+from dpf_gym.commands.options import output_path, positive_int, seed_offset
 from dpf_gym.seeds import SPLITS
 
 HELP = "replay each failed episode, draw its moment of failure and name its cause"
@@ -76,6 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--out",
+        type=output_path(),
         metavar="DIR",
         help="output folder (default RESULTS/explain, or explain/ when running episodes)",
     )

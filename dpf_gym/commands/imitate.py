@@ -15,7 +15,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from dpf_gym.commands.options import json_object
+from dpf_gym.commands.options import json_object, output_path
 
 HELP = (
     "teach a map-general policy by DAgger from a planner such as dpf_plus (SB3 model; needs "
@@ -102,7 +102,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--torch-threads", type=int, default=d.torch_threads, help="torch threads while fitting"
     )
-    parser.add_argument("--out", type=Path, default=None, help="output folder")
+    parser.add_argument("--out", type=output_path(Path), default=None, help="output folder")
     parser.add_argument("--overwrite", action="store_true", help="replace the run in --out")
     parser.add_argument(
         "--resume",

@@ -8,6 +8,7 @@ import json
 import os
 import sys
 from collections.abc import Callable
+from typing import Any
 
 __all__ = [
     "DEFAULT_WORKERS",
@@ -35,6 +36,21 @@ def json_object(text: str) -> dict:
     return value
 
 
+def output_path(convert: Callable[[str], Any] = str) -> Callable[[str], Any]:
+    """An argparse type for an output file or folder: refuses an empty value (which would
+    write into the current folder), then ``convert`` s the text."""
+
+    def parse(text: str) -> Any:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(
+                "is empty; give a folder or file name (an empty path would write into the "
+                "current folder)"
+            )
+        return convert(text)
+
+    return parse
+
+
 def whole_number(minimum: int) -> Callable[[str], int]:
     """An argparse type: a whole number >= ``minimum``."""
 
@@ -60,8 +76,8 @@ seed_offset = whole_number(0)
 
 def run_resumable(command: str, out: str, work: Callable[[], object]) -> int:
     """Run a command that writes a resumable results folder, and map its ends to exit codes:
-    0 done, 2 bad options or a foreign folder, 130 interrupted (the finished episodes are
-    kept), 1 an episode failed (kept too; the same command resumes)."""
+    0 done, 2 bad options or a foreign folder, 130 interrupted by Ctrl-C and 143 by SIGTERM
+    (128 + the signal; the finished episodes are kept), 1 an episode failed (kept too; the same command resumes)."""
     from dpf_gym.evaluation.errors import EvaluationError, SweepInterrupted
 
     try:
@@ -71,7 +87,7 @@ def run_resumable(command: str, out: str, work: Callable[[], object]) -> int:
         return 2
     except SweepInterrupted as stop:
         print(f"dpf-gym {command}: {stop}", file=sys.stderr)
-        return 130
+        return 128 + stop.signal_number
     except RuntimeError as error:
         print(f"dpf-gym {command}: error: {error}", file=sys.stderr)
         print(

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dpf_gym.commands.options import whole_number
+from dpf_gym.commands.options import output_path, whole_number
 
 HELP = "play one episode with a simple goal-seeking controller and write a .gif or .png"
 
@@ -26,7 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a YAML scenario file to preview instead of --env (.png: the world at reset)",
     )
     parser.add_argument("--seed", type=whole_number(0), default=0, help="reset seed")
-    parser.add_argument("--out", required=True, help="output file: .gif (animation) or .png")
+    parser.add_argument(
+        "--out", type=output_path(), required=True, help="output file: .gif (animation) or .png"
+    )
     parser.add_argument(
         "--every",
         type=whole_number(0),

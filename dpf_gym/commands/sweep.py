@@ -16,7 +16,13 @@ from __future__ import annotations
 
 import argparse
 
-from dpf_gym.commands.options import DEFAULT_WORKERS, positive_int, run_resumable, seed_offset
+from dpf_gym.commands.options import (
+    DEFAULT_WORKERS,
+    output_path,
+    positive_int,
+    run_resumable,
+    seed_offset,
+)
 from dpf_gym.evaluation.backends import BACKENDS, make_backend
 from dpf_gym.evaluation.factors import parse_factor_text
 from dpf_gym.evaluation.plan import DEFAULT_SWEEP_EPISODES, make_sweep_plan
@@ -90,7 +96,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"count, here {DEFAULT_WORKERS}, at most 8)",
     )
     parser.add_argument(
-        "--out", default="sweep", metavar="DIR", help="results folder (default sweep/)"
+        "--out",
+        type=output_path(),
+        default="sweep",
+        metavar="DIR",
+        help="results folder (default sweep/)",
     )
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

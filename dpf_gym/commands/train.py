@@ -16,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from dpf_gym.commands.options import json_object
+from dpf_gym.commands.options import json_object, output_path
 
 HELP = "train a PPO or SAC baseline on a dpf_gym env (SB3; needs `pip install dpf_gym[rl]`)"
 
@@ -34,7 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-envs", type=int, default=2, help="parallel training envs")
     parser.add_argument("--seed", type=int, default=0, help="base seed (training range)")
     parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (default runs/<env>-<algo>-s<seed>)"
+        "--out",
+        type=output_path(Path),
+        default=None,
+        help="output folder (default runs/<env>-<algo>-s<seed>)",
     )
     parser.add_argument(
         "--vec-env",

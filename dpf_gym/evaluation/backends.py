@@ -29,6 +29,7 @@ import re
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -36,6 +37,7 @@ from typing import Any, Protocol
 
 from dpf_gym.evaluation.env_specs import env_short_name
 from dpf_gym.evaluation.errors import EvaluationError, SweepInterrupted
+from dpf_gym.evaluation.folder_lock import hold_folder, release_folder
 from dpf_gym.evaluation.plan import Job, agent_params_for
 from dpf_gym.evaluation.records import (
     EpisodeRecord,
@@ -154,6 +156,21 @@ def worker_init() -> None:
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(name, "1")
     import dpf_gym  # noqa: F401 - registers the env ids in a spawned process
+
+    _exit_with_parent()
+
+
+def _exit_with_parent(period_s: float = 0.5) -> None:
+    """End this worker when the process that started it is gone (SIGKILL of ``compare``
+    leaves no signal handler to end the pool, and orphans would play on forever)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(period_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 # -- backends -------------------------------------------------------------------------------------
@@ -424,6 +441,10 @@ def _progress_bar(total: int, initial: int, enabled: bool):
     )
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as an interrupt so that it ends a run the way Ctrl-C does."""
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
     """``kill -TERM`` during a run behaves like Ctrl-C: the workers are ended and the
@@ -434,7 +455,7 @@ def _sigterm_as_interrupt():
         return
 
     def interrupt(signum, frame):  # noqa: ARG001 - the signal handler's signature
-        raise KeyboardInterrupt
+        raise _Terminated
 
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
@@ -476,7 +497,21 @@ def run_jobs(
     """
     backend = backend or InProcessBackend()
     records_path = Path(records_path)
-    extra_fields = tuple(extra_fields)
+    hold_folder(records_path.parent)
+    try:
+        return _run_todo(jobs, records_path, backend, progress, tuple(extra_fields), what)
+    finally:
+        release_folder(records_path.parent)
+
+
+def _run_todo(
+    jobs: Sequence[Job],
+    records_path: Path,
+    backend: Backend,
+    progress: bool,
+    extra_fields: tuple[str, ...],
+    what: str,
+) -> list[EpisodeRecord]:
     wanted = {job.row_key: job for job in jobs}
     done: dict[tuple, EpisodeRecord] = {}
     for extra, record in read_rows(records_path, repair=True, extra_fields=extra_fields):
@@ -507,8 +542,11 @@ def run_jobs(
         try:
             with _sigterm_as_interrupt():
                 backend.run(todo, finish)
-        except KeyboardInterrupt:
-            raise SweepInterrupted(len(done), len(wanted), records_path) from None
+        except KeyboardInterrupt as stop:
+            signal_number = signal.SIGTERM if isinstance(stop, _Terminated) else signal.SIGINT
+            raise SweepInterrupted(
+                len(done), len(wanted), records_path, int(signal_number)
+            ) from None
     finally:
         writer.close()
         bar.close()

@@ -20,7 +20,9 @@ CompareError = EvaluationError
 class SweepInterrupted(RuntimeError):
     """The run was stopped (Ctrl-C) after ``done`` of ``total`` episodes were saved."""
 
-    def __init__(self, done: int, total: int, records_path: Path) -> None:
+    def __init__(
+        self, done: int, total: int, records_path: Path, signal_number: int = 2
+    ) -> None:
         super().__init__(
             f"interrupted: {done} of {total} episodes are saved in {records_path}; run the "
             "same command again to resume"
@@ -28,3 +30,6 @@ class SweepInterrupted(RuntimeError):
         self.done = done
         self.total = total
         self.records_path = records_path
+        #: the signal that stopped the run (SIGINT 2 for Ctrl-C, SIGTERM 15): a command
+        #: exits with 128 + it, as a shell reports a process ended by that signal
+        self.signal_number = signal_number

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from dpf_gym.evaluation.errors import EvaluationError
+from dpf_gym.evaluation.folder_lock import hold_folder, release_folder
 from dpf_gym.evaluation.records import RecordsFileError, read_rows
 
 __all__ = [
@@ -58,6 +59,25 @@ def prepare_out_dir(out_dir: str | os.PathLike, plan: StoredPlan) -> int:
         prepare_folder(out_dir, "--out")
     except OutputPathError as error:
         raise EvaluationError(str(error)) from None
+    hold_folder(out_dir)
+    try:
+        return _check_or_start(out_dir, plan)
+    except BaseException:
+        release_folder(out_dir)
+        raise
+
+
+def _run_kind(config: Any) -> str | None:
+    """``"compare"`` or ``"sweep"`` for a configuration these commands wrote; None for any
+    other JSON (a ``dpf-gym train`` run's, a user's)."""
+    if not isinstance(config, dict) or "format" not in config or "agents" not in config:
+        return None
+    if config.get("kind") == "sweep" and "factors" in config:
+        return "sweep"
+    return "compare" if "env_ids" in config and "kind" not in config else None
+
+
+def _check_or_start(out_dir: Path, plan: StoredPlan) -> int:
     config_path = out_dir / CONFIG_NAME
     records_path = out_dir / RECORDS_NAME
     wanted = plan.to_json()
@@ -68,6 +88,13 @@ def prepare_out_dir(out_dir: str | os.PathLike, plan: StoredPlan) -> int:
             raise EvaluationError(
                 f"{config_path} is unreadable ({error}); delete it or use another --out"
             ) from None
+        kind, stored_kind = _run_kind(wanted), _run_kind(stored)
+        if stored_kind != kind:
+            what = f"a {stored_kind} run's" if stored_kind else "not a compare or sweep run's"
+            raise EvaluationError(
+                f"{out_dir} holds another configuration ({config_path} is {what}, and is "
+                "kept as it is); use another --out folder for this run"
+            )
         differences = config_differences(stored, wanted, plan.config_labels())
         if differences and not _holds_episodes(records_path, plan):
             # nothing was run under the stored configuration: nothing to lose by reusing it

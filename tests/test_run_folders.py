@@ -1,0 +1,107 @@
+"""A results folder is never overwritten, shared or orphaned: what ``compare`` and ``sweep``
+do with ``--out`` when it holds something else, or another run, or when they are killed."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from dpf_gym.cli import main
+from dpf_gym.evaluation.errors import EvaluationError
+from dpf_gym.evaluation.folder_lock import hold_folder, release_folder
+
+DYNAMIC = "Dynamic600x600-v0"
+QUICK = ["--agents", "astar", "--episodes", "1", "--quiet", "--no-figures"]
+
+
+def test_a_foreign_config_json_is_kept_and_the_run_refused(tmp_path, capsys):
+    out = tmp_path / "trained"
+    out.mkdir()
+    foreign = {"format": 1, "env_id": "dpf_gym/Static300x150-v0", "algo": "ppo"}
+    (out / "config.json").write_text(json.dumps(foreign))
+    for command in (["compare", "--env", DYNAMIC], ["sweep", "--env", DYNAMIC]):
+        extra = ["--factor", "n_moving=1"] if command[0] == "sweep" else []
+        assert main([*command, *QUICK, *extra, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "another configuration" in err and "not a compare or sweep" in err
+        assert json.loads((out / "config.json").read_text()) == foreign
+        assert not (out / "records.csv").exists()
+
+
+def test_an_empty_out_is_refused_before_anything_is_written(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for command in ("compare", "sweep", "explain"):
+        with pytest.raises(SystemExit) as stop:
+            main([command, "--out", " "])
+        assert stop.value.code == 2
+        assert "--out: is empty" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_folder_another_process_holds_is_refused_naming_its_pid(tmp_path, capsys):
+    out = tmp_path / "busy"
+    out.mkdir()
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from dpf_gym.evaluation.folder_lock import hold_folder; "
+            f"hold_folder({str(out)!r}); print('held', flush=True); time.sleep(60)",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(EvaluationError, match=f"PID {holder.pid}"):
+            hold_folder(out)
+        assert main(["compare", "--env", DYNAMIC, *QUICK, "--out", str(out)]) == 2
+        assert f"in use by another run (PID {holder.pid})" in capsys.readouterr().err
+        assert not (out / "config.json").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    hold_folder(out)  # the kernel released the killed holder's lock
+    release_folder(out)
+
+
+def _children(pid: int) -> list[int]:
+    found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(line) for line in found.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc and pgrep")
+def test_sigkill_of_compare_leaves_no_worker_behind(tmp_path):
+    out = tmp_path / "results"
+    args = [sys.executable, "-m", "dpf_gym.cli", "compare", "--env", DYNAMIC, "--agents"]
+    args += ["astar", "--episodes", "30", "--workers", "2", "--out", str(out), "--quiet"]
+    args += ["--no-figures"]
+    process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    records = out / "records.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if records.exists() and len(records.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.2)
+    spawned = [c for c in _children(process.pid) if _alive(c)]
+    assert spawned, "the compare never started its workers"
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait(timeout=10)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(_alive(pid) for pid in spawned):
+        time.sleep(0.2)
+    assert not [pid for pid in spawned if _alive(pid)], "processes outlived a killed compare"
