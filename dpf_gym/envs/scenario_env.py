@@ -27,6 +27,11 @@ def resolve_scenario(scenario: str | Path) -> ScenarioSpec:
     """Load a scenario from a path, or from a bundled scenario's name."""
     from dpf_gym.maps.bundled import scenario_names, scenario_path
 
+    if not isinstance(scenario, (str, Path)):
+        raise TypeError(
+            "scenario must be the path of a YAML scenario file or a bundled scenario's name, "
+            f"got {type(scenario).__name__} {scenario!r}"
+        )
     path = Path(scenario)
     if not path.is_file() and str(scenario) in scenario_names():
         path = scenario_path(str(scenario))

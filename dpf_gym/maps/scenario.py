@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -237,25 +238,75 @@ def _line_table(node: Any) -> dict[KeyPath, int]:
     return lines
 
 
+def _strict_loader() -> type:
+    """PyYAML's safe loader with two YAML 1.2 habits a user expects: ``1e9`` is a number
+    (YAML 1.1 wants ``1.0e+9``), and a key given twice in one mapping is an error (PyYAML
+    keeps the last silently)."""
+    import re
+
+    import yaml
+
+    class StrictLoader(yaml.SafeLoader):
+        def construct_mapping(self, node, deep=False):
+            seen: dict[Any, Any] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                if isinstance(key, (str, int, float, bool)) and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None,
+                        None,
+                        f"key {key!r} appears twice in one mapping (first on line "
+                        f"{seen[key].line + 1}); keep one",
+                        key_node.start_mark,
+                    )
+                seen[key] = key_node.start_mark
+            return super().construct_mapping(node, deep=deep)
+
+    StrictLoader.yaml_implicit_resolvers = {
+        first: list(resolvers)
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+    StrictLoader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+        list("-+0123456789"),
+    )
+    return StrictLoader
+
+
 def load_scenario(path: str | Path) -> ScenarioSpec:
     """Read and check a scenario file (see the module docstring for the schema).
 
     Raises:
+        TypeError: ``path`` is not a path (a number, say).
         FileNotFoundError: the file does not exist.
+        IsADirectoryError: ``path`` is a folder.
         ScenarioError: unreadable YAML or a schema violation, naming file, line and key.
     """
     import yaml
 
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(
+            "scenario must be the path of a YAML scenario file or a bundled scenario's "
+            f"name, got {type(path).__name__} {path!r}"
+        )
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(
+            f"scenario {str(path)!r} is a folder; give the path of a .yaml scenario file in it"
+        )
     if not path.is_file():
         raise FileNotFoundError(f"scenario file {str(path)!r} does not exist")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as error:
         raise ScenarioError(f"{path}: not a UTF-8 text file ({error.reason})") from None
+    loader = _strict_loader()
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        node = yaml.compose(text, Loader=loader)
+        data = yaml.load(text, Loader=loader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"{path}: line {mark.line + 1}" if mark is not None else str(path)
@@ -309,6 +360,7 @@ def parse_scenario(
     goal = reader.point(reader.required(top, "goal_cm", ()), ("goal_cm",))
     for key, point in (("start_cm", start), ("goal_cm", goal)):
         _check_point(reader, (key,), point, width_cm, height_cm, blocks)
+    _check_apart(reader, start, goal, top)
     jitter = reader.number(
         top.get("jitter_cm", WorldConfig.start_goal_jitter_cm), ("jitter_cm",), 0
     )
@@ -427,6 +479,22 @@ def _read_map(reader: _Reader, raw: Any, top: dict[str, Any]):
             rects, block_name = (_box(reader, item, key_path),), ""
         blocks.append(StaticBlock(rects_cm=rects, name=block_name))
     return width_cm, height_cm, tuple(blocks)
+
+
+def _check_apart(reader: _Reader, start, goal, top: dict[str, Any]) -> None:
+    """A goal within the goal tolerance of the start would end every episode at once."""
+    episode = top.get("episode")
+    tolerance = EpisodeConfig.goal_tolerance_cm
+    if isinstance(episode, dict) and "goal_tolerance_cm" in episode:
+        tolerance = reader.number(episode["goal_tolerance_cm"], ("episode", "goal_tolerance_cm"), 0)
+    gap = math.dist(start, goal)
+    if gap <= tolerance:
+        raise reader.error(
+            ("goal_cm",),
+            f"{goal} is {gap:g} cm from start_cm {start}, within goal_tolerance_cm "
+            f"({tolerance:g} cm): the episode would succeed before the robot moves; put the "
+            "goal farther away or lower goal_tolerance_cm",
+        )
 
 
 def _box(reader: _Reader, value: Any, key_path: KeyPath) -> tuple[float, float, float, float]:
