@@ -45,19 +45,28 @@ class ScenarioOutcome:
         return length_matches(self.cost, self.scenario.optimal_length)
 
 
-def check_fits(free: np.ndarray, scenarios: Sequence[Scenario]) -> None:
-    """Raise ValueError if a scenario does not belong to the map (size, blocked endpoint)."""
+def check_sizes(free: np.ndarray, scenarios: Sequence[Scenario]) -> None:
+    """Raise ValueError if a scenario declares another map size than ``free``'s."""
     height, width = free.shape
     for index, scenario in enumerate(scenarios):
-        where = f"scenario {index} (bucket {scenario.bucket})"
         if (scenario.width, scenario.height) != (width, height):
             raise ValueError(
-                f"{where} declares a {scenario.width}x{scenario.height} map "
-                f"(width x height) but the map is {width}x{height}"
+                f"scenario {index} (bucket {scenario.bucket}) declares a "
+                f"{scenario.width}x{scenario.height} map (width x height) but the map is "
+                f"{width}x{height}"
             )
+
+
+def check_fits(free: np.ndarray, scenarios: Sequence[Scenario]) -> None:
+    """Raise ValueError if a scenario does not belong to the map (size, blocked endpoint)."""
+    check_sizes(free, scenarios)
+    for index, scenario in enumerate(scenarios):
         for name, (row, col) in (("start", scenario.start), ("goal", scenario.goal)):
             if not free[row, col]:
-                raise ValueError(f"{where}: {name} (x={col}, y={row}) is a blocked map cell")
+                raise ValueError(
+                    f"scenario {index} (bucket {scenario.bucket}): {name} (x={col}, y={row}) "
+                    "is a blocked map cell"
+                )
 
 
 def check_map_name(map_path: Path, scenarios: Sequence[Scenario]) -> None:
@@ -152,9 +161,12 @@ def run(args: argparse.Namespace) -> int:
         if not scenarios:
             raise ValueError(f"{args.scen} holds no scenarios (only its header); nothing to check")
         scenarios = scenarios[: args.limit]
-        check_fits(free, scenarios)
+        # size, then name, then cells: a .scen of another map of the same size fails the
+        # cell check too, but its name says why
+        check_sizes(free, scenarios)
         if not args.ignore_map_name:
             check_map_name(Path(args.map), scenarios)
+        check_fits(free, scenarios)
         outcomes = solve_scenarios(free, scenarios, args.method)
     except (OSError, ValueError) as error:
         print(f"dpf-gym movingai: error: {error}", file=sys.stderr)
