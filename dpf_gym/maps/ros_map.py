@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from dpf_gym.maps.rects import grid_to_rects
+
 __all__ = [
     "RosMap",
     "load_ros_map",
@@ -89,8 +91,6 @@ class RosMap:
 
     def rects_cm(self) -> tuple[tuple[float, float, float, float], ...]:
         """The occupied cells merged into few axis-aligned rectangles (world cm)."""
-        from dpf_gym.maps.random_world import grid_to_rects
-
         return grid_to_rects(self.occupied, self.resolution_cm)
 
 
@@ -162,10 +162,50 @@ def load_ros_map(
             an image Pillow cannot read, or a map above ``max_memory_mb``; the message names
             the file and the key.
     """
-    from PIL import Image, UnidentifiedImageError
-
     path = Path(path)
     data, lines = _read_yaml(path)
+    options = _read_options(path, data, lines)
+    image_path = _image_path(path, lines, options.image_name)
+    resolution_cm = round(options.resolution_m * 100.0, 9)  # 0.07 m -> 7 cm, not 7.000000000000001
+    grid_cm = resolution_cm if grid_resolution_cm is None else float(grid_resolution_cm)
+    pixels = _read_pixels(path, lines, image_path, options, resolution_cm, grid_cm, max_memory_mb)
+    if options.mode == "raw":
+        probability = pixels / 100.0
+        unknown_mask = pixels > 100.0
+    else:
+        probability = pixels / 255.0 if options.negate else (255.0 - pixels) / 255.0
+        unknown_mask = None
+    occupied = probability > options.occupied_thresh
+    free = probability < options.free_thresh
+    if unknown_mask is not None:
+        occupied &= ~unknown_mask
+        free &= ~unknown_mask
+    blocked = ~free  # occupied, and unknown between the thresholds
+    return RosMap(
+        path=path,
+        image_path=image_path,
+        occupied=np.ascontiguousarray(blocked[::-1]),
+        resolution_cm=resolution_cm,
+        origin_cm=(float(options.origin[0]) * 100.0, float(options.origin[1]) * 100.0),
+        n_unknown=int((blocked & ~occupied).sum()),
+    )
+
+
+@dataclass(frozen=True)
+class _Options:
+    """The checked keys of a ROS map YAML."""
+
+    resolution_m: float
+    origin: list
+    negate: int
+    occupied_thresh: float
+    free_thresh: float
+    mode: str
+    image_name: str
+
+
+def _read_options(path: Path, data: dict[str, Any], lines: dict[str, int]) -> _Options:
+    """Check every key of the YAML (required, known, typed, thresholds in order)."""
     for key in ("image", "resolution", "origin"):
         if key not in data:
             raise ValueError(
@@ -219,16 +259,36 @@ def load_ros_map(
         raise ValueError(
             f"{_where(path, lines, 'image')}: must be a file name, found {image_name!r}"
         )
+    return _Options(resolution_m, origin, negate, occupied_thresh, free_thresh, mode, image_name)
+
+
+def _image_path(path: Path, lines: dict[str, int], image_name: str) -> Path:
+    """The image the YAML names, resolved as ROS does (against the YAML's folder)."""
     image_path = Path(image_name)
     if not image_path.is_absolute():
-        image_path = path.parent / image_path  # ROS resolves it against the YAML's folder
+        image_path = path.parent / image_path
     if not image_path.is_file():
         raise FileNotFoundError(
             f"{_where(path, lines, 'image')}: image file {image_name!r} not found "
             f"(looked for {image_path})"
         )
-    resolution_cm = round(resolution_m * 100.0, 9)  # 0.07 m -> 7 cm, not 7.000000000000001
-    grid_cm = resolution_cm if grid_resolution_cm is None else float(grid_resolution_cm)
+    return image_path
+
+
+def _read_pixels(
+    path: Path,
+    lines: dict[str, int],
+    image_path: Path,
+    options: _Options,
+    resolution_cm: float,
+    grid_cm: float,
+    max_memory_mb: float,
+) -> np.ndarray:
+    """The image's grey values, after refusing a map whose world would need more memory
+    than ``max_memory_mb`` (estimated from the image header, before any pixel is decoded)."""
+    from PIL import Image, UnidentifiedImageError
+
+    resolution_m = options.resolution_m
     try:
         with Image.open(image_path) as image:  # lazy: reads the header, not the pixels
             width_px, height_px = image.size
@@ -246,33 +306,13 @@ def load_ros_map(
                     f"max_memory_mb={max_memory_mb:g}; use a coarser resolution_cm, crop or "
                     "downsample the image, or raise max_memory_mb"
                 )
-            pixels = _pixels(image, image_path)
+            return _pixels(image, image_path)
     except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as error:
         if isinstance(error, FileNotFoundError):
             raise
         raise ValueError(
-            f"{_where(path, lines, 'image')}: cannot read image {image_name!r} ({error})"
+            f"{_where(path, lines, 'image')}: cannot read image {options.image_name!r} ({error})"
         ) from None
-    if mode == "raw":
-        probability = pixels / 100.0
-        unknown_mask = pixels > 100.0
-    else:
-        probability = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
-        unknown_mask = None
-    occupied = probability > occupied_thresh
-    free = probability < free_thresh
-    if unknown_mask is not None:
-        occupied &= ~unknown_mask
-        free &= ~unknown_mask
-    blocked = ~free  # occupied, and unknown between the thresholds
-    return RosMap(
-        path=path,
-        image_path=image_path,
-        occupied=np.ascontiguousarray(blocked[::-1]),
-        resolution_cm=resolution_cm,
-        origin_cm=(float(origin[0]) * 100.0, float(origin[1]) * 100.0),
-        n_unknown=int((blocked & ~occupied).sum()),
-    )
 
 
 def _pixels(image: Any, image_path: Path) -> np.ndarray:

@@ -461,26 +461,7 @@ def _read_body(reader: _Reader, raw: Any, key_path: KeyPath) -> MovingBodyConfig
             (*key_path, "motion"),
             f"unknown motion model {motion!r}; use one of {list(MOTION_MODELS)}",
         )
-    shape = raw.get("shape", "circle")
-    if shape not in ("circle", "box"):
-        raise reader.error((*key_path, "shape"), f"must be circle or box, found {shape!r}")
-    kwargs: dict[str, Any] = {"motion": motion, "shape": shape}
-    if shape == "circle":
-        if "size_cm" in raw:
-            raise reader.error(
-                (*key_path, "size_cm"), "applies to shape: box (a circle has radius_cm)"
-            )
-        if "radius_cm" in raw:
-            kwargs["radius_cm"] = reader.number(raw["radius_cm"], (*key_path, "radius_cm"))
-    else:
-        if "radius_cm" in raw:
-            raise reader.error(
-                (*key_path, "radius_cm"), "applies to shape: circle (a box has size_cm)"
-            )
-        if "size_cm" in raw:
-            kwargs["size_cm"] = reader.numbers(
-                raw["size_cm"], (*key_path, "size_cm"), 2, "[width_cm, height_cm]"
-            )
+    kwargs: dict[str, Any] = {"motion": motion, **_read_body_shape(reader, raw, key_path)}
     free_motion = motion in ("linear", "random_walk")
     only = {
         "start_cm": free_motion,
@@ -498,20 +479,58 @@ def _read_body(reader: _Reader, raw: Any, key_path: KeyPath) -> MovingBodyConfig
             reader.required(raw, "start_cm", key_path), (*key_path, "start_cm")
         )
     else:
-        waypoints = reader.required(raw, "waypoints_cm", key_path)
-        if not isinstance(waypoints, list):
+        kwargs["waypoints_cm"] = _read_waypoints(reader, raw, key_path, motion)
+    kwargs.update(_read_body_speed(reader, raw, key_path))
+    return _build(reader, key_path, MovingBodyConfig, kwargs)
+
+
+def _read_body_shape(reader: _Reader, raw: dict, key_path: KeyPath) -> dict[str, Any]:
+    """A body's ``shape`` and its size (``radius_cm`` of a circle, ``size_cm`` of a box)."""
+    shape = raw.get("shape", "circle")
+    if shape not in ("circle", "box"):
+        raise reader.error((*key_path, "shape"), f"must be circle or box, found {shape!r}")
+    kwargs: dict[str, Any] = {"shape": shape}
+    if shape == "circle":
+        if "size_cm" in raw:
             raise reader.error(
-                (*key_path, "waypoints_cm"), f"must be a list of points, found {waypoints!r}"
+                (*key_path, "size_cm"), "applies to shape: box (a circle has radius_cm)"
             )
-        needed = "exactly 2" if motion == "crossing" else "at least 2"
-        if len(waypoints) < 2 or (motion == "crossing" and len(waypoints) != 2):
+        if "radius_cm" in raw:
+            kwargs["radius_cm"] = reader.number(raw["radius_cm"], (*key_path, "radius_cm"))
+    else:
+        if "radius_cm" in raw:
             raise reader.error(
-                (*key_path, "waypoints_cm"),
-                f"{motion} needs {needed} points, found {len(waypoints)}",
+                (*key_path, "radius_cm"), "applies to shape: circle (a box has size_cm)"
             )
-        kwargs["waypoints_cm"] = tuple(
-            reader.point(p, (*key_path, "waypoints_cm", i)) for i, p in enumerate(waypoints)
+        if "size_cm" in raw:
+            kwargs["size_cm"] = reader.numbers(
+                raw["size_cm"], (*key_path, "size_cm"), 2, "[width_cm, height_cm]"
+            )
+    return kwargs
+
+
+def _read_waypoints(
+    reader: _Reader, raw: dict, key_path: KeyPath, motion: str
+) -> tuple[tuple[float, float], ...]:
+    """The ``waypoints_cm`` of a path body (patrol: at least 2, crossing: exactly 2)."""
+    waypoints = reader.required(raw, "waypoints_cm", key_path)
+    if not isinstance(waypoints, list):
+        raise reader.error(
+            (*key_path, "waypoints_cm"), f"must be a list of points, found {waypoints!r}"
         )
+    needed = "exactly 2" if motion == "crossing" else "at least 2"
+    if len(waypoints) < 2 or (motion == "crossing" and len(waypoints) != 2):
+        raise reader.error(
+            (*key_path, "waypoints_cm"),
+            f"{motion} needs {needed} points, found {len(waypoints)}",
+        )
+    return tuple(reader.point(p, (*key_path, "waypoints_cm", i)) for i, p in enumerate(waypoints))
+
+
+def _read_body_speed(reader: _Reader, raw: dict, key_path: KeyPath) -> dict[str, Any]:
+    """Speed and heading (``velocity_cm_s``, or ``speed_cm_s``/``heading_deg`` as values or
+    ranges) and the noise and jitter options of a body."""
+    kwargs: dict[str, Any] = {}
     if "velocity_cm_s" in raw:
         for clash in ("speed_cm_s", "heading_deg"):
             if clash in raw:
@@ -536,7 +555,7 @@ def _read_body(reader: _Reader, raw: Any, key_path: KeyPath) -> MovingBodyConfig
     for key in ("heading_noise_deg_per_sqrt_s", "crossing_jitter_s"):
         if key in raw:
             kwargs[key] = reader.number(raw[key], (*key_path, key), 0.0)
-    return _build(reader, key_path, MovingBodyConfig, kwargs)
+    return kwargs
 
 
 def _read_section(reader: _Reader, raw: Any, section: str, cls: type) -> Any:
