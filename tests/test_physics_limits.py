@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pymunk
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
@@ -23,8 +22,6 @@ from dpf_gym.bench.tunnelling import (
     signed_overlap_cm,
 )
 from dpf_gym.config import (
-    CONTACT_BIAS,
-    CONTACT_SLOP_CM,
     MAX_OVERLAP_FRACTION,
     EnvConfig,
     EpisodeConfig,
@@ -37,12 +34,6 @@ from dpf_gym.config import (
 )
 from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
 from dpf_gym.physics import body_is_free, body_path_is_free
-
-
-def test_contact_constants_are_pymunks_defaults() -> None:
-    space = pymunk.Space()
-    assert space.collision_slop == pytest.approx(CONTACT_SLOP_CM, rel=1e-6)
-    assert space.collision_bias == pytest.approx(CONTACT_BIAS, rel=1e-5)
 
 
 @pytest.mark.parametrize(

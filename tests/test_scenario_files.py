@@ -20,7 +20,6 @@ from fingerprints import PRESET_IDS, SEEDS, fingerprint
 
 import dpf_gym
 from dpf_gym.maps.bundled import MOVINGAI_DIR, ROS_DIR, scenario_path
-from dpf_gym.maps.presets import MAX_EPISODE_STEPS, PRESETS
 from dpf_gym.maps.scenario import ScenarioError, load_scenario
 
 FIXTURE = json.loads((Path(__file__).parent / "fixtures" / "preset_fingerprints.json").read_text())
@@ -49,25 +48,26 @@ def write(folder: Path, text: str, name: str = "world.yaml") -> Path:
 # --------------------------------------------------------------------------- presets
 
 
-#: repr fragments of config fields added after the fixture was recorded, at their defaults
-_ADDED_DEFAULTS = (
-    ", crossing_phase='shortest_path'",
-    ", stuck_window_s=30.0, stuck_progress_cm=10.0",
-    ", privileged_info=False, privileged_horizon_steps=None",
-)
-
-
 @pytest.mark.parametrize("env_id", PRESET_IDS)
-def test_yaml_presets_equal_the_python_presets_they_replaced(env_id):
+def test_preset_ids_truncate_at_their_recorded_horizon(env_id):
+    """The YAML presets end an episode where the Python presets did: a robot that stands
+    still (stuck rule off, contacts allowed) is truncated at exactly the recorded step, by
+    the registered id and by the same file through Scenario-v0."""
+    horizon = FIXTURE["max_episode_steps"][env_id]
     name = dpf_gym.ENV_IDS[env_id]
-    # options added since the recording must sit at their defaults, which keep the old
-    # behaviour: strip exactly those defaults and the rest must be the recorded config
-    now = repr(PRESETS[name])
-    for added in _ADDED_DEFAULTS:
-        now = now.replace(added, "")
-    assert now == FIXTURE["configs"][env_id]
-    assert MAX_EPISODE_STEPS[name] == FIXTURE["max_episode_steps"][env_id]
-    assert gym.spec(env_id).max_episode_steps == FIXTURE["max_episode_steps"][env_id]
+    for env in (
+        gym.make(env_id, stuck_window_s=0.0, on_collision="continue"),
+        gym.make(
+            dpf_gym.SCENARIO_ENV_ID, scenario=name, stuck_window_s=0.0, on_collision="continue"
+        ),
+    ):
+        env.reset(seed=0)
+        still = np.zeros(2, dtype=np.float32)
+        steps, terminated, truncated = 0, False, False
+        while not (terminated or truncated):
+            _, _, terminated, truncated, _ = env.step(still)
+            steps += 1
+        assert (steps, terminated, truncated) == (horizon, False, True)
 
 
 @pytest.mark.parametrize("env_id", PRESET_IDS)

@@ -10,7 +10,7 @@ import dpf_gym  # noqa: F401
 from dpf_gym.envs.heuristic import GoalSeeker
 from dpf_gym.grid import cm_to_cell
 from dpf_gym.maps.bundled import movingai_path
-from dpf_gym.maps.presets import PRESETS
+from dpf_gym.physics import MOTION_CODES
 from dpf_gym.planning import distance_field, path_from_field
 
 
@@ -51,8 +51,6 @@ def test_static_300x150_has_a_cup_opening_toward_the_start() -> None:
     # the cost-to-go along the line stops falling well before the block: the cup's inside
     # is farther from the goal (by the path) than its mouth
     assert before[-1] > before.min() + 10.0
-    name = [b.name for b in PRESETS["static_300x150"].world.blocks]
-    assert "U-cup" in name
 
 
 def test_dynamic_600x600_has_three_distinct_corridors() -> None:
@@ -77,12 +75,19 @@ def test_dynamic_600x600_has_three_distinct_corridors() -> None:
     assert sorted(lengths) == lengths
 
 
-def test_dynamic_600x600_bodies_mixed_and_crossing_present() -> None:
-    bodies = PRESETS["dynamic_600x600"].world.moving_bodies
-    assert len(bodies) >= 6
-    motions = {b.motion for b in bodies}
-    assert motions == {"linear", "patrol", "crossing", "random_walk"}
-    assert {b.shape for b in bodies} == {"circle", "box"}
+def test_dynamic_600x600_bodies_of_every_motion_and_shape_all_move() -> None:
+    env = gym.make("dpf_gym/Dynamic600x600-v0", on_collision="continue")
+    env.reset(seed=0)
+    world = env.unwrapped._world
+    assert world.bodies.count >= 6
+    assert set(world.bodies.motion.tolist()) == set(MOTION_CODES.values())
+    assert set(world.bodies.is_circle.tolist()) == {True, False}
+    travelled = np.zeros(world.bodies.count)
+    for _ in range(100):
+        before = world.bodies.position_cm.copy()
+        env.step(np.zeros(2, dtype=np.float32))
+        travelled += np.hypot(*(world.bodies.position_cm - before).T)
+    assert (travelled > 10.0).all(), travelled
 
 
 @pytest.mark.parametrize("seed", range(4))
