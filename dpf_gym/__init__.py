@@ -11,19 +11,9 @@ Importing the package registers its environments (idempotently)::
 
 from __future__ import annotations
 
+from dpf_gym.envs.ids import ENV_IDS, SCENARIO_ENV_ID
+
 __version__ = "0.1.0"
-
-#: env id -> preset name (see dpf_gym.maps.presets)
-ENV_IDS: dict[str, str] = {
-    "dpf_gym/Static300x150-v0": "static_300x150",
-    "dpf_gym/Dynamic300x150-v0": "dynamic_300x150",
-    "dpf_gym/Dynamic600x600-v0": "dynamic_600x600",
-    "dpf_gym/Random-v0": "random",
-}
-
-
-#: the id that loads a YAML scenario file: gym.make(SCENARIO_ENV_ID, scenario="world.yaml")
-SCENARIO_ENV_ID = "dpf_gym/Scenario-v0"
 
 
 def _register_envs() -> None:

@@ -19,7 +19,8 @@ import numpy as np
 import torch
 
 import dpf_gym  # noqa: F401  (registers the ids)
-from dpf_gym.rl.wrappers import EncoderConfig, ObservationEncoder
+from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.encoder_config import EncoderConfig
 
 
 def main() -> None:
@@ -83,7 +84,7 @@ def main() -> None:
     timings["act"] = time.perf_counter() - started
     if args.agent:
         from dpf_gym.agents import make_agent
-        from dpf_gym.evaluation.runner import agent_reset_info
+        from dpf_gym.agents.reset_info import agent_reset_info
 
         _, info = env.reset(seed=1_000_000)
         for spec in args.agent:

@@ -16,13 +16,10 @@ import pytest
 
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.cli import main
-from dpf_gym.evaluation.runner import agent_reset_info
-from dpf_gym.rl.wrappers import (
-    EVAL_SEED_START,
-    RESIDUAL_SCALE,
-    EncoderConfig,
-    ObservationEncoder,
-)
+from dpf_gym.agents.reset_info import agent_reset_info
+from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.encoder_config import RESIDUAL_SCALE, EncoderConfig
+from dpf_gym.rl.wrappers import EVAL_SEED_START
 
 STATIC = "dpf_gym/Static300x150-v0"
 
@@ -117,14 +114,15 @@ def test_a_zero_correction_follows_the_route_round_the_blocks_to_the_goal(tmp_pa
 
 
 def test_the_student_drives_decoded_actions_and_is_labelled_with_corrections() -> None:
-    from dpf_gym.rl.imitation import NumpyActor, _Job
-    from dpf_gym.rl.imitation import _play as play_job
+    from dpf_gym.rl.actor import NumpyActor
+    from dpf_gym.rl.imitation_data import EpisodeJob
+    from dpf_gym.rl.imitation_data import play_episode as play_job
 
     env, encoder = _encoder(5)
     width = encoder.size
     zero = NumpyActor([(np.zeros((2, width)), np.zeros(2))])
     config = encoder.config
-    job = _Job(STATIC, EVAL_SEED_START, "dpf_plus", zero, config, {"max_episode_steps": 40})
+    job = EpisodeJob(STATIC, EVAL_SEED_START, "dpf_plus", zero, config, {"max_episode_steps": 40})
     outcome, _, features, labels = play_job(job)
     assert len(features) == len(labels) == 40
     # the zero student followed the route (version 4's zero stands still): it moved, so its

@@ -15,10 +15,11 @@ import pytest
 
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.evaluation.env_specs import make_env
-from dpf_gym.evaluation.runner import agent_reset_info
+from dpf_gym.agents.reset_info import agent_reset_info
 from dpf_gym.planning.smoothing import farthest_visible, segment_is_free
 from dpf_gym.rl.policy import companion_path, shipped_policy_by_stem
-from dpf_gym.rl.wrappers import EncoderConfig, ObservationEncoder
+from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.encoder_config import EncoderConfig
 
 # room-32-32-4 at 25 cm cells: 25 cm doors for a 20 cm robot; no moving bodies, so every
 # collision is with a door frame or a wall

@@ -11,13 +11,10 @@ import pytest
 
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.cli import main
-from dpf_gym.evaluation.runner import agent_reset_info
-from dpf_gym.rl.wrappers import (
-    EVAL_SEED_START,
-    REPORT_SEED_START,
-    EncoderConfig,
-    ObservationEncoder,
-)
+from dpf_gym.agents.reset_info import agent_reset_info
+from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.wrappers import EVAL_SEED_START, REPORT_SEED_START
 
 STATIC = "dpf_gym/Static300x150-v0"
 DYNAMIC = "dpf_gym/Dynamic300x150-v0"
@@ -98,15 +95,16 @@ def test_same_seed_gives_the_same_weights_and_data_for_any_worker_count(
 
 
 def test_the_student_drives_and_the_expert_labels() -> None:
-    from dpf_gym.rl.imitation import NumpyActor, _Job, _play
+    from dpf_gym.rl.actor import NumpyActor
+    from dpf_gym.rl.imitation_data import EpisodeJob, play_episode
 
     env = gym.make(STATIC)
     _, info = env.reset(seed=EVAL_SEED_START)
     encoder = EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
     width = ObservationEncoder(encoder).size
     standing = NumpyActor([(np.zeros((2, width)), np.zeros(2))])
-    job = _Job(STATIC, EVAL_SEED_START, "dpf_plus", standing, encoder, {"max_episode_steps": 40})
-    outcome, _, features, labels = _play(job)
+    job = EpisodeJob(STATIC, EVAL_SEED_START, "dpf_plus", standing, encoder, {"max_episode_steps": 40})
+    outcome, _, features, labels = play_episode(job)
     assert outcome != "success" and len(features) == len(labels) == 40
     # the robot stood still (the student drove), so its encoded velocity (version 4: after
     # goal direction, goal distance, route direction and route distance) stays zero ...
@@ -138,7 +136,7 @@ def _small_model(encoder: ObservationEncoder):
 
 def test_numpy_actor_acts_as_sb3_predict() -> None:
     pytest.importorskip("torch")
-    from dpf_gym.rl.imitation import NumpyActor
+    from dpf_gym.rl.actor import NumpyActor
 
     encoder = _version4_encoder()
     model = _small_model(encoder)
@@ -150,7 +148,9 @@ def test_numpy_actor_acts_as_sb3_predict() -> None:
 
 def test_the_fit_gathers_from_the_rounds_exactly_what_one_array_would_give() -> None:
     torch = pytest.importorskip("torch")
-    from dpf_gym.rl.imitation import ImitationConfig, RoundData, _fit
+    from dpf_gym.rl.imitation_config import ImitationConfig
+    from dpf_gym.rl.imitation_data import RoundData
+    from dpf_gym.rl.imitation_fit import fit_actor
 
     encoder = _version4_encoder()
     rng = np.random.default_rng(1)
@@ -175,7 +175,7 @@ def test_the_fit_gathers_from_the_rounds_exactly_what_one_array_would_give() -> 
     def fitted(data: RoundData) -> tuple[float, list]:
         model = _small_model(encoder)
         config = ImitationConfig(env_ids=(STATIC,), epochs=2, batch_size=64)
-        loss = _fit(model.policy, data, config, torch.Generator().manual_seed(5))
+        loss = fit_actor(model.policy, data, config, torch.Generator().manual_seed(5))
         return loss, [p.detach().clone() for p in model.policy.parameters()]
 
     loss_split, weights_split = fitted(split)
@@ -359,7 +359,7 @@ def test_resume_refuses_what_it_cannot_continue_and_names_it(
 def _route_follower(encoder: EncoderConfig) -> object:
     """A student that drives the route direction of version 4 (features 3:5) at full speed:
     blind to the bodies, so it meets Dynamic300x150's crossing body."""
-    from dpf_gym.rl.imitation import NumpyActor
+    from dpf_gym.rl.actor import NumpyActor
 
     weights = np.zeros((2, ObservationEncoder(encoder).size))
     weights[0, 3] = weights[1, 4] = 1.0
@@ -367,15 +367,15 @@ def _route_follower(encoder: EncoderConfig) -> object:
 
 
 def test_a_student_through_the_safety_filter_meets_the_body_without_contact() -> None:
-    from dpf_gym.rl.imitation import _Job, _play
+    from dpf_gym.rl.imitation_data import EpisodeJob, play_episode
 
     env = gym.make(DYNAMIC)
     _, info = env.reset(seed=EVAL_SEED_START)
     encoder = EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
     student = _route_follower(encoder)
     for seed in (EVAL_SEED_START, EVAL_SEED_START + 1):
-        alone = _play(_Job(DYNAMIC, seed, "dpf_plus", student, encoder, {}, False))
-        shielded = _play(_Job(DYNAMIC, seed, "dpf_plus", student, encoder, {}, True))
+        alone = play_episode(EpisodeJob(DYNAMIC, seed, "dpf_plus", student, encoder, {}, False))
+        shielded = play_episode(EpisodeJob(DYNAMIC, seed, "dpf_plus", student, encoder, {}, True))
         assert alone[0] == "collision"
         assert shielded[0] == "success"
         # the expert labelled every step the filtered student drove, the stops included

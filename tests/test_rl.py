@@ -17,18 +17,10 @@ import pytest
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.cli import main
 from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, shipped_policies
-from dpf_gym.rl.wrappers import (
-    EVAL_SEED_START,
-    REPORT_SEED_START,
-    TRAIN_SEED_END,
-    ClearanceShaping,
-    EncoderConfig,
-    FlatObservation,
-    ObservationEncoder,
-    TrainingSeeds,
-    WorldCycle,
-    coarse_occupancy,
-)
+from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.route_features import coarse_occupancy
+from dpf_gym.rl.wrappers import EVAL_SEED_START, REPORT_SEED_START, TRAIN_SEED_END, ClearanceShaping, FlatObservation, TrainingSeeds, WorldCycle
 
 STATIC = "dpf_gym/Static300x150-v0"
 DYNAMIC = "dpf_gym/Dynamic600x600-v0"
@@ -55,7 +47,7 @@ def make_rl_agent(env: gym.Env, **params):
     try:
         from dpf_gym.agents import make_agent
     except ImportError:
-        from dpf_gym.agents.rl_agent import RLAgent
+        from dpf_gym.rl.agent import RLAgent
 
         return RLAgent(env.observation_space, env.action_space, **params)
     return make_agent("rl", env.observation_space, env.action_space, **params)
@@ -151,20 +143,21 @@ def test_cli_init_from_refuses_other_env_settings(trained_run: Path, tmp_path, c
 
 def test_init_from_accepts_other_reward_terms_only(trained_run: Path) -> None:
     # a reward curriculum: a later stage may weigh collisions more, nothing else may change
-    from dpf_gym.rl.training import TrainConfig, TrainConfigError, _check_init_from
+    from dpf_gym.rl.train_config import TrainConfig, TrainConfigError
+    from dpf_gym.rl.train_validation import check_init_from
 
     same = dict(SHORT_EPISODES)
     harsher = {**same, "collision_penalty": 60.0, "goal_bonus": 5.0}
     stage = TrainConfig(env_id=STATIC, init_from=str(trained_run), env_kwargs=harsher)
-    assert _check_init_from(stage)["env_kwargs"] == same
+    assert check_init_from(stage)["env_kwargs"] == same
     # so may the training-only shaping terms (they are reward terms too)
     shaped = dataclasses.replace(
         stage, clearance_penalty=0.5, clearance_margin_cm=8.0, risk_penalty=1.0, risk_margin_cm=4.0
     )
-    assert _check_init_from(shaped)["env_kwargs"] == same
+    assert check_init_from(shaped)["env_kwargs"] == same
     other_world = {**harsher, "n_beams": 16}
     with pytest.raises(TrainConfigError, match="only the reward terms"):
-        _check_init_from(
+        check_init_from(
             TrainConfig(env_id=STATIC, init_from=str(trained_run), env_kwargs=other_world)
         )
 
@@ -321,7 +314,7 @@ def test_unshipped_env_id_without_a_general_policy_names_the_ids_that_have_one(
     trained_run: Path, tmp_path
 ) -> None:
     from dpf_gym.rl.policy import shipped_policy_path
-    from dpf_gym.rl.training import export_policy
+    from dpf_gym.rl.provenance import export_policy
 
     export_policy(trained_run, tmp_path, "static_tiny")  # one specialised policy, no general
     assert shipped_policy_path(STATIC, tmp_path) == tmp_path / "static_tiny.zip"
@@ -414,7 +407,7 @@ def test_missing_stable_baselines3_says_how_to_install(trained_run: Path, monkey
 def test_rl_agent_module_imports_without_sb3_or_torch() -> None:
     code = (
         "import sys; sys.modules['stable_baselines3'] = None; sys.modules['torch'] = None\n"
-        "from dpf_gym.agents.rl_agent import RLAgent\n"
+        "from dpf_gym.rl.agent import RLAgent\n"
         "assert RLAgent.name == 'rl'\n"
         "import dpf_gym.rl, dpf_gym.commands.train\n"
     )
@@ -718,7 +711,8 @@ def test_encoder_v4_fields_round_trip_and_v3_writes_none_of_them() -> None:
     assert "route_lookahead_cm" in V4.to_dict()
     assert EncoderConfig.from_dict(V4.to_dict()) == V4
     assert "route_lookahead_cm" not in V3.to_dict()
-    from dpf_gym.rl.training import TrainConfig, validate_config
+    from dpf_gym.rl.train_config import TrainConfig
+    from dpf_gym.rl.train_validation import validate_config
 
     validate_config(TrainConfig(env_id=DYNAMIC, env_ids=(DYNAMIC, STATIC), encoder_version=4))
 
@@ -825,7 +819,7 @@ def test_ids_without_a_specialised_policy_get_the_general_one(
         shipped_policies,
         shipped_policy_path,
     )
-    from dpf_gym.rl.training import export_policy
+    from dpf_gym.rl.provenance import export_policy
 
     export_policy(trained_run, tmp_path, "static_tiny")
     export_policy(general_run, tmp_path, "general_tiny")
@@ -866,7 +860,8 @@ def test_hyperparameter_file_is_written_and_read_back(general_run: Path, tmp_pat
     written = json.loads((general_run / "hyperparameters.json").read_text())
     assert written["format"] == 1 and written["algo"] == "ppo"
     assert written["hyperparameters"]["n_steps"] == 512  # the run's --algo-kwargs, resolved
-    from dpf_gym.rl.training import TrainConfig, validate_config
+    from dpf_gym.rl.train_config import TrainConfig
+    from dpf_gym.rl.train_validation import validate_config
 
     config = TrainConfig(
         env_id=STATIC,

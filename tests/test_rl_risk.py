@@ -13,14 +13,12 @@ from gymnasium import spaces
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.cli import main
 from dpf_gym.commands.train import add_arguments, config_from_args
-from dpf_gym.rl.training import TrainConfig, TrainConfigError, validate_config
-from dpf_gym.rl.wrappers import (
-    EncoderConfig,
-    EnvFactory,
-    ObservationEncoder,
-    RiskShaping,
-    constant_velocity_cpa,
-)
+from dpf_gym.rl.train_config import TrainConfig, TrainConfigError
+from dpf_gym.rl.train_validation import validate_config
+from dpf_gym.planning.obstacles import constant_velocity_cpa
+from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.wrappers import EnvFactory, RiskShaping
 
 STATIC = "dpf_gym/Static300x150-v0"
 D300 = "dpf_gym/Dynamic300x150-v0"

@@ -15,7 +15,8 @@ and its parameters only (never the env). Registered names:
 * ``"dpf_plus"``: the improved variant (every departure a named parameter, measured on the
   tune split);
 * ``"oracle"``: SIPP on the bodies' true future (privileged: the yardstick, not a competitor);
-* ``"rl"``: a trained stable-baselines3 policy, when :mod:`dpf_gym.agents.rl_agent` exists.
+* ``"rl"``: a trained stable-baselines3 policy, registered by :mod:`dpf_gym.rl` (which
+  sits above the agents: importing it adds the name; the evaluation layer and the CLI do).
 
 A *spec* names an agent with parameters, ``NAME`` or ``NAME:KEY=VALUE[:KEY=VALUE...]``
 (``"dpf:switching=false"``, ``"astar:replan=on_block:safety_filter=true"``):
@@ -38,7 +39,7 @@ from dpf_gym.agents.dwa_agent import DWAAgent
 from dpf_gym.agents.oracle_agent import OracleAgent
 from dpf_gym.agents.orca_agent import ORCAAgent
 from dpf_gym.agents.pf_agent import PotentialFieldAgent
-from dpf_gym.agents.rl_agent import RLAgent
+from dpf_gym.envs.specs import spec_scalar
 
 __all__ = [
     "AGENTS",
@@ -50,10 +51,12 @@ __all__ = [
     "spec_scalar",
     "make_agent",
     "parse_agent_spec",
+    "register_agent",
 ]
 
 #: agent name -> class (every agent module ships with the package; an optional library, such
-#: as navground for ``orca`` or torch for ``rl``, is imported only when an agent is built)
+#: as navground for ``orca`` or torch for ``rl``, is imported only when an agent is built);
+#: layers above add theirs with :func:`register_agent`
 AGENTS: dict[str, type[Agent]] = {
     "astar": AStarAgent,
     "dijkstra": DijkstraAgent,
@@ -64,7 +67,6 @@ AGENTS: dict[str, type[Agent]] = {
     "orca": ORCAAgent,
     "dwa": DWAAgent,
     "oracle": OracleAgent,
-    "rl": RLAgent,
 }
 
 
@@ -73,20 +75,34 @@ class AgentSpecError(ValueError):
     the agent does not have, or a value its ``Params`` refuses."""
 
 
-def spec_scalar(text: str) -> Any:
-    """A spec value typed: ``true``/``false``, ``none``/``null``, int, float, or else the
-    stripped string (agent specs; env specs add JSON lists on top)."""
-    lowered = text.strip().lower()
-    if lowered in ("true", "false"):
-        return lowered == "true"
-    if lowered in ("none", "null"):
-        return None
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text.strip()
+#: agents registered by a package above this one: name -> the module whose import adds it
+_REGISTERED_BY: dict[str, str] = {"rl": "dpf_gym.rl"}
+
+
+def register_agent(name: str, cls: type[Agent]) -> None:
+    """Add ``cls`` to :data:`AGENTS` under ``name`` (idempotent for the same class).
+
+    Raises:
+        ValueError: ``name`` is empty or holds ``:`` (a spec separator), ``cls`` is not an
+            :class:`~dpf_gym.agents.base.Agent` subclass, or another class holds ``name``.
+    """
+    if not isinstance(name, str) or not name or ":" in name:
+        raise ValueError(f"an agent name must be a non-empty string without ':', got {name!r}")
+    if not (isinstance(cls, type) and issubclass(cls, Agent)):
+        raise ValueError(f"register_agent({name!r}, {cls!r}): not an Agent subclass")
+    if AGENTS.get(name, cls) is not cls:
+        raise ValueError(
+            f"agent name {name!r} is taken by {AGENTS[name].__qualname__}; choose another name"
+        )
+    AGENTS[name] = cls
+
+
+def _unknown_agent(name: str, where: str = "") -> AgentSpecError:
+    """The error for a name not in :data:`AGENTS` (``where``: the spec it was read from),
+    saying which import registers it where one does."""
+    module = _REGISTERED_BY.get(name)
+    hint = f" (`import {module}` registers it)" if module else ""
+    return AgentSpecError(f"unknown agent {name!r}{where}{hint}; valid agents: {sorted(AGENTS)}")
 
 
 def parse_agent_spec(spec: str) -> tuple[str, dict[str, Any]]:
@@ -102,7 +118,7 @@ def parse_agent_spec(spec: str) -> tuple[str, dict[str, Any]]:
         raise AgentSpecError(f"an agent spec must be a non-empty string, got {spec!r}")
     name, *pairs = [part.strip() for part in spec.strip().split(":")]
     if name not in AGENTS:
-        raise AgentSpecError(f"unknown agent {name!r} in {spec!r}; valid agents: {sorted(AGENTS)}")
+        raise _unknown_agent(name, f" in {spec!r}")
     params: dict[str, Any] = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
@@ -151,5 +167,5 @@ def make_agent(
     try:
         cls = AGENTS[name]
     except KeyError:
-        raise ValueError(f"unknown agent {name!r}; valid agents: {sorted(AGENTS)}") from None
+        raise _unknown_agent(name) from None
     return cls(observation_space, action_space, **params)

@@ -40,7 +40,7 @@ from collections.abc import Sequence
 import gymnasium as gym
 import numpy as np
 
-import dpf_gym  # noqa: F401
+import dpf_gym.rl  # noqa: F401 - registers the "rl" agent (and the env ids)
 from dpf_gym.agents import make_agent
 from dpf_gym.agents.tracking import StaticMap
 from dpf_gym.bench.env_throughput import REFERENCE_ID, StepTimer

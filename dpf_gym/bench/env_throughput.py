@@ -98,7 +98,7 @@ def measure_interleaved(
 
 
 def main(argv: list[str] | None = None) -> int:
-    import dpf_gym
+    from dpf_gym.envs.ids import ENV_IDS
 
     parser = argparse.ArgumentParser(prog="dpf-gym bench env", description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="steps per timing")
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.steps < 1 or args.repeats < 1:
         parser.error("--steps and --repeats must be >= 1")
 
-    rows = measure_interleaved(list(dpf_gym.ENV_IDS), args.steps, args.repeats)
+    rows = measure_interleaved(list(ENV_IDS), args.steps, args.repeats)
     if args.json:
         print(json.dumps(rows))
         return 0

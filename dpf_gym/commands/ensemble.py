@@ -1,6 +1,6 @@
 """``dpf-gym ensemble RUN_DIR --members 3``: refit a finished ``dpf-gym imitate`` run's actor
 several times on its saved data, as an ensemble that falls back to the route where its
-members disagree (see :func:`dpf_gym.rl.imitation.refit_ensemble`).
+members disagree (see :func:`dpf_gym.rl.ensemble.refit_ensemble`).
 
 Writes ``RUN_DIR/ensemble/`` (``model.zip``, ``member_K.zip``, ``config.json``), which
 ``rl:model_path=RUN_DIR/ensemble/model.zip:ensemble_gate_std=X`` plays, through the shared
@@ -30,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpf_gym.rl.imitation import ImitationConfigError, refit_ensemble
+    from dpf_gym.rl.ensemble import refit_ensemble
+    from dpf_gym.rl.imitation_config import ImitationConfigError
 
     try:
         out = refit_ensemble(args.run_dir, args.members, args.seed, verbose=not args.quiet)

@@ -12,7 +12,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpf_gym import ENV_IDS, SCENARIO_ENV_ID
+    from dpf_gym.envs.ids import ENV_IDS, SCENARIO_ENV_ID
     from dpf_gym.maps.bundled import movingai_names, movingai_path, scenario_names
     from dpf_gym.maps.movingai import load_map
     from dpf_gym.maps.presets import MAX_EPISODE_STEPS, PRESET_DESCRIPTIONS

@@ -33,7 +33,7 @@ def _widths(text: str) -> tuple[int, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from dpf_gym.rl.imitation import ImitationConfig
+    from dpf_gym.rl.imitation_config import ImitationConfig
 
     d = ImitationConfig(env_ids=("x",))
     parser.add_argument(
@@ -135,8 +135,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace):
-    """The :class:`~dpf_gym.rl.imitation.ImitationConfig` the parsed flags describe."""
-    from dpf_gym.rl.imitation import ImitationConfig
+    """The :class:`~dpf_gym.rl.imitation_config.ImitationConfig` the parsed flags describe."""
+    from dpf_gym.rl.imitation_config import ImitationConfig
 
     return ImitationConfig(
         env_ids=tuple(args.env or ()),
@@ -165,8 +165,12 @@ def config_from_args(args: argparse.Namespace):
 def resumed_config(args: argparse.Namespace, parser_defaults: argparse.Namespace):
     """``--resume``: the run's recorded configuration, with ``--rounds`` and ``--workers``
     when given. Any other flag given with a value other than the recorded one is refused
-    (:class:`~dpf_gym.rl.imitation.ImitationConfigError`), as is ``--env``."""
-    from dpf_gym.rl.imitation import RESUMABLE_FIELDS, ImitationConfigError, recorded_config
+    (:class:`~dpf_gym.rl.imitation_config.ImitationConfigError`), as is ``--env``."""
+    from dpf_gym.rl.imitation_config import (
+        RESUMABLE_FIELDS,
+        ImitationConfigError,
+        recorded_config,
+    )
 
     if args.env:
         raise ImitationConfigError(
@@ -196,7 +200,8 @@ def resumed_config(args: argparse.Namespace, parser_defaults: argparse.Namespace
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpf_gym.rl.imitation import ImitationConfigError, imitate
+    from dpf_gym.rl.imitation import imitate
+    from dpf_gym.rl.imitation_config import ImitationConfigError
 
     try:
         if args.resume:

@@ -123,12 +123,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpf_gym.rl.training import (
-        TrainConfigError,
-        check_out_dir,
-        train,
-        validate_config,
-    )
+    from dpf_gym.rl.train_config import TrainConfigError
+    from dpf_gym.rl.train_validation import validate_config
+    from dpf_gym.rl.training import check_out_dir, train
 
     env_ids = [_registered_id(env_id) for env_id in args.env]
     out = args.out
@@ -166,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
 def _registered_id(env_id: str) -> str:
     """``Static300x150-v0`` -> ``dpf_gym/Static300x150-v0``, as ``compare`` and ``imitate``
     read a plain id; anything else (a full id, a spec with options, a typo) is left for
-    :func:`~dpf_gym.rl.training.validate_config` to accept or refuse by name."""
+    :func:`~dpf_gym.rl.train_validation.validate_config` to accept or refuse by name."""
     from dpf_gym.evaluation.env_specs import EnvSpecError, split_env_spec
 
     try:
@@ -177,10 +174,10 @@ def _registered_id(env_id: str) -> str:
 
 
 def config_from_args(args: argparse.Namespace, init_from: str | None = None):
-    """The :class:`~dpf_gym.rl.training.TrainConfig` the parsed flags describe (its
+    """The :class:`~dpf_gym.rl.train_config.TrainConfig` the parsed flags describe (its
     ``command_line()`` parses back to an equal one); ``init_from`` overrides ``--init-from``
     (``--resume`` continues ``--out``)."""
-    from dpf_gym.rl.training import TrainConfig
+    from dpf_gym.rl.train_config import TrainConfig
 
     env_ids = [_registered_id(env_id) for env_id in args.env]
     return TrainConfig(

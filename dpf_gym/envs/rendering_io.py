@@ -35,7 +35,7 @@ def render_episode(
     reset (a preview: blocks, start, goal, the bodies where they start), a ``.gif`` the episode.
     """
     if scenario is not None:
-        from dpf_gym import SCENARIO_ENV_ID
+        from dpf_gym.envs.ids import SCENARIO_ENV_ID
 
         env = gym.make(SCENARIO_ENV_ID, scenario=str(scenario), render_mode="rgb_array")
         env_id = str(scenario)

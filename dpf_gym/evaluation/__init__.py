@@ -15,6 +15,7 @@
   :mod:`~dpf_gym.evaluation.animation`: tables, figures, GIF (matplotlib loads only there).
 """
 
+import dpf_gym.rl  # noqa: F401 - registers the "rl" agent for every run built by name
 from dpf_gym.evaluation.compare import run_compare
 from dpf_gym.evaluation.errors import CompareError, EvaluationError, SweepInterrupted
 from dpf_gym.evaluation.plan import ComparePlan, Job, SweepPlan, make_plan, make_sweep_plan

@@ -36,12 +36,12 @@ key and what to change.
 
 from __future__ import annotations
 
-import json
-import math
 import re
-from dataclasses import dataclass
 from typing import Any
 
+from dpf_gym.envs import specs
+from dpf_gym.envs.ids import SCENARIO_ENV_ID
+from dpf_gym.envs.specs import RESERVED_OPTIONS, EnvSpec
 from dpf_gym.evaluation.errors import EvaluationError
 
 __all__ = [
@@ -59,124 +59,28 @@ __all__ = [
     "split_env_spec",
 ]
 
-#: options a spec may not set: the runner sets ``privileged_info`` for privileged agents only,
-#: and rendering is chosen by whoever draws
-RESERVED_OPTIONS: tuple[str, ...] = ("privileged_info", "render_mode")
 
-_PREFIX = "dpf_gym/"
-
-
-class EnvSpecError(EvaluationError):
+class EnvSpecError(EvaluationError, specs.EnvSpecError):
     """An env spec that cannot be read or built: unknown id, malformed ``KEY=VALUE``, an
     option the env does not have, or a value it refuses. The message names the spec and the
-    key, and says what to change."""
-
-
-@dataclass(frozen=True)
-class EnvSpec:
-    """A parsed env spec: the full registered ``env_id`` and its options sorted by key."""
-
-    env_id: str
-    options: tuple[tuple[str, Any], ...] = ()
-
-    @property
-    def kwargs(self) -> dict[str, Any]:
-        """The ``gym.make`` options (fresh copies of list values)."""
-        return {key: json.loads(json.dumps(value)) for key, value in self.options}
-
-    @property
-    def name(self) -> str:
-        """The canonical spec string (see the module doc)."""
-        return self.env_id + "".join(
-            f":{key}={format_spec_value(value)}" for key, value in self.options
-        )
-
-    def __str__(self) -> str:
-        return self.name
-
-
-def spec_value(text: str) -> Any:
-    """A spec value typed: ``true``/``false``, ``none``/``null``, int, float, JSON list,
-    or else the stripped string.
-
-    Raises:
-        ValueError: a value that starts like a JSON list (``[``) but is not valid JSON.
-    """
-    from dpf_gym.agents import spec_scalar  # the agent specs' typing, lists on top
-
-    text = text.strip()
-    if text[:1] == "[":
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as error:
-            raise ValueError(f"{text!r} is not valid JSON ({error.msg})") from None
-    return spec_scalar(text)
-
-
-def format_spec_value(value: Any) -> str:
-    """A value as the canonical name writes it; :func:`spec_value` reads it back as ``value``."""
-    if value is None:
-        return "none"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, (list, tuple, dict)):
-        return json.dumps(value, separators=(",", ":"), sort_keys=True)
-    return str(value)
-
-
-def _resolve_id(name: str, spec: str) -> str:
-    from dpf_gym import ENV_IDS, SCENARIO_ENV_ID
-
-    valid = [*ENV_IDS, SCENARIO_ENV_ID]
-    for candidate in (name, f"{_PREFIX}{name}"):
-        if candidate in valid:
-            return candidate
-    raise EnvSpecError(
-        f"unknown env id {name!r} in env spec {spec!r}; valid env ids: {', '.join(valid)} "
-        "(Scenario-v0 with scenario=FILE.yaml or a bundled scenario's name)"
-    )
+    key, and says what to change. It is both an
+    :class:`~dpf_gym.evaluation.errors.EvaluationError` (a run that cannot start) and the
+    envs layer's :class:`dpf_gym.envs.specs.EnvSpecError`."""
 
 
 def split_env_spec(spec: str) -> EnvSpec:
     """Read a spec's id and options, without building the env (cheap: what each episode's
-    process does with a job's canonical name).
+    process does with a job's canonical name); :func:`dpf_gym.envs.specs.split_env_spec`
+    raising this module's :class:`EnvSpecError`.
 
     Raises:
         EnvSpecError: an empty spec, an unknown id, a part that is not ``KEY=VALUE``, a key
             set twice, a reserved key (:data:`RESERVED_OPTIONS`) or a malformed JSON value.
     """
-    if not isinstance(spec, str) or not spec.strip():
-        raise EnvSpecError(f"an env spec must be a non-empty string, got {spec!r}")
-    name, *pairs = [part.strip() for part in spec.strip().split(":")]
-    env_id = _resolve_id(name, spec)
-    options: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        key = key.strip()
-        if not sep or not key or not text.strip():
-            raise EnvSpecError(
-                f"env spec {spec!r}: {pair!r} is not KEY=VALUE (write "
-                "ID:KEY=VALUE:KEY=VALUE, e.g. Random-v0:static_density=0.2:n_moving=6)"
-            )
-        if key in options:
-            raise EnvSpecError(f"env spec {spec!r} sets {key!r} twice; give each option once")
-        if key in RESERVED_OPTIONS:
-            raise EnvSpecError(
-                f"env spec {spec!r}: option {key!r} cannot be set in a spec (the runner "
-                "chooses it); leave it out"
-            )
-        try:
-            value = spec_value(text)
-        except ValueError as error:
-            raise EnvSpecError(f"env spec {spec!r}: option {key!r}: {error}") from None
-        if isinstance(value, float) and not math.isfinite(value):
-            raise EnvSpecError(f"env spec {spec!r}: option {key!r} must be a finite number")
-        options[key] = value
-    return EnvSpec(env_id, tuple(sorted(options.items())))
+    try:
+        return specs.split_env_spec(spec)
+    except specs.EnvSpecError as error:
+        raise EnvSpecError(str(error)) from None
 
 
 def _bad_keys(spec: EnvSpec, error: Exception) -> list[str]:
@@ -211,8 +115,6 @@ def parse_env_spec(spec: str, validate: bool = True) -> EnvSpec:
             refused with its reason (for an unknown key, the valid option names).
     """
     parsed = split_env_spec(spec)
-    from dpf_gym import SCENARIO_ENV_ID
-
     if parsed.env_id == SCENARIO_ENV_ID and "scenario" not in parsed.kwargs:
         raise EnvSpecError(
             f"env spec {spec!r}: {SCENARIO_ENV_ID} needs the scenario to load: write "
@@ -253,7 +155,8 @@ def env_kwargs(spec: str) -> dict[str, Any]:
 
 
 def make_env(spec: str, **kwargs: Any):
-    """``gym.make`` of a spec: its id with its options and ``kwargs`` (which win)."""
+    """``gym.make`` of a spec: its id with its options and ``kwargs`` (which win);
+    :func:`dpf_gym.envs.specs.make_env` raising this module's :class:`EnvSpecError`."""
     import gymnasium as gym
 
     parsed = split_env_spec(spec)
@@ -262,7 +165,7 @@ def make_env(spec: str, **kwargs: Any):
 
 def env_short_name(spec: str) -> str:
     """A spec as titles show it: without the ``dpf_gym/`` prefix."""
-    return spec.removeprefix(_PREFIX)
+    return spec.removeprefix(specs.PREFIX)
 
 
 def file_slug(text: str) -> str:

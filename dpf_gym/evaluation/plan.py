@@ -210,7 +210,7 @@ def scenario_file_digest(env_id: str) -> str | None:
     import hashlib
     from pathlib import Path
 
-    from dpf_gym import SCENARIO_ENV_ID
+    from dpf_gym.envs.ids import SCENARIO_ENV_ID
     from dpf_gym.evaluation.env_specs import split_env_spec
 
     spec = split_env_spec(env_id)
@@ -227,7 +227,7 @@ def scenario_file_digest(env_id: str) -> str | None:
 def valid_env_ids() -> list[str]:
     """dpf_gym's preset and random ids: what a sweep takes (a comparison takes env specs of
     these and of ``Scenario-v0``, :mod:`dpf_gym.evaluation.env_specs`)."""
-    from dpf_gym import ENV_IDS
+    from dpf_gym.envs.ids import ENV_IDS
 
     return list(ENV_IDS)
 
@@ -326,7 +326,7 @@ def policy_ran(agent: str, env_id: str) -> str | None:
 
     if agent_base_name(agent) != "rl":
         return None
-    from dpf_gym.agents.rl_agent import RLParams
+    from dpf_gym.rl.agent import RLParams
     from dpf_gym.rl.policy import describe_policy, recorded_local_layer
 
     _, params = parse_agent_spec(agent)

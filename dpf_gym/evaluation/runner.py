@@ -8,6 +8,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from dpf_gym.agents.reset_info import AGENT_INFO_KEYS, PRIVILEGED_INFO_KEYS, agent_reset_info
 from dpf_gym.evaluation.records import EpisodeRecord
 
 __all__ = [
@@ -21,20 +22,6 @@ __all__ = [
 
 #: called after every step with (env, agent, observation, info); e.g. to render frames
 StepCallback = Callable[[gym.Env, Any, dict, dict], None]
-
-
-def agent_reset_info(info: dict[str, Any], agent: Any = None) -> dict[str, Any]:
-    """What an agent may see of the env's reset info (DESIGN.md, the fairness boundary):
-    ``map_prior`` and ``robot``, nothing else; and ``future_bodies`` (the privileged
-    channel) for an ``agent`` whose class declares ``privileged = True``, never otherwise."""
-    keys = AGENT_INFO_KEYS + (PRIVILEGED_INFO_KEYS if getattr(agent, "privileged", False) else ())
-    return {key: info[key] for key in keys if key in info}
-
-
-#: the reset-info entries handed to an agent
-AGENT_INFO_KEYS = ("map_prior", "robot")
-#: the reset-info entries handed only to privileged agents (the oracle)
-PRIVILEGED_INFO_KEYS = ("future_bodies",)
 
 
 def is_privileged(agent_name: str) -> bool:

@@ -466,7 +466,7 @@ def constant_velocity_cpa(
     velocity (body minus robot), the closest approach is at ``t = clip(-p.w / |w|^2, 0,
     horizon_s)`` (0 when ``|w|`` is ~0: a body moving away is closest now) and ``distance =
     |p + w t|`` is the centre distance then. Plain numpy, no per-body loop (used by the
-    closest-approach rows of :class:`~dpf_gym.rl.wrappers.ObservationEncoder`, by
+    closest-approach rows of :class:`~dpf_gym.rl.encoder.ObservationEncoder`, by
     :class:`~dpf_gym.rl.wrappers.RiskShaping` and by D-PF's ``yield_stand_margin_cm``).
     """
     rel_pos = np.asarray(rel_pos, dtype=np.float64)

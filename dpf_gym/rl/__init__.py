@@ -1,5 +1,7 @@
 """Reinforcement-learning baselines: observation encoding, training, policy loading.
 
+* :mod:`dpf_gym.rl.agent`: :class:`~dpf_gym.rl.agent.RLAgent`, the ``rl`` agent, registered
+  by importing this package (``make_agent("rl", ...)`` then builds it).
 * :mod:`dpf_gym.rl.wrappers`: the observation encoder (Dict -> flat unit-scaled vector), the
   training-seed wrapper and the picklable env factory; plain numpy and gymnasium.
 * :mod:`dpf_gym.rl.policy`: load a trained model with its configuration and act from raw
@@ -14,15 +16,12 @@ model do, and raise an ImportError pointing at ``pip install dpf_gym[rl]`` witho
 
 from __future__ import annotations
 
+from dpf_gym.agents import register_agent
+from dpf_gym.rl.agent import RLAgent, RLParams
 from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, shipped_policies
-from dpf_gym.rl.wrappers import (
-    EVAL_SEED_START,
-    REPORT_SEED_START,
-    TRAIN_SEED_END,
-    EncoderConfig,
-    FlatObservation,
-    ObservationEncoder,
-)
+from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.wrappers import EVAL_SEED_START, REPORT_SEED_START, TRAIN_SEED_END, FlatObservation
 
 __all__ = [
     "EVAL_SEED_START",
@@ -32,6 +31,10 @@ __all__ = [
     "FlatObservation",
     "ObservationEncoder",
     "PolicyFileError",
+    "RLAgent",
+    "RLParams",
     "PolicyNotFoundError",
     "shipped_policies",
 ]
+
+register_agent("rl", RLAgent)

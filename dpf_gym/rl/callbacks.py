@@ -15,7 +15,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from dpf_gym.rl.evaluation import EvalResult, evaluate_over_envs
-from dpf_gym.rl.wrappers import ObservationEncoder
+from dpf_gym.rl.encoder import ObservationEncoder
 
 __all__ = ["SeededEvalCallback"]
 

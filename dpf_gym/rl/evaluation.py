@@ -2,7 +2,7 @@
 
 Every episode runs on ``gym.make(env_id, **env_kwargs)`` without the training wrappers:
 the policy receives the raw Dict observation and encodes it itself, as
-:class:`dpf_gym.agents.rl_agent.RLAgent` does. No stable-baselines3 import here.
+:class:`dpf_gym.rl.agent.RLAgent` does. No stable-baselines3 import here.
 """
 
 from __future__ import annotations
@@ -65,15 +65,14 @@ def evaluate_on_seeds(
 
     Args:
         act: maps a raw observation to an action.
-        env_id: registered id or env spec (:mod:`dpf_gym.evaluation.env_specs`).
+        env_id: registered id or env spec (:mod:`dpf_gym.envs.specs`).
         seeds: reset seeds, one episode each.
         env_kwargs: ``gym.make`` overrides.
         env: an already made env of ``env_id`` to reuse (not closed here).
         on_reset: called with each episode's reset info before the first action (a version-3
             encoder reads its map prior there).
     """
-    import dpf_gym  # noqa: F401  (registers the ids)
-    from dpf_gym.evaluation.env_specs import make_env
+    from dpf_gym.envs.specs import make_env
 
     own = env is None
     if env is None:

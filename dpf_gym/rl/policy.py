@@ -8,7 +8,7 @@ flattened under one stem: ``STEM.zip``, ``STEM.config.json``, ``STEM.vecnormaliz
 ``STEM.config.json`` first, then ``config.json`` in the model's folder.
 
 stable-baselines3 and torch are imported only inside :func:`load_policy`, so this module
-(and :mod:`dpf_gym.agents.rl_agent`) imports without the ``rl`` extra.
+(and :mod:`dpf_gym.rl.agent`) imports without the ``rl`` extra.
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from dpf_gym.rl.wrappers import EncoderConfig, ObservationEncoder, observation_signature
+from dpf_gym.rl.actor import NumpyActor
+from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.encoder_config import EncoderConfig, observation_signature
 
 __all__ = [
     "ALGORITHMS",
@@ -491,8 +493,6 @@ def _load_members(
     policy: LoadedPolicy, config: Mapping[str, Any], config_path: Path, algo: str, device: str
 ) -> None:
     """An ensemble's members (their zips beside its configuration) as numpy actors."""
-    from dpf_gym.rl.imitation import NumpyActor
-
     ensemble = config["ensemble"]
     if not policy.encoder.residual:
         raise PolicyFileError(

@@ -1,4 +1,4 @@
-"""``RLAgent``: a policy trained by ``dpf-gym train`` (stable-baselines3 PPO or SAC).
+"""``RLAgent``, the ``rl`` agent: a policy trained by ``dpf-gym train`` (stable-baselines3 PPO or SAC).
 
 ``make_agent("rl", observation_space, action_space, env_id=ID)`` loads the policy shipped
 for ``ID`` in ``dpf_gym/policies/``: the one specialised for that id if there is one, else
