@@ -27,11 +27,11 @@ import numpy as np
 
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.agents.base import RobotFacts
-from dpf_gym.evaluation.env_specs import make_env
 from dpf_gym.agents.reset_info import agent_reset_info
-from dpf_gym.rl.policy import companion_path, shipped_policy_by_stem
+from dpf_gym.evaluation.env_specs import make_env
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.policy import companion_path, shipped_policy_by_stem
 from dpf_gym.seeds import SPLITS, split_seeds
 
 MODES = ("alone", "filter", "orca")

@@ -78,10 +78,35 @@ def main(argv: list[str]) -> int:
     env_kwargs = dict(config.get("env_kwargs") or {})
     seeds = split_seeds("tune", args.episodes_per_env * len(env_ids))
     envs = {env_id: make_env(env_id, **env_kwargs) for env_id in env_ids}
+    table = score_candidates(run_dir, args.last, config, seeds, envs)
+    if not table:
+        raise SystemExit(f"{run_dir}: no checkpoints and no model.zip to choose from")
+    best_label, best = sorted(table.items(), key=_rank)[0]
+    print(f"best on the tune split: {best_label} ({best['mean_success_rate']:.1%})")
+    if args.write:
+        model = run_dir / "model.zip"
+        _record_selection(args, argv, config, table, best_label, seeds)
+        _report_chosen(config, model, envs, env_kwargs)
+        config_path.write_text(json.dumps(config, indent=1) + "\n")
+        from dpf_gym.rl.plots import plot_learning_curve
+
+        curve = run_dir / "learning_curve.json"
+        if curve.exists():
+            plot_learning_curve(curve, run_dir / "learning_curve.png", config_path)
+        print(f"wrote {model}, {config_path} and the learning curve")
+    return 0
+
+
+def score_candidates(
+    run_dir: Path, last: int | None, config: dict, seeds: list[int], envs: dict
+) -> dict[str, dict]:
+    """Every candidate's success per env id on the tune ``seeds`` (printed as it goes)."""
+    env_ids = list(envs)
+    env_kwargs = dict(config.get("env_kwargs") or {})
     space = envs[env_ids[0]].observation_space
     rounds = {f"round {r['round']}": r for r in config.get("rounds", [])}
     table = {}
-    for label, path in candidates(run_dir, args.last):
+    for label, path in candidates(run_dir, last):
         started = time.perf_counter()
         # a checkpoint has no configuration beside it: load a copy next to the run's one
         staged = run_dir / "_candidate.zip"
@@ -109,78 +134,88 @@ def main(argv: list[str]) -> int:
         shown = "  ".join(f"{e.split('/')[-1]} {r:5.0%}" for e, r in rates.items())
         print(f"{label:>16s}  mean {mean:5.1%}  {shown}  ({time.perf_counter() - started:.0f} s)")
         sys.stdout.flush()
-    if not table:
-        raise SystemExit(f"{run_dir}: no checkpoints and no model.zip to choose from")
+    return table
 
-    def rank(item):
-        label, entry = item
-        steps = int(label) if label.isdigit() else entry.get("round", 10**12)
-        return (-entry["mean_success_rate"], steps)
 
-    best_label, best = sorted(table.items(), key=rank)[0]
-    print(f"best on the tune split: {best_label} ({best['mean_success_rate']:.1%})")
-    if args.write:
-        model = run_dir / "model.zip"
-        if not (run_dir / "trainer_model.zip").exists() and model.exists():
-            shutil.copyfile(model, run_dir / "trainer_model.zip")
-        if (run_dir / best["model"]).resolve() != model.resolve():  # else: the pick stays
-            shutil.copyfile(run_dir / best["model"], model)
-        results = config.setdefault("results", {})
-        results["tune_selection"] = {
-            "procedure": (
-                "every candidate played the same tune-split seeds after training (seed i on "
-                "env id i % n); the highest mean success over the ids was kept (ties: fewer "
-                "timesteps) as model.zip; the trainer's own pick is trainer_model.zip"
+def _rank(item: tuple[str, dict]) -> tuple[float, int]:
+    """Highest mean success first; ties: fewer timesteps (or the earlier round)."""
+    label, entry = item
+    steps = int(label) if label.isdigit() else entry.get("round", 10**12)
+    return (-entry["mean_success_rate"], steps)
+
+
+def _record_selection(
+    args: argparse.Namespace,
+    argv: list[str],
+    config: dict,
+    table: dict[str, dict],
+    best_label: str,
+    seeds: list[int],
+) -> None:
+    """Make the best candidate the run's ``model.zip`` (the trainer's pick kept as
+    ``trainer_model.zip``) and record the table in ``config["results"]``."""
+    run_dir: Path = args.run_dir
+    best = table[best_label]
+    model = run_dir / "model.zip"
+    if not (run_dir / "trainer_model.zip").exists() and model.exists():
+        shutil.copyfile(model, run_dir / "trainer_model.zip")
+    if (run_dir / best["model"]).resolve() != model.resolve():  # else: the pick stays
+        shutil.copyfile(run_dir / best["model"], model)
+    results = config.setdefault("results", {})
+    results["tune_selection"] = {
+        "procedure": (
+            "every candidate played the same tune-split seeds after training (seed i on "
+            "env id i % n); the highest mean success over the ids was kept (ties: fewer "
+            "timesteps) as model.zip; the trainer's own pick is trainer_model.zip"
+        ),
+        "command": "python scripts/select_policy.py " + " ".join(argv),
+        "seeds": {"split": "tune", "first": seeds[0], "count": len(seeds)},
+        "episodes_per_env": args.episodes_per_env,
+        "candidates": table,
+        "selected": best_label,
+    }
+    results["selected_model"] = f"tune selection: {best_label}"
+    if best_label.isdigit():
+        results["selected_timesteps"] = int(best_label)
+    elif "round" in best:
+        results["selected_round"] = best["round"]
+        results["selected_timesteps"] = best["timesteps"]
+
+
+def _report_chosen(config: dict, model: Path, envs: dict, env_kwargs: dict) -> None:
+    """Play the chosen ``model`` once on the run's report seeds (test split) and record it."""
+    env_ids = list(envs)
+    space = envs[env_ids[0]].observation_space
+    results = config["results"]
+    # the chosen model, played once on the run's report seeds (test split), as the
+    # trainer does for its own pick: what results.final_eval records from now on
+    report_count = config.get("final_eval_episodes") or config.get("seeds", {}).get(
+        "report", {}
+    ).get("episodes", 20)
+    report_seeds = split_seeds("test", int(report_count))
+    policy = load_policy(model, space)
+    final, final_per_env = evaluate_over_envs(
+        policy.act,
+        env_ids,
+        report_seeds,
+        env_kwargs=env_kwargs,
+        envs=envs,
+        on_reset=policy.reset,
+    )
+    if "final_eval" in results and "trainer_final_eval" not in results:
+        results["trainer_final_eval"] = {
+            "final_eval": results["final_eval"],
+            **(
+                {"final_eval_per_env": results["final_eval_per_env"]}
+                if "final_eval_per_env" in results
+                else {}
             ),
-            "command": "python scripts/select_policy.py " + " ".join(argv),
-            "seeds": {"split": "tune", "first": seeds[0], "count": len(seeds)},
-            "episodes_per_env": args.episodes_per_env,
-            "candidates": table,
-            "selected": best_label,
+            "note": "the trainer's own pick, before the tune selection",
         }
-        results["selected_model"] = f"tune selection: {best_label}"
-        if best_label.isdigit():
-            results["selected_timesteps"] = int(best_label)
-        elif "round" in best:
-            results["selected_round"] = best["round"]
-            results["selected_timesteps"] = best["timesteps"]
-        # the chosen model, played once on the run's report seeds (test split), as the
-        # trainer does for its own pick: what results.final_eval records from now on
-        report_count = config.get("final_eval_episodes") or config.get("seeds", {}).get(
-            "report", {}
-        ).get("episodes", 20)
-        report_seeds = split_seeds("test", int(report_count))
-        policy = load_policy(model, space)
-        final, final_per_env = evaluate_over_envs(
-            policy.act,
-            env_ids,
-            report_seeds,
-            env_kwargs=env_kwargs,
-            envs=envs,
-            on_reset=policy.reset,
-        )
-        if "final_eval" in results and "trainer_final_eval" not in results:
-            results["trainer_final_eval"] = {
-                "final_eval": results["final_eval"],
-                **(
-                    {"final_eval_per_env": results["final_eval_per_env"]}
-                    if "final_eval_per_env" in results
-                    else {}
-                ),
-                "note": "the trainer's own pick, before the tune selection",
-            }
-        results["final_eval"] = final.summary()
-        if len(env_ids) > 1:
-            results["final_eval_per_env"] = {k: v.summary() for k, v in final_per_env.items()}
-        print(f"chosen model on {len(report_seeds)} report seeds: {final.success_rate:.1%}")
-        config_path.write_text(json.dumps(config, indent=1) + "\n")
-        from dpf_gym.rl.plots import plot_learning_curve
-
-        curve = run_dir / "learning_curve.json"
-        if curve.exists():
-            plot_learning_curve(curve, run_dir / "learning_curve.png", config_path)
-        print(f"wrote {model}, {config_path} and the learning curve")
-    return 0
+    results["final_eval"] = final.summary()
+    if len(env_ids) > 1:
+        results["final_eval_per_env"] = {k: v.summary() for k, v in final_per_env.items()}
+    print(f"chosen model on {len(report_seeds)} report seeds: {final.success_rate:.1%}")
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import dpf_gym  # noqa: F401  (registers the ids)
-from dpf_gym.cli import main
 from dpf_gym.agents.reset_info import agent_reset_info
+from dpf_gym.cli import main
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import RESIDUAL_SCALE, EncoderConfig
 from dpf_gym.rl.wrappers import EVAL_SEED_START

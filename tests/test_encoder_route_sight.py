@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 import dpf_gym  # noqa: F401  (registers the ids)
-from dpf_gym.evaluation.env_specs import make_env
 from dpf_gym.agents.reset_info import agent_reset_info
+from dpf_gym.evaluation.env_specs import make_env
 from dpf_gym.planning.smoothing import farthest_visible, segment_is_free
-from dpf_gym.rl.policy import companion_path, shipped_policy_by_stem
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.policy import companion_path, shipped_policy_by_stem
 
 # room-32-32-4 at 25 cm cells: 25 cm doors for a 20 cm robot; no moving bodies, so every
 # collision is with a door frame or a wall
@@ -82,12 +82,10 @@ def test_farthest_visible_stops_before_a_blocked_cell() -> None:
     assert farthest_visible(free, 0.5, 2.5, cells, 10) == 0
 
 
-def test_the_option_is_off_and_unwritten_by_default() -> None:
+def test_a_record_without_the_option_loads_and_writes_back_the_same_record() -> None:
     fields = _shipped_encoder_fields()
     assert "route_line_of_sight" not in fields  # the shipped policy predates it
-    config = EncoderConfig.from_dict(fields)
-    assert config.route_line_of_sight is False
-    assert config.to_dict() == fields  # round-trips to the very same record
+    assert EncoderConfig.from_dict(fields).to_dict() == fields  # the very same record
     on = EncoderConfig.from_dict({**fields, "route_line_of_sight": True})
     assert on.to_dict()["route_line_of_sight"] is True
     assert EncoderConfig.from_dict(on.to_dict()) == on

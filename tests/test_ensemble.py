@@ -18,8 +18,8 @@ from test_imitation import DYNAMIC, STATIC, TINY  # the same tiny run: every sta
 
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.agents import make_agent
-from dpf_gym.cli import main
 from dpf_gym.agents.reset_info import agent_reset_info
+from dpf_gym.cli import main
 from dpf_gym.rl.wrappers import EVAL_SEED_START
 
 

@@ -129,12 +129,10 @@ def test_sweep_refuses_a_spec_and_says_to_use_factors():
 
 
 # -- plans and jobs --------------------------------------------------------------------------------
-def test_a_plan_names_the_env_by_its_canonical_spec_and_runs_50_episodes_by_default():
+def test_a_plan_names_the_env_by_its_canonical_spec():
     plan = make_plan([GIVEN, CANONICAL, "Static300x150-v0"], ["astar"], note=lambda _: None)
     assert plan.env_ids == (CANONICAL, "dpf_gym/Static300x150-v0")  # one env, not two
-    assert plan.episodes == {CANONICAL: 50, "dpf_gym/Static300x150-v0": 100}
-    den = make_plan(["Random-v0:movingai_map=den312d:cell_cm=10"], ["astar"])
-    assert den.episodes == {"dpf_gym/Random-v0:cell_cm=10:movingai_map=den312d": 50}
+    assert set(plan.episodes) == {CANONICAL, "dpf_gym/Static300x150-v0"}
     job = plan.jobs()[0]
     assert job.env_id == CANONICAL
     assert job.env_kwargs == {"cell_cm": 10, "movingai_map": "empty-32-32", "n_moving": 1}

@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import dpf_gym  # noqa: F401
+import dpf_gym.rl  # noqa: F401 - registers the "rl" agent (and the env ids)
 from dpf_gym.cli import main
 
 ZERO = np.zeros(2, dtype=np.float32)

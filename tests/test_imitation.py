@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import dpf_gym  # noqa: F401  (registers the ids)
-from dpf_gym.cli import main
 from dpf_gym.agents.reset_info import agent_reset_info
+from dpf_gym.cli import main
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import EncoderConfig
 from dpf_gym.rl.wrappers import EVAL_SEED_START, REPORT_SEED_START
@@ -103,7 +103,9 @@ def test_the_student_drives_and_the_expert_labels() -> None:
     encoder = EncoderConfig.from_space(env.observation_space, 8.0, version=4, robot=info["robot"])
     width = ObservationEncoder(encoder).size
     standing = NumpyActor([(np.zeros((2, width)), np.zeros(2))])
-    job = EpisodeJob(STATIC, EVAL_SEED_START, "dpf_plus", standing, encoder, {"max_episode_steps": 40})
+    job = EpisodeJob(
+        STATIC, EVAL_SEED_START, "dpf_plus", standing, encoder, {"max_episode_steps": 40}
+    )
     outcome, _, features, labels = play_episode(job)
     assert outcome != "success" and len(features) == len(labels) == 40
     # the robot stood still (the student drove), so its encoded velocity (version 4: after

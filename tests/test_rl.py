@@ -16,11 +16,19 @@ import pytest
 
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.cli import main
-from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, shipped_policies
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, shipped_policies
 from dpf_gym.rl.route_features import coarse_occupancy
-from dpf_gym.rl.wrappers import EVAL_SEED_START, REPORT_SEED_START, TRAIN_SEED_END, ClearanceShaping, FlatObservation, TrainingSeeds, WorldCycle
+from dpf_gym.rl.wrappers import (
+    EVAL_SEED_START,
+    REPORT_SEED_START,
+    TRAIN_SEED_END,
+    ClearanceShaping,
+    FlatObservation,
+    TrainingSeeds,
+    WorldCycle,
+)
 
 STATIC = "dpf_gym/Static300x150-v0"
 DYNAMIC = "dpf_gym/Dynamic600x600-v0"
@@ -404,14 +412,51 @@ def test_missing_stable_baselines3_says_how_to_install(trained_run: Path, monkey
         make_rl_agent(env, model_path=str(trained_run / "model.zip"))
 
 
-def test_rl_agent_module_imports_without_sb3_or_torch() -> None:
+def test_without_sb3_or_torch_the_package_imports_and_rl_says_how_to_install() -> None:
     code = (
         "import sys; sys.modules['stable_baselines3'] = None; sys.modules['torch'] = None\n"
-        "from dpf_gym.rl.agent import RLAgent\n"
-        "assert RLAgent.name == 'rl'\n"
-        "import dpf_gym.rl, dpf_gym.commands.train\n"
+        "import gymnasium as gym\n"
+        "import dpf_gym.evaluation, dpf_gym.commands.train\n"
+        "from dpf_gym.agents import make_agent\n"
+        f"env = gym.make({STATIC!r})\n"
+        "try:\n"
+        f"    make_agent('rl', env.observation_space, env.action_space, env_id={STATIC!r})\n"
+        "except ImportError as error:\n"
+        "    assert 'pip install dpf_gym[rl]' in str(error), error\n"
+        "else:\n"
+        "    raise AssertionError('the rl agent was built without stable-baselines3')\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_rl_by_name_without_its_package_says_which_import_registers_it() -> None:
+    code = (
+        "import gymnasium as gym\n"
+        "from dpf_gym.agents import AgentSpecError, make_agent\n"
+        f"env = gym.make({STATIC!r})\n"
+        "for name in ('rl', 'rl:deterministic=true'):\n"
+        "    try:\n"
+        "        make_agent(name, env.observation_space, env.action_space)\n"
+        "    except AgentSpecError as error:\n"
+        "        assert '`import dpf_gym.rl` registers it' in str(error), error\n"
+        "    else:\n"
+        "        raise AssertionError(f'{name} was built without dpf_gym.rl imported')\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_registering_an_agent_name_twice_is_refused_by_name() -> None:
+    from dpf_gym.agents import AGENTS, register_agent
+    from dpf_gym.rl.agent import RLAgent
+
+    register_agent("rl", RLAgent)  # the same class again: nothing changes
+    assert AGENTS["rl"] is RLAgent
+    with pytest.raises(ValueError, match="'astar' is taken by AStarAgent"):
+        register_agent("astar", RLAgent)
+    with pytest.raises(ValueError, match="without ':'"):
+        register_agent("rl:x", RLAgent)
+    with pytest.raises(ValueError, match="not an Agent subclass"):
+        register_agent("mine", object)
 
 
 # -- observation encoding and seeds --------------------------------------------------------

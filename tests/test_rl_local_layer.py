@@ -14,9 +14,9 @@ from gymnasium.wrappers import TimeLimit
 
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent
+from dpf_gym.agents.reset_info import agent_reset_info
 from dpf_gym.config import EnvConfig, MovingBodyConfig, WorldConfig
 from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
-from dpf_gym.agents.reset_info import agent_reset_info
 
 pytest.importorskip("stable_baselines3")
 

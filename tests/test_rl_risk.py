@@ -13,11 +13,11 @@ from gymnasium import spaces
 import dpf_gym  # noqa: F401  (registers the ids)
 from dpf_gym.cli import main
 from dpf_gym.commands.train import add_arguments, config_from_args
-from dpf_gym.rl.train_config import TrainConfig, TrainConfigError
-from dpf_gym.rl.train_validation import validate_config
 from dpf_gym.planning.obstacles import constant_velocity_cpa
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.train_config import TrainConfig, TrainConfigError
+from dpf_gym.rl.train_validation import validate_config
 from dpf_gym.rl.wrappers import EnvFactory, RiskShaping
 
 STATIC = "dpf_gym/Static300x150-v0"
@@ -123,18 +123,16 @@ def test_risk_uses_the_robot_velocity_so_yielding_removes_it() -> None:
     assert _term(_observation([body], velocity=(0.0, 0.0)), margin_cm=4.0)[0] == 0.0
 
 
-def test_constant_velocity_cpa_is_what_the_encoder_rows_use() -> None:
+def test_the_encoder_rows_read_a_collision_course_and_a_clear_pass() -> None:
+    # a body 80 cm ahead and 40 cm to the right, crossing at 4 cm/s: at the robot's 8 cm/s
+    # (and at full speed to the goal, the same here) the centres meet at t = 10 s, a surface
+    # gap of -10 cm; standing still the body passes 80 cm ahead at t = 10 s (70 cm gap)
     observation = _observation([((80.0, -40.0), (0.0, 4.0), 10.0)], k=2)
     config = EncoderConfig(600.0, 600.0, 150.0, 150.0, 8.0, n_beams=4, max_tracked=2, version=2)
     rows = ObservationEncoder(config).closest_approach(observation).reshape(2, 3, 2)
-    t, distance = constant_velocity_cpa(
-        observation["obstacles_rel_pos"][:1],
-        observation["obstacles_vel"][:1],
-        np.array([[8.0, 0.0], [8.0, 0.0], [0.0, 0.0]]),
-        20.0,
-    )
-    np.testing.assert_allclose(rows[0, :, 0], t[0] / 20.0, atol=1e-6)
-    np.testing.assert_allclose(rows[0, :, 1], (distance[0] - 10.0) / 150.0, atol=1e-6)
+    tau, meet, clear = 10.0 / 20.0, -10.0 / 150.0, 70.0 / 150.0
+    np.testing.assert_allclose(rows[0], [[tau, meet], [tau, meet], [tau, clear]], atol=1e-6)
+    np.testing.assert_array_equal(rows[1], np.ones((3, 2)))  # a padding row: no threat
 
 
 def test_risk_shaping_plays_in_a_training_env() -> None:

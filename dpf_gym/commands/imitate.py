@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import sys
 from pathlib import Path
+from typing import Any
 
 from dpf_gym.commands.options import json_object
 
@@ -36,6 +37,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dpf_gym.rl.imitation_config import ImitationConfig
 
     d = ImitationConfig(env_ids=("x",))
+    _add_fitting_arguments(parser, d)
+    _add_run_arguments(parser, d)
+
+
+def _add_fitting_arguments(parser: argparse.ArgumentParser, d: Any) -> None:
+    """The worlds, the expert, the rounds and their episodes, the fit; ``d``: the defaults."""
     parser.add_argument(
         "--env",
         action="append",
@@ -89,6 +96,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=d.report_episodes,
         help="test episodes per world for the selected model (0: none)",
     )
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser, d: Any) -> None:
+    """Seed, encoder, env overrides, processes, the output folder and resuming."""
     parser.add_argument("--seed", type=int, default=d.seed, help="base seed (train split)")
     parser.add_argument(
         "--encoder-version",

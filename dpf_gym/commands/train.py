@@ -22,6 +22,13 @@ HELP = "train a PPO or SAC baseline on a dpf_gym env (SB3; needs `pip install dp
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    _add_run_arguments(parser)
+    _add_training_arguments(parser)
+    _add_model_arguments(parser)
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The worlds, the algorithm, the run size, the seed and the output folder."""
     parser.add_argument(
         "--env",
         required=True,
@@ -42,6 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("auto", "dummy", "subproc"),
         help="auto: SubprocVecEnv when --n-envs > 1, else DummyVecEnv",
     )
+
+
+def _add_training_arguments(parser: argparse.ArgumentParser) -> None:
+    """Env overrides, hyperparameters and the training-only reward shaping."""
     parser.add_argument(
         "--env-kwargs",
         type=json_object,
@@ -91,6 +102,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=10.0,
         help="surface gap at the closest approach below which it counts as risky (cm)",
     )
+
+
+def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The encoder, the evaluations, continuing a run, and what is printed."""
     parser.add_argument(
         "--encoder-version",
         type=int,

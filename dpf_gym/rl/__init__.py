@@ -18,9 +18,9 @@ from __future__ import annotations
 
 from dpf_gym.agents import register_agent
 from dpf_gym.rl.agent import RLAgent, RLParams
-from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, shipped_policies
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.policy import PolicyFileError, PolicyNotFoundError, shipped_policies
 from dpf_gym.rl.wrappers import EVAL_SEED_START, REPORT_SEED_START, TRAIN_SEED_END, FlatObservation
 
 __all__ = [

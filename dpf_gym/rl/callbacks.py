@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from dpf_gym.rl.evaluation import EvalResult, evaluate_over_envs
 from dpf_gym.rl.encoder import ObservationEncoder
+from dpf_gym.rl.evaluation import EvalResult, evaluate_over_envs
 
 __all__ = ["SeededEvalCallback"]
 

@@ -7,10 +7,10 @@ import shlex
 import time
 from pathlib import Path
 
+from dpf_gym.rl.encoder_config import EncoderConfig
 from dpf_gym.rl.imitation_config import ImitationConfigError, check_count, recorded_config
 from dpf_gym.rl.imitation_data import RoundData, load_round_data, round_data_path
 from dpf_gym.rl.imitation_fit import fit_actor, new_student
-from dpf_gym.rl.encoder_config import EncoderConfig
 
 __all__ = ["refit_ensemble"]
 

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from dpf_gym.rl.actor import NumpyActor
-from dpf_gym.rl.imitation_config import ImitationConfigError
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.imitation_config import ImitationConfigError
 
 __all__ = [
     "EpisodeJob",
@@ -94,7 +94,9 @@ def play_episode(job: EpisodeJob) -> tuple[str, float, np.ndarray, np.ndarray]:
     )
 
 
-def play_episodes(pool: Any, jobs: list[EpisodeJob]) -> list[tuple[str, float, np.ndarray, np.ndarray]]:
+def play_episodes(
+    pool: Any, jobs: list[EpisodeJob]
+) -> list[tuple[str, float, np.ndarray, np.ndarray]]:
     if pool is None:
         return [play_episode(job) for job in jobs]
     return pool.map(play_episode, jobs, chunksize=1)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from dpf_gym.rl.imitation_config import ImitationConfig
-from dpf_gym.rl.imitation_data import RoundData
 from dpf_gym.rl.encoder import ObservationEncoder
 from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.imitation_config import ImitationConfig
+from dpf_gym.rl.imitation_data import RoundData
 
 __all__ = ["fit_actor", "new_student"]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import textwrap
 from pathlib import Path
+from typing import Any
 
 __all__ = ["plot_learning_curve"]
 
@@ -46,34 +47,8 @@ def plot_learning_curve(
             resumed[0], color="tab:orange", linestyle="--", label="continued (--init-from)"
         )
     results = config.get("results", {})
-    tune = results.get("tune_selection", {}).get("candidates", {})
-    picked = [
-        (int(v.get("timesteps", k)), 100.0 * v["mean_success_rate"])
-        for k, v in tune.items()
-        if k.isdigit() or "timesteps" in v
-    ]
-    if picked:  # scripts/select_policy.py: every checkpoint on the same tune seeds
-        picked.sort()
-        per_env = results["tune_selection"].get("episodes_per_env")
-        left.plot(
-            [t for t, _ in picked],
-            [r for _, r in picked],
-            "D",
-            color="tab:purple",
-            label=f"checkpoints on tune seeds ({per_env} per world)",
-        )
-    title = "learning curve"
-    if config:
-        ids = config.get("env_ids") or [config["env_id"]]
-        # wrapped: eight env specs on one line run off the figure
-        worlds = "\n".join(textwrap.wrap(", ".join(str(i).split("/")[-1] for i in ids), 80))
-        method = config["algo"].upper()
-        if config.get("trainer") == "dagger":  # dpf-gym imitate: x counts labelled steps
-            method = f"DAgger from {config.get('expert')}"
-            left.set_xlabel("labelled steps (aggregated over rounds)")
-        title = f"{worlds}  {method}"
-        if config.get("general"):
-            title = f"general policy over {worlds}\n{method}"
+    _mark_tune_checkpoints(left, results)
+    title = _title(config, left)
     if results:
         selected = results["selected_timesteps"]
         left.axvline(selected, color="grey", linestyle=":", label=f"selected model (t={selected})")
@@ -92,3 +67,40 @@ def plot_learning_curve(
     figure.savefig(out_path)
     plt.close(figure)
     return out_path
+
+
+def _mark_tune_checkpoints(left: Any, results: dict[str, Any]) -> None:
+    """The checkpoints ``scripts/select_policy.py`` scored on tune seeds, where recorded."""
+    tune = results.get("tune_selection", {}).get("candidates", {})
+    picked = [
+        (int(v.get("timesteps", k)), 100.0 * v["mean_success_rate"])
+        for k, v in tune.items()
+        if k.isdigit() or "timesteps" in v
+    ]
+    if picked:  # scripts/select_policy.py: every checkpoint on the same tune seeds
+        picked.sort()
+        per_env = results["tune_selection"].get("episodes_per_env")
+        left.plot(
+            [t for t, _ in picked],
+            [r for _, r in picked],
+            "D",
+            color="tab:purple",
+            label=f"checkpoints on tune seeds ({per_env} per world)",
+        )
+
+
+def _title(config: dict[str, Any], left: Any) -> str:
+    """The figure's title: the worlds and the method (a DAgger run relabels the x axis)."""
+    title = "learning curve"
+    if config:
+        ids = config.get("env_ids") or [config["env_id"]]
+        # wrapped: eight env specs on one line run off the figure
+        worlds = "\n".join(textwrap.wrap(", ".join(str(i).split("/")[-1] for i in ids), 80))
+        method = config["algo"].upper()
+        if config.get("trainer") == "dagger":  # dpf-gym imitate: x counts labelled steps
+            method = f"DAgger from {config.get('expert')}"
+            left.set_xlabel("labelled steps (aggregated over rounds)")
+        title = f"{worlds}  {method}"
+        if config.get("general"):
+            title = f"general policy over {worlds}\n{method}"
+    return title

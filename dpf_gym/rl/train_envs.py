@@ -6,8 +6,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from dpf_gym.rl.train_config import TrainConfig
 from dpf_gym.rl.encoder_config import EncoderConfig
+from dpf_gym.rl.train_config import TrainConfig
 from dpf_gym.rl.wrappers import EVAL_SEED_START, EnvFactory
 
 __all__ = ["training_vec_env", "world_of", "world_of_env"]

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from dpf_gym.envs.ids import ENV_IDS
+from dpf_gym.rl.encoder_config import ENCODER_VERSIONS, observation_signature
 from dpf_gym.rl.policy import ALGORITHMS, algorithm_class, require_sb3
 from dpf_gym.rl.train_config import (
     ACTIVATIONS,
@@ -22,7 +23,6 @@ from dpf_gym.rl.train_config import (
     read_hyperparameter_file,
     resolve_hyperparameters,
 )
-from dpf_gym.rl.encoder_config import ENCODER_VERSIONS, observation_signature
 from dpf_gym.rl.wrappers import EVAL_SEED_START, TRAIN_SEED_END
 
 __all__ = ["ValidatedConfig", "check_init_from", "init_model_path", "validate_config"]
