@@ -5,7 +5,7 @@ for ``ID`` in ``dpf_gym/policies/``: the one specialised for that id if there is
 the shipped general policy (``general=True`` picks the general one anyway);
 ``model_path=PATH`` loads another (a model zip written
 by ``dpf-gym train``, with its ``config.json`` beside it). The agent encodes each raw Dict
-observation with the encoder saved in that configuration (see :mod:`dpf_gym.rl.wrappers`),
+observation with the encoder saved in that configuration (see :mod:`dpf_gym.rl.encoder_config`),
 so it needs nothing but the observation. Predictions are deterministic (the policy mean)
 unless ``deterministic=False`` is given here or to :meth:`predict`. The action goes through a
 local layer when one is asked for (``safety_filter=true``, ``orca_layer=true``) or, with

@@ -42,7 +42,7 @@ robot-centred and axis-aligned with the world: the robot is a holonomic disc wit
 and its action is a world-frame velocity, so a rotated frame would have to rotate the action
 back and would make the patch an interpolated (not sliced) resample; a translation-only frame
 keeps the observation and the action in the same axes. The encoder is stateful per episode:
-:meth:`ObservationEncoder.reset` takes the env's reset ``info`` (``map_prior`` and ``robot``,
+:meth:`~dpf_gym.rl.encoder.ObservationEncoder.reset` takes the env's reset ``info`` (``map_prior`` and ``robot``,
 nothing else: the fairness boundary) and must be called before the first ``encode``
 (:class:`FlatObservation` and the RL agent do it at every reset).
 
@@ -97,7 +97,7 @@ policy").
 
 Version 5 encodes exactly version 4's vector; what changes is the meaning of the policy's
 output ``u`` (in [-1, 1]^2, as SB3 clips it): the action is
-``clip(route_direction + RESIDUAL_SCALE * u, -1, 1)`` (:meth:`ObservationEncoder.decode_action`,
+``clip(route_direction + RESIDUAL_SCALE * u, -1, 1)`` (:meth:`~dpf_gym.rl.encoder.ObservationEncoder.decode_action`,
 ``RESIDUAL_SCALE`` = 2 so that any action in the box stays reachable), a residual policy
 (Silver et al., "Residual Policy Learning", 2018; Johannink et al., ICRA 2019). Why: a
 version-4 policy has to learn wall avoidance from a 128 cm patch, and on maps it never saw
@@ -108,7 +108,7 @@ reached 15/20 on den312d, 9/20 on room-32-32-4 and 16/20 on the dense blocks, wh
 collision was with a moving body. With ``u = 0`` the policy follows the route, so what it
 has to learn is the correction for the moving bodies, which does not depend on the map.
 Imitation fits ``u`` to ``(expert action - route direction) / RESIDUAL_SCALE``
-(:meth:`ObservationEncoder.encode_label`); ``dpf-gym train`` (PPO) does not take version 5.
+(:meth:`~dpf_gym.rl.encoder.ObservationEncoder.encode_label`); ``dpf-gym train`` (PPO) does not take version 5.
 
 No frame stacking: the observation already carries the robot's and every tracked body's
 velocity, which is what a stack of frames would let the policy infer.

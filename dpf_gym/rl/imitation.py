@@ -13,7 +13,7 @@ drive and asking the expert what it would have done there.
 ## The algorithm
 
 Round 0: the expert drives ``expert_episodes`` episodes per world; every step records the
-student's encoded observation (:class:`~dpf_gym.rl.wrappers.ObservationEncoder`, the same
+student's encoded observation (:class:`~dpf_gym.rl.encoder.ObservationEncoder`, the same
 encoder the ``rl`` agent applies) and the expert's action. Rounds 1..R: the student (the
 deterministic policy mean, clipped like SB3's ``predict``) drives ``round_episodes`` episodes
 per world while the expert, fed the same observations, labels every step; the data are

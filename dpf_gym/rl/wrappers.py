@@ -52,9 +52,9 @@ REPORT_SEED_START = SPLITS["test"].start
 
 
 class FlatObservation(gym.ObservationWrapper):
-    """Gymnasium wrapper applying :class:`ObservationEncoder` to every observation.
+    """Gymnasium wrapper applying :class:`~dpf_gym.rl.encoder.ObservationEncoder` to every observation.
 
-    At every reset it hands the reset ``info`` to :meth:`ObservationEncoder.reset` (version 3
+    At every reset it hands the reset ``info`` to :meth:`~dpf_gym.rl.encoder.ObservationEncoder.reset` (version 3
     reads ``map_prior`` and ``robot`` from it) before encoding the first observation.
     """
 
