@@ -1,5 +1,23 @@
-"""Gymnasium environments of dpf_gym."""
+"""Gymnasium environments of dpf_gym.
 
-from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
+:class:`~dpf_gym.envs.dynamic_grid_env.DynamicGridEnv` is imported when first asked for, so
+that reading the env ids (:mod:`dpf_gym.envs.ids`, which ``import dpf_gym`` does to register
+them) does not load the physics and the sensors.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
 
 __all__ = ["DynamicGridEnv"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "DynamicGridEnv":
+        from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
+
+        return DynamicGridEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
