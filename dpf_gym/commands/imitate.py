@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import sys
 from pathlib import Path
+from typing import Any
 
 from dpf_gym.commands.options import json_object, output_path
 
@@ -33,9 +34,15 @@ def _widths(text: str) -> tuple[int, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from dpf_gym.rl.imitation import ImitationConfig
+    from dpf_gym.rl.imitation_config import ImitationConfig
 
     d = ImitationConfig(env_ids=("x",))
+    _add_fitting_arguments(parser, d)
+    _add_run_arguments(parser, d)
+
+
+def _add_fitting_arguments(parser: argparse.ArgumentParser, d: Any) -> None:
+    """The worlds, the expert, the rounds and their episodes, the fit; ``d``: the defaults."""
     parser.add_argument(
         "--env",
         action="append",
@@ -89,6 +96,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=d.report_episodes,
         help="test episodes per world for the selected model (0: none)",
     )
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser, d: Any) -> None:
+    """Seed, encoder, env overrides, processes, the output folder and resuming."""
     parser.add_argument("--seed", type=int, default=d.seed, help="base seed (train split)")
     parser.add_argument(
         "--encoder-version",
@@ -135,8 +146,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace):
-    """The :class:`~dpf_gym.rl.imitation.ImitationConfig` the parsed flags describe."""
-    from dpf_gym.rl.imitation import ImitationConfig
+    """The :class:`~dpf_gym.rl.imitation_config.ImitationConfig` the parsed flags describe."""
+    from dpf_gym.rl.imitation_config import ImitationConfig
 
     return ImitationConfig(
         env_ids=tuple(args.env or ()),
@@ -165,8 +176,12 @@ def config_from_args(args: argparse.Namespace):
 def resumed_config(args: argparse.Namespace, parser_defaults: argparse.Namespace):
     """``--resume``: the run's recorded configuration, with ``--rounds`` and ``--workers``
     when given. Any other flag given with a value other than the recorded one is refused
-    (:class:`~dpf_gym.rl.imitation.ImitationConfigError`), as is ``--env``."""
-    from dpf_gym.rl.imitation import RESUMABLE_FIELDS, ImitationConfigError, recorded_config
+    (:class:`~dpf_gym.rl.imitation_config.ImitationConfigError`), as is ``--env``."""
+    from dpf_gym.rl.imitation_config import (
+        RESUMABLE_FIELDS,
+        ImitationConfigError,
+        recorded_config,
+    )
 
     if args.env:
         raise ImitationConfigError(
@@ -196,7 +211,8 @@ def resumed_config(args: argparse.Namespace, parser_defaults: argparse.Namespace
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpf_gym.rl.imitation import ImitationConfigError, imitate
+    from dpf_gym.rl.imitation import imitate
+    from dpf_gym.rl.imitation_config import ImitationConfigError
 
     try:
         if args.resume:

@@ -22,6 +22,13 @@ HELP = "train a PPO or SAC baseline on a dpf_gym env (SB3; needs `pip install dp
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    _add_run_arguments(parser)
+    _add_training_arguments(parser)
+    _add_model_arguments(parser)
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The worlds, the algorithm, the run size, the seed and the output folder."""
     parser.add_argument(
         "--env",
         required=True,
@@ -45,6 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("auto", "dummy", "subproc"),
         help="auto: SubprocVecEnv when --n-envs > 1, else DummyVecEnv",
     )
+
+
+def _add_training_arguments(parser: argparse.ArgumentParser) -> None:
+    """Env overrides, hyperparameters and the training-only reward shaping."""
     parser.add_argument(
         "--env-kwargs",
         type=json_object,
@@ -94,6 +105,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=10.0,
         help="surface gap at the closest approach below which it counts as risky (cm)",
     )
+
+
+def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The encoder, the evaluations, continuing a run, and what is printed."""
     parser.add_argument(
         "--encoder-version",
         type=int,
@@ -126,12 +141,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dpf_gym.rl.training import (
-        TrainConfigError,
-        check_out_dir,
-        train,
-        validate_config,
-    )
+    from dpf_gym.rl.train_config import TrainConfigError
+    from dpf_gym.rl.train_validation import validate_config
+    from dpf_gym.rl.training import check_out_dir, train
 
     env_ids = [_registered_id(env_id) for env_id in args.env]
     out = args.out
@@ -169,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
 def _registered_id(env_id: str) -> str:
     """``Static300x150-v0`` -> ``dpf_gym/Static300x150-v0``, as ``compare`` and ``imitate``
     read a plain id; anything else (a full id, a spec with options, a typo) is left for
-    :func:`~dpf_gym.rl.training.validate_config` to accept or refuse by name."""
+    :func:`~dpf_gym.rl.train_validation.validate_config` to accept or refuse by name."""
     from dpf_gym.evaluation.env_specs import EnvSpecError, split_env_spec
 
     try:
@@ -180,10 +192,10 @@ def _registered_id(env_id: str) -> str:
 
 
 def config_from_args(args: argparse.Namespace, init_from: str | None = None):
-    """The :class:`~dpf_gym.rl.training.TrainConfig` the parsed flags describe (its
+    """The :class:`~dpf_gym.rl.train_config.TrainConfig` the parsed flags describe (its
     ``command_line()`` parses back to an equal one); ``init_from`` overrides ``--init-from``
     (``--resume`` continues ``--out``)."""
-    from dpf_gym.rl.training import TrainConfig
+    from dpf_gym.rl.train_config import TrainConfig
 
     env_ids = [_registered_id(env_id) for env_id in args.env]
     return TrainConfig(

@@ -6,9 +6,26 @@
 observation call, metrics), ``reward`` (reward terms, stuck rule), ``privileged`` (the
 oracles' channel), ``display`` (rendering glue). ``scenario_env`` makes envs from YAML
 files, ``guard`` refuses steps after an episode ended, ``heuristic`` and ``rendering_io``
-play and record episodes.
+play and record episodes; ``specs`` reads env specs and ``ids`` lists the registered ids.
+
+:class:`~dpf_gym.envs.dynamic_grid_env.DynamicGridEnv` is imported when first asked for, so
+that reading the env ids (:mod:`dpf_gym.envs.ids`, which ``import dpf_gym`` does to register
+them) does not load the physics and the sensors.
 """
 
-from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
 
 __all__ = ["DynamicGridEnv"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "DynamicGridEnv":
+        from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
+
+        return DynamicGridEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
