@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -168,11 +168,7 @@ def make_figures(
     Traced episodes use the plan's first seed, so they replay episodes of ``records.csv``;
     a replay that differs from its record is reported as a warning (non-determinism).
     """
-    import math
-
     from dpf_gym.evaluation import plots
-    from dpf_gym.evaluation.animation import save_gif
-    from dpf_gym.evaluation.trace import trace_episode
 
     by_key = {r.key: r for r in records}
     figures: list[tuple[str, str]] = []
@@ -189,8 +185,39 @@ def make_figures(
             )
 
     static_env, dynamic_env, showcase = _figure_targets(plan)
+    figures += _static_figures(plan, static_env, seed, check, out_dir)
+    if showcase is not None:
+        figures += _showcase_figures(
+            dynamic_env,
+            showcase,
+            seed,
+            by_key.get((dynamic_env, showcase, seed)),
+            check,
+            out_dir,
+            gif_frames,
+        )
+    for env_id in plan.env_ids:
+        if not plan.agents_by_env[env_id]:
+            continue
+        name = f"metrics_{env_slug(env_id)}.png"
+        plots.plot_metric_boxes(records, env_id, out_dir / name)
+        figures.append((name, f"Metrics per agent on {env_id}"))
+    return figures, warnings
+
+
+def _static_figures(
+    plan: ComparePlan,
+    static_env: str,
+    seed: int,
+    check: Callable[[Any], None],
+    out_dir: Path,
+) -> list[tuple[str, str]]:
+    """Fig. 7 (every agent's paths on the static env) and Fig. 4 (its potential field)."""
+    from dpf_gym.evaluation import plots
+    from dpf_gym.evaluation.trace import trace_episode
+
+    figures: list[tuple[str, str]] = []
     static_slug = env_slug(static_env)
-    dynamic_slug = env_slug(dynamic_env)
     traces = {}
     for agent in plan.agents_by_env[static_env]:
         traces[agent] = trace_episode(
@@ -209,36 +236,50 @@ def make_figures(
         figures.append(
             (name, f"Fig. 4: potential field of the static map of {static_env} (2-D and 3-D)")
         )
-    if showcase is not None:
-        stored = by_key.get((dynamic_env, showcase, seed))
-        steps = stored.steps if stored is not None else 1000
-        every = max(1, math.ceil(steps / gif_frames))
-        trace = trace_episode(
-            dynamic_env,
-            showcase,
-            seed,
-            agent_params=agent_params_for(showcase, dynamic_env),
-            frame_every=every,
-        )
-        check(trace)
-        name = f"fig5_heatmap_{dynamic_slug}.png"
-        plots.plot_potential_heatmap(trace, out_dir / name)
-        figures.append(
-            (name, f"Fig. 5: potential heat map with the perceived moving obstacles, {dynamic_env}")
-        )
-        name = f"fig8_snapshots_{file_slug(showcase)}_{dynamic_slug}.png"
-        plots.plot_snapshots(trace, out_dir / name)
-        figures.append((name, f"Fig. 8: snapshots of {showcase} on {dynamic_env}, seed {seed}"))
-        name = f"episode_{file_slug(showcase)}_{dynamic_slug}.gif"
-        save_gif(trace.frames, out_dir / name, max_frames=gif_frames)
-        figures.append((name, f"One {showcase} episode on {dynamic_env}, seed {seed} (animated)"))
-    for env_id in plan.env_ids:
-        if not plan.agents_by_env[env_id]:
-            continue
-        name = f"metrics_{env_slug(env_id)}.png"
-        plots.plot_metric_boxes(records, env_id, out_dir / name)
-        figures.append((name, f"Metrics per agent on {env_id}"))
-    return figures, warnings
+    return figures
+
+
+def _showcase_figures(
+    dynamic_env: str,
+    showcase: str,
+    seed: int,
+    stored: EpisodeRecord | None,
+    check: Callable[[Any], None],
+    out_dir: Path,
+    gif_frames: int,
+) -> list[tuple[str, str]]:
+    """Fig. 5 (heat map), Fig. 8 (snapshots) and an animation of one showcase episode on the
+    dynamic env; ``stored`` is its record, whose step count sets the animation's stride."""
+    import math
+
+    from dpf_gym.evaluation import plots
+    from dpf_gym.evaluation.animation import save_gif
+    from dpf_gym.evaluation.trace import trace_episode
+
+    figures: list[tuple[str, str]] = []
+    dynamic_slug = env_slug(dynamic_env)
+    steps = stored.steps if stored is not None else 1000
+    every = max(1, math.ceil(steps / gif_frames))
+    trace = trace_episode(
+        dynamic_env,
+        showcase,
+        seed,
+        agent_params=agent_params_for(showcase, dynamic_env),
+        frame_every=every,
+    )
+    check(trace)
+    name = f"fig5_heatmap_{dynamic_slug}.png"
+    plots.plot_potential_heatmap(trace, out_dir / name)
+    figures.append(
+        (name, f"Fig. 5: potential heat map with the perceived moving obstacles, {dynamic_env}")
+    )
+    name = f"fig8_snapshots_{file_slug(showcase)}_{dynamic_slug}.png"
+    plots.plot_snapshots(trace, out_dir / name)
+    figures.append((name, f"Fig. 8: snapshots of {showcase} on {dynamic_env}, seed {seed}"))
+    name = f"episode_{file_slug(showcase)}_{dynamic_slug}.gif"
+    save_gif(trace.frames, out_dir / name, max_frames=gif_frames)
+    figures.append((name, f"One {showcase} episode on {dynamic_env}, seed {seed} (animated)"))
+    return figures
 
 
 def run_compare(
@@ -298,6 +339,44 @@ def run_compare(
         figure_list, warnings = make_figures(plan, records, out_dir)
         timings["figures"] = time.perf_counter() - figures_started
     timings["total"] = time.perf_counter() - started
+    files = _write_summary_and_report(
+        plan,
+        out_dir,
+        records,
+        summary,
+        paired,
+        facts,
+        notes,
+        figure_list,
+        warnings,
+        timings,
+        workers,
+        done_before,
+    )
+    result = CompareResult(plan, records, summary, notes, files, timings, paired)
+    print_report(result, console, workers)
+    for warning in warnings:
+        console.print(f"[yellow]warning:[/] {warning}")
+    return result
+
+
+def _write_summary_and_report(
+    plan: ComparePlan,
+    out_dir: Path,
+    records: Sequence[EpisodeRecord],
+    summary: dict[str, Any],
+    paired: dict[str, Any],
+    facts: dict[str, dict[str, Any]],
+    notes: dict[str, list[str]],
+    figure_list: list[tuple[str, str]],
+    warnings: list[str],
+    timings: dict[str, float],
+    workers: int,
+    done_before: int,
+) -> dict[str, Path]:
+    """Write ``summary.json`` and ``report.md``; returns every file of the run by name."""
+    from dpf_gym.evaluation import oracle_join, report
+
     files = {
         "records": out_dir / RECORDS_NAME,
         "config": out_dir / CONFIG_NAME,
@@ -328,11 +407,7 @@ def run_compare(
     if warnings:
         markdown += "\n## Warnings\n\n" + "\n".join(f"- {w}" for w in warnings) + "\n"
     files["report"].write_text(markdown)
-    result = CompareResult(plan, records, summary, notes, files, timings, paired)
-    print_report(result, console, workers)
-    for warning in warnings:
-        console.print(f"[yellow]warning:[/] {warning}")
-    return result
+    return files
 
 
 def print_report(result: CompareResult, console: Any, workers: int) -> None:

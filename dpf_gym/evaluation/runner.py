@@ -104,54 +104,79 @@ def run_episode(
         agent = make_agent(
             agent_name, env.observation_space, env.action_space, **(agent_params or {})
         )
-        observation, info = env.reset(seed=seed)
-        plan_time = 0.0
-        started = time.perf_counter()
-        agent.reset(observation, agent_reset_info(info, agent))
-        plan_time += time.perf_counter() - started
-        shortest = float(info["metrics"]["shortest_length_cm"])
-        if on_step is not None:
-            on_step(env, agent, observation, info)
-        while True:
-            started = time.perf_counter()
-            action, _ = agent.predict(observation, deterministic=True)
-            plan_time += time.perf_counter() - started
-            observation, _reward, terminated, truncated, info = env.step(action)
-            if on_step is not None:
-                on_step(env, agent, observation, info)
-            if terminated or truncated:
-                break
-        metrics = info["metrics"]
-        outcome = metrics["outcome"]
-        if not terminated and outcome != "stuck":
-            outcome = "timeout"
-        stats = agent.stats()
-        return EpisodeRecord(
-            agent=agent_name,
-            env_id=env_id,
-            seed=int(seed),
-            outcome=outcome,
-            path_length_cm=float(metrics["path_length_cm"]),
-            shortest_length_cm=shortest,
-            travel_time_s=float(metrics["travel_time_s"]),
-            plan_time_s=float(plan_time),
-            plan_time_offline_s=float(stats.get("plan_time_offline_s", 0.0)),
-            plan_time_online_s=float(plan_time - stats.get("plan_time_offline_s", 0.0)),
-            plan_cpu_s=float(stats.get("plan_cpu_s", 0.0)),
-            nodes_expanded=int(stats.get("nodes_expanded", 0)),
-            switches=int(stats.get("switches", 0)),
-            switches_link=int(stats.get("switches_link", 0)),
-            replans=int(stats.get("replans", 0)),
-            collisions=int(metrics["collisions"]),
-            min_clearance_cm=float(metrics["min_clearance_cm"]),
-            mean_clearance_cm=float(metrics["mean_clearance_cm"]),
-            smoothness=float(metrics["smoothness"]),
-            steps=int(metrics["steps"]),
-            **_oracle_fields(stats, outcome, float(metrics["travel_time_s"])),
+        terminated, info, shortest, plan_time = _play(env, agent, seed, on_step)
+        return _record(
+            agent_name, env_id, seed, agent.stats(), terminated, info, shortest, plan_time
         )
     finally:
         if own_env:
             env.close()
+
+
+def _play(
+    env: gym.Env, agent: Any, seed: int, on_step: StepCallback | None
+) -> tuple[bool, dict[str, Any], float, float]:
+    """Reset and step until the env ends the episode, timing the agent's ``reset`` and
+    ``predict``: (terminated, the last info, the static shortest path at reset in cm, the
+    planning wall time in s)."""
+    observation, info = env.reset(seed=seed)
+    plan_time = 0.0
+    started = time.perf_counter()
+    agent.reset(observation, agent_reset_info(info, agent))
+    plan_time += time.perf_counter() - started
+    shortest = float(info["metrics"]["shortest_length_cm"])
+    if on_step is not None:
+        on_step(env, agent, observation, info)
+    while True:
+        started = time.perf_counter()
+        action, _ = agent.predict(observation, deterministic=True)
+        plan_time += time.perf_counter() - started
+        observation, _reward, terminated, truncated, info = env.step(action)
+        if on_step is not None:
+            on_step(env, agent, observation, info)
+        if terminated or truncated:
+            break
+    return terminated, info, shortest, plan_time
+
+
+def _record(
+    agent_name: str,
+    env_id: str,
+    seed: int,
+    stats: dict[str, Any],
+    terminated: bool,
+    info: dict[str, Any],
+    shortest: float,
+    plan_time: float,
+) -> EpisodeRecord:
+    """The episode's record from the env's last info and the agent's stats."""
+    metrics = info["metrics"]
+    outcome = metrics["outcome"]
+    if not terminated and outcome != "stuck":
+        outcome = "timeout"
+    return EpisodeRecord(
+        agent=agent_name,
+        env_id=env_id,
+        seed=int(seed),
+        outcome=outcome,
+        path_length_cm=float(metrics["path_length_cm"]),
+        shortest_length_cm=shortest,
+        travel_time_s=float(metrics["travel_time_s"]),
+        plan_time_s=float(plan_time),
+        plan_time_offline_s=float(stats.get("plan_time_offline_s", 0.0)),
+        plan_time_online_s=float(plan_time - stats.get("plan_time_offline_s", 0.0)),
+        plan_cpu_s=float(stats.get("plan_cpu_s", 0.0)),
+        nodes_expanded=int(stats.get("nodes_expanded", 0)),
+        switches=int(stats.get("switches", 0)),
+        switches_link=int(stats.get("switches_link", 0)),
+        replans=int(stats.get("replans", 0)),
+        collisions=int(metrics["collisions"]),
+        min_clearance_cm=float(metrics["min_clearance_cm"]),
+        mean_clearance_cm=float(metrics["mean_clearance_cm"]),
+        smoothness=float(metrics["smoothness"]),
+        steps=int(metrics["steps"]),
+        **_oracle_fields(stats, outcome, float(metrics["travel_time_s"])),
+    )
 
 
 def _oracle_fields(stats: dict[str, Any], outcome: str, travel_time_s: float) -> dict[str, Any]:

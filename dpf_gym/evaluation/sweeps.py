@@ -183,13 +183,6 @@ def run_sweep(
         figure_list = make_sweep_figures(plan, cells, out_dir)
         timings["figures"] = time.perf_counter() - figures_started
     timings["total"] = time.perf_counter() - started
-    files = {
-        "records": out_dir / RECORDS_NAME,
-        "config": out_dir / CONFIG_NAME,
-        "summary": out_dir / "summary.json",
-        "report": out_dir / "report.md",
-    }
-    files.update({name: out_dir / name for name, _ in figure_list})
     run_facts = {
         "backend": runner.name,
         "workers": runner.workers,
@@ -197,17 +190,7 @@ def run_sweep(
         "episodes_resumed": done_before,
         "wall_time_s": timings,
     }
-    payload = {
-        "config": plan.to_json(),
-        "skipped": plan.skipped,
-        **run_facts,
-        "figures": [name for name, _ in figure_list],
-        "cells": cells,
-    }
-    files["summary"].write_text(json.dumps(jsonable(payload), indent=2) + "\n")
-    files["report"].write_text(
-        sweep_report.render_sweep_markdown(plan, cells, figure_list, run_facts)
-    )
+    files = _write_summary_and_report(plan, out_dir, cells, figure_list, run_facts)
     result = SweepResult(plan, records, cells, files, timings, runner.name, runner.workers)
     console.print(sweep_report.success_table(plan, cells).to_rich())
     console.print(
@@ -219,6 +202,37 @@ def run_sweep(
         soft_wrap=True,  # one line whatever the width: status lines are grepped in logs
     )
     return result
+
+
+def _write_summary_and_report(
+    plan: SweepPlan,
+    out_dir: Path,
+    cells: list[dict[str, Any]],
+    figure_list: list[tuple[str, str]],
+    run_facts: dict[str, Any],
+) -> dict[str, Path]:
+    """Write ``summary.json`` and ``report.md``; returns every file of the run by name."""
+    from dpf_gym.evaluation import sweep_report
+
+    files = {
+        "records": out_dir / RECORDS_NAME,
+        "config": out_dir / CONFIG_NAME,
+        "summary": out_dir / "summary.json",
+        "report": out_dir / "report.md",
+    }
+    files.update({name: out_dir / name for name, _ in figure_list})
+    payload = {
+        "config": plan.to_json(),
+        "skipped": plan.skipped,
+        **run_facts,
+        "figures": [name for name, _ in figure_list],
+        "cells": cells,
+    }
+    files["summary"].write_text(json.dumps(jsonable(payload), indent=2) + "\n")
+    files["report"].write_text(
+        sweep_report.render_sweep_markdown(plan, cells, figure_list, run_facts)
+    )
+    return files
 
 
 def sweep(

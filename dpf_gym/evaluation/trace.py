@@ -74,6 +74,27 @@ def overlay_from_stats(stats: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in overlay.items() if v is not None and len(v) > 0}
 
 
+def _perceived(
+    observation: dict[str, Any], position: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The perceived moving obstacles of an observation: absolute positions, velocities,
+    radii."""
+    mask = np.asarray(observation["obstacles_mask"]) > 0.5
+    return (
+        position + np.asarray(observation["obstacles_rel_pos"], dtype=np.float64)[mask],
+        np.asarray(observation["obstacles_vel"], dtype=np.float64)[mask],
+        np.asarray(observation["obstacles_radius"], dtype=np.float64)[mask],
+    )
+
+
+def _final_stats(agent: Any) -> dict[str, Any]:
+    """The agent's stats at the episode's end, its plan copied."""
+    final = agent.stats()
+    last_stats = {k: v for k, v in final.items() if k not in _PLAN_KEYS}
+    last_stats.update(_copy_plan(final))
+    return last_stats
+
+
 def trace_episode(
     env_id: str,
     agent: str,
@@ -122,14 +143,7 @@ def trace_episode(
             state["first_plan"] = _copy_plan(stats)
         position = np.asarray(observation["position"], dtype=np.float64)
         positions.append(position)
-        mask = np.asarray(observation["obstacles_mask"]) > 0.5
-        obstacles.append(
-            (
-                position + np.asarray(observation["obstacles_rel_pos"], dtype=np.float64)[mask],
-                np.asarray(observation["obstacles_vel"], dtype=np.float64)[mask],
-                np.asarray(observation["obstacles_radius"], dtype=np.float64)[mask],
-            )
-        )
+        obstacles.append(_perceived(observation, position))
         switched = int(stats.get("switches", 0)) > state["switches"]
         if switched:
             switch_steps.append(step)
@@ -141,11 +155,7 @@ def trace_episode(
         record = run_episode(
             env_id, agent, seed, agent_params=agent_params, on_step=on_step, env=env
         )
-        last_stats: dict[str, Any] = {}
-        if "agent" in state:
-            final = state["agent"].stats()
-            last_stats = {k: v for k, v in final.items() if k not in _PLAN_KEYS}
-            last_stats.update(_copy_plan(final))
+        last_stats = _final_stats(state["agent"]) if "agent" in state else {}
         # the last frame (the episode's end) unless it was just rendered
         if frame_every and (not frames or frames[-1].step != state["step"]):
             render(state["step"], last_stats)
