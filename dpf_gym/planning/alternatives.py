@@ -47,13 +47,11 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from dpf_gym.planning.search import _as_cell, descend_into, distance_field
-from dpf_gym.planning.smoothing import (
-    _segment_free_cells,
-    _shortcut_kernel,
-    polyline_length,
-    resample_polyline,
-)
+from dpf_gym.planning.overlap import _length, _shared_fraction, path_overlap, polyline_distances
+from dpf_gym.planning.path_net import PathNet, build_path_net
+from dpf_gym.planning.search import _as_cell, distance_field
+from dpf_gym.planning.search_kernels import descend_into
+from dpf_gym.planning.smoothing import _segment_free_cells, _shortcut_kernel, polyline_length
 
 __all__ = [
     "CandidateSet",
@@ -91,66 +89,7 @@ class CandidateSet:
     backward_field: np.ndarray = field(repr=False)
 
 
-@dataclass(frozen=True)
-class PathNet:
-    """Connection links between candidate paths.
-
-    Attributes:
-        from_path, to_path: ``(L,)`` int: the path each link leaves and joins.
-        from_arc_cm, to_arc_cm: ``(L,)`` arc length of each end along its path.
-        from_cm, to_cm: ``(L, 2)`` the link's end points.
-        length_cm: ``(L,)`` link length.
-    """
-
-    from_path: np.ndarray
-    to_path: np.ndarray
-    from_arc_cm: np.ndarray
-    to_arc_cm: np.ndarray
-    from_cm: np.ndarray
-    to_cm: np.ndarray
-    length_cm: np.ndarray
-
-    @property
-    def count(self) -> int:
-        return int(self.from_path.shape[0])
-
-    def polylines(self) -> list[np.ndarray]:
-        """Each link as a ``(2, 2)`` polyline (for a renderer)."""
-        return list(np.stack([self.from_cm, self.to_cm], axis=1))
-
-    def connected(self, n_paths: int) -> bool:
-        """Whether the graph with the paths as nodes and the links as edges is connected."""
-        parent = list(range(n_paths))
-
-        def find(i: int) -> int:
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        for a, b in zip(self.from_path.tolist(), self.to_path.tolist()):
-            parent[find(a)] = find(b)
-        return len({find(i) for i in range(n_paths)}) <= 1
-
-
 # --------------------------------------------------------------------------- kernels
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _segment_projection(px: float, py: float, polyline: np.ndarray, j: int):
-    """Squared distance from a point to segment ``j`` of a polyline, and the segment
-    parameter ``t`` in [0, 1] of the nearest point."""
-    ax = polyline[j, 0]
-    ay = polyline[j, 1]
-    dx = polyline[j + 1, 0] - ax
-    dy = polyline[j + 1, 1] - ay
-    seg2 = dx * dx + dy * dy
-    t = 0.0
-    if seg2 > 0.0:
-        t = min(max(((px - ax) * dx + (py - ay) * dy) / seg2, 0.0), 1.0)
-    qx = ax + t * dx - px
-    qy = ay + t * dy - py
-    return qx * qx + qy * qy, t
 
 
 #: stand-in for "no extra cost" in the shared descent kernel
@@ -234,39 +173,6 @@ def _via_path(
             ):
                 ok = False
     return path, via, ok
-
-
-@njit(cache=True, nogil=True)
-def polyline_distances(points: np.ndarray, polyline: np.ndarray):
-    """Distance from each point to a polyline, and the arc length of the nearest point.
-
-    Returns ``(distance (N,), arc (N,))``.
-    """
-    n = points.shape[0]
-    m = polyline.shape[0]
-    distance = np.full(n, np.inf)
-    arc_out = np.zeros(n)
-    cum = np.zeros(m)
-    for j in range(1, m):
-        cum[j] = cum[j - 1] + math.hypot(
-            polyline[j, 0] - polyline[j - 1, 0], polyline[j, 1] - polyline[j - 1, 1]
-        )
-    for i in range(n):
-        px = points[i, 0]
-        py = points[i, 1]
-        if m == 1:
-            distance[i] = math.hypot(px - polyline[0, 0], py - polyline[0, 1])
-            continue
-        best = np.inf
-        best_arc = 0.0
-        for j in range(m - 1):
-            d2, t = _segment_projection(px, py, polyline, j)
-            if d2 < best:
-                best = d2
-                best_arc = cum[j] + t * (cum[j + 1] - cum[j])
-        distance[i] = math.sqrt(best)
-        arc_out[i] = best_arc
-    return distance, arc_out
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -419,101 +325,6 @@ def _select_kernel(
     return polylines, via_out, traces
 
 
-# --------------------------------------------------------------------------- helpers
-
-
-@njit(cache=True, nogil=True)
-def _length(polyline: np.ndarray) -> float:
-    total = 0.0
-    for k in range(polyline.shape[0] - 1):
-        total += math.hypot(
-            polyline[k + 1, 0] - polyline[k, 0], polyline[k + 1, 1] - polyline[k, 1]
-        )
-    return total
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _within_tube(px: float, py: float, polyline: np.ndarray, tube: float) -> bool:
-    """Whether the point lies within ``tube`` of the polyline (distance to its nearest
-    segment), stopping at the first segment within the tube and skipping segments whose
-    bounding box is farther than the tube.
-
-    The same answer bit for bit: sqrt is monotone, so ``sqrt(min d2) <= tube`` holds exactly
-    when some segment has ``sqrt(d2) <= tube``; a skipped segment is more than ``tube`` (plus
-    a slack far above rounding) away along x or y.
-    """
-    m = polyline.shape[0]
-    if m == 1:
-        dx = px - polyline[0, 0]
-        dy = py - polyline[0, 1]
-        return math.sqrt(dx * dx + dy * dy) <= tube
-    reach = tube + 1e-6
-    for j in range(m - 1):
-        ax = polyline[j, 0]
-        bx = polyline[j + 1, 0]
-        if px < min(ax, bx) - reach or px > max(ax, bx) + reach:
-            continue
-        ay = polyline[j, 1]
-        by = polyline[j + 1, 1]
-        if py < min(ay, by) - reach or py > max(ay, by) + reach:
-            continue
-        d2, _ = _segment_projection(px, py, polyline, j)
-        if math.sqrt(d2) <= tube:
-            return True
-    return False
-
-
-@njit(cache=True, nogil=True)
-def _shared_fraction(
-    a: np.ndarray, b: np.ndarray, tube: float, spacing: float, stop_above: float = 2.0
-) -> float:
-    """Fraction of polyline ``a``'s length that lies within ``tube`` of polyline ``b``.
-
-    ``a`` is walked in pieces of at most ``spacing``; a piece counts as shared by halves,
-    one half per end point within the tube (trapezoid rule). The walk stops early, returning
-    a value above ``stop_above``, as soon as the shared part exceeds that fraction.
-    """
-    total = _length(a)
-    if total <= 0.0:
-        return 1.0
-    limit = stop_above * total
-    shared = 0.0
-    for i in range(a.shape[0] - 1):
-        ax = a[i, 0]
-        ay = a[i, 1]
-        dx = a[i + 1, 0] - ax
-        dy = a[i + 1, 1] - ay
-        seg = math.hypot(dx, dy)
-        if seg <= 0.0:
-            continue
-        n = max(int(math.ceil(seg / spacing)), 1)
-        piece = seg / n
-        inside_prev = _within_tube(ax, ay, b, tube)
-        for k in range(1, n + 1):
-            inside = _within_tube(ax + dx * k / n, ay + dy * k / n, b, tube)
-            if inside_prev:
-                shared += 0.5 * piece
-            if inside:
-                shared += 0.5 * piece
-            inside_prev = inside
-        if shared > limit:
-            return shared / total
-    return shared / total
-
-
-def path_overlap(
-    a_cm: np.ndarray, b_cm: np.ndarray, tube_cm: float, spacing_cm: float = 1.0
-) -> float:
-    """Overlap of two polylines: the larger of the fractions of each path's length that
-    runs within ``tube_cm`` of the other (1 for identical paths, 0 for disjoint ones)."""
-    a = np.ascontiguousarray(np.reshape(a_cm, (-1, 2)), dtype=np.float64)
-    b = np.ascontiguousarray(np.reshape(b_cm, (-1, 2)), dtype=np.float64)
-    return max(
-        float(_shared_fraction(a, b, float(tube_cm), float(spacing_cm))),
-        float(_shared_fraction(b, a, float(tube_cm), float(spacing_cm))),
-    )
-
-
 # --------------------------------------------------------------------------- public API
 
 
@@ -585,44 +396,100 @@ def candidate_paths(
     Raises:
         ValueError: the goal is unreachable from the start, or a bad argument.
     """
-    if n_alternatives < 0:
-        raise ValueError(f"n_alternatives={n_alternatives!r} must be >= 0")
-    if max_stretch < 1.0:
-        raise ValueError(f"max_stretch={max_stretch!r} must be >= 1")
-    if not 0.0 <= max_overlap <= 1.0:
-        raise ValueError(f"max_overlap={max_overlap!r} must be in [0, 1]")
-    free = np.ascontiguousarray(free, dtype=np.bool_)
-    resolution = float(map_prior["resolution_cm"])
-    origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
-    start = _as_cell("start", start, free)
-    goal = _as_cell("goal", goal, free)
-    centre = lambda rc: origin + (np.array([rc[1], rc[0]], dtype=np.float64) + 0.5) * resolution  # noqa: E731
-    start_xy = centre(start) if start_cm is None else np.asarray(start_cm, dtype=np.float64)
-    goal_xy = centre(goal) if goal_cm is None else np.asarray(goal_cm, dtype=np.float64)
+    _check_bounds(n_alternatives, max_stretch, max_overlap)
+    query = _Query.solve(free, start, goal, map_prior, start_cm, goal_cm)
+    polylines, via_list = _select(
+        query,
+        n_alternatives,
+        max_stretch,
+        max_overlap,
+        tube_cm,
+        consume_cm,
+        via_spacing_cm,
+        local_window_cm,
+        local_window_fraction,
+        local_slack,
+        max_traces,
+    )
+    return _candidate_set(polylines, via_list, query)
 
-    forward, n_forward, backward, n_backward = _two_fields(free, start, goal)
-    shortest_cost = float(backward[start])
-    if not math.isfinite(shortest_cost):
-        raise ValueError(f"goal {goal} is unreachable from start {start} on the grid")
-    # Via lattice, in increasing via cost.
+
+@dataclass(frozen=True)
+class _Query:
+    """One start-goal query on the grid, with its two Dijkstra fields."""
+
+    free: np.ndarray
+    start: tuple[int, int]
+    goal: tuple[int, int]
+    #: the exact end points in (fractional) cells
+    start_cells: np.ndarray
+    goal_cells: np.ndarray
+    origin: np.ndarray
+    resolution: float
+    forward: np.ndarray
+    backward: np.ndarray
+    nodes_expanded: int
+    shortest_cost: float
+
+    @classmethod
+    def solve(
+        cls,
+        free: np.ndarray,
+        start: Sequence[int],
+        goal: Sequence[int],
+        map_prior: Mapping[str, Any],
+        start_cm: np.ndarray | None,
+        goal_cm: np.ndarray | None,
+    ) -> _Query:
+        """Check the cells and compute both fields; ValueError if the goal is unreachable."""
+        free = np.ascontiguousarray(free, dtype=np.bool_)
+        resolution = float(map_prior["resolution_cm"])
+        origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
+        start = _as_cell("start", start, free)
+        goal = _as_cell("goal", goal, free)
+        centre = lambda rc: origin + (np.array([rc[1], rc[0]], dtype=np.float64) + 0.5) * resolution  # noqa: E731
+        start_xy = centre(start) if start_cm is None else np.asarray(start_cm, dtype=np.float64)
+        goal_xy = centre(goal) if goal_cm is None else np.asarray(goal_cm, dtype=np.float64)
+        forward, n_forward, backward, n_backward = _two_fields(free, start, goal)
+        shortest_cost = float(backward[start])
+        if not math.isfinite(shortest_cost):
+            raise ValueError(f"goal {goal} is unreachable from start {start} on the grid")
+        to_cells = lambda xy: (np.asarray(xy, dtype=np.float64) - origin) / resolution  # noqa: E731
+        return cls(
+            free, start, goal, to_cells(start_xy), to_cells(goal_xy), origin, resolution,
+            forward, backward, int(n_forward + n_backward), shortest_cost,
+        )  # fmt: skip
+
+
+def _select(
+    query: _Query,
+    n_alternatives: int,
+    max_stretch: float,
+    max_overlap: float,
+    tube_cm: float,
+    consume_cm: float | None,
+    via_spacing_cm: float,
+    local_window_cm: float,
+    local_window_fraction: float,
+    local_slack: float,
+    max_traces: int,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The selection kernel over the via lattice (in increasing via cost): the accepted
+    polylines in cells and their via cells."""
+    resolution = query.resolution
+    shortest_cost = query.shortest_cost
     step = max(int(round(via_spacing_cm / resolution)), 1)
     offset = step // 2
-    rows = np.arange(offset, free.shape[0], step)
-    cols = np.arange(offset, free.shape[1], step)
-    total = forward[np.ix_(rows, cols)] + backward[np.ix_(rows, cols)]
-    ok = np.isfinite(total) & (total <= max_stretch * shortest_cost)
-    lattice_i, lattice_j = np.nonzero(ok)
-    order = np.argsort(total[lattice_i, lattice_j], kind="stable")
-    lattice_i = np.ascontiguousarray(lattice_i[order])
-    lattice_j = np.ascontiguousarray(lattice_j[order])
-    to_cells = lambda xy: (np.asarray(xy, dtype=np.float64) - origin) / resolution  # noqa: E731
+    rows, cols, ok, lattice_i, lattice_j = _via_lattice(
+        query.forward, query.backward, step, offset, max_stretch * shortest_cost
+    )
     polylines, via_list, _traces = _select_kernel(
-        forward,
-        backward,
-        free,
-        np.array(start, dtype=np.int64),
-        to_cells(start_xy),
-        to_cells(goal_xy),
+        query.forward,
+        query.backward,
+        query.free,
+        np.array(query.start, dtype=np.int64),
+        query.start_cells,
+        query.goal_cells,
         np.ascontiguousarray(rows[lattice_i]),
         np.ascontiguousarray(cols[lattice_j]),
         ok.copy(),
@@ -640,138 +507,56 @@ def candidate_paths(
         max(1.0, 1.0 / resolution),
         int(max_traces),
     )
+    return polylines, via_list
+
+
+def _check_bounds(n_alternatives: int, max_stretch: float, max_overlap: float) -> None:
+    if n_alternatives < 0:
+        raise ValueError(f"n_alternatives={n_alternatives!r} must be >= 0")
+    if max_stretch < 1.0:
+        raise ValueError(f"max_stretch={max_stretch!r} must be >= 1")
+    if not 0.0 <= max_overlap <= 1.0:
+        raise ValueError(f"max_overlap={max_overlap!r} must be in [0, 1]")
+
+
+def _via_lattice(
+    forward: np.ndarray, backward: np.ndarray, step: int, offset: int, max_cost: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The lattice of via candidates, ``step`` cells apart from ``offset``: its rows and
+    columns, which of its cells are within ``max_cost`` (via cost ``f + b``), and the
+    lattice indices of those, in increasing via cost."""
+    rows = np.arange(offset, forward.shape[0], step)
+    cols = np.arange(offset, forward.shape[1], step)
+    total = forward[np.ix_(rows, cols)] + backward[np.ix_(rows, cols)]
+    ok = np.isfinite(total) & (total <= max_cost)
+    lattice_i, lattice_j = np.nonzero(ok)
+    order = np.argsort(total[lattice_i, lattice_j], kind="stable")
+    lattice_i = np.ascontiguousarray(lattice_i[order])
+    lattice_j = np.ascontiguousarray(lattice_j[order])
+    return rows, cols, ok, lattice_i, lattice_j
+
+
+def _candidate_set(
+    polylines: Sequence[np.ndarray], via_list: Sequence[np.ndarray], query: _Query
+) -> CandidateSet:
+    """The selected paths (in cells) as a :class:`CandidateSet` in cm."""
+    origin, resolution = query.origin, query.resolution
+    forward, backward = query.forward, query.backward
     paths = [origin + np.asarray(p) * resolution for p in polylines]
     vias = [tuple(v) for v in via_list]
     lengths = [polyline_length(p) for p in paths]
     costs = [
-        shortest_cost * resolution
+        query.shortest_cost * resolution
         if v[0] < 0
         else (forward[v[0], v[1]] + backward[v[0], v[1]]) * resolution
         for v in vias
     ]
-
     return CandidateSet(
         paths_cm=tuple(paths),
         grid_costs_cm=np.array(costs),
         lengths_cm=np.array(lengths),
         via_cells=np.array(vias, dtype=np.int64).reshape(-1, 2),
-        nodes_expanded=int(n_forward + n_backward),
+        nodes_expanded=query.nodes_expanded,
         forward_field=forward,
         backward_field=backward,
     )
-
-
-def build_path_net(
-    paths_cm: Sequence[np.ndarray],
-    free: np.ndarray,
-    map_prior: Mapping[str, Any],
-    link_spacing_cm: float = 20.0,
-    max_link_cm: float = 60.0,
-    min_link_cm: float = 5.0,
-) -> PathNet:
-    """Connection links between every ordered pair of candidate paths (module docstring).
-
-    Args:
-        paths_cm: the candidate polylines.
-        free: the grid a link must be free on.
-        map_prior: gives ``resolution_cm`` and ``origin_cm``.
-        link_spacing_cm: spacing of the link start points along each path.
-        max_link_cm: longest link kept.
-        min_link_cm: shortest link kept (shorter ones join paths that already coincide).
-    """
-    free = np.ascontiguousarray(free, dtype=np.bool_)
-    columns: dict[str, list] = {k: [] for k in ("fp", "tp", "fa", "ta", "fc", "tc", "len")}
-    polylines = [np.ascontiguousarray(p, dtype=np.float64) for p in paths_cm]
-    cums = [_arc_lengths(p) for p in polylines]
-    origin = np.asarray(map_prior["origin_cm"], dtype=np.float64)
-    resolution = float(map_prior["resolution_cm"])
-    for i, a in enumerate(polylines):
-        if polyline_length(a) <= 0:
-            continue
-        samples = resample_polyline(a, link_spacing_cm)
-        # the samples run along a in order, vertices included: their arc is the running sum
-        sample_arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(samples, axis=0).T))])
-        for j, b in enumerate(polylines):
-            if i == j:
-                continue
-            idx, arc_b, ends, distance = _links_kernel(
-                samples, b, cums[j], free, origin, resolution, min_link_cm, max_link_cm
-            )
-            if idx.shape[0] == 0:
-                continue
-            columns["fp"].append(np.full(idx.shape[0], i, dtype=np.int64))
-            columns["tp"].append(np.full(idx.shape[0], j, dtype=np.int64))
-            columns["fa"].append(sample_arc[idx])
-            columns["ta"].append(arc_b)
-            columns["fc"].append(samples[idx])
-            columns["tc"].append(ends)
-            columns["len"].append(distance)
-
-    def column(name: str, dtype: type, shape: tuple[int, ...]) -> np.ndarray:
-        parts = columns[name]
-        return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype)
-
-    return PathNet(
-        from_path=column("fp", np.int64, (0,)),
-        to_path=column("tp", np.int64, (0,)),
-        from_arc_cm=column("fa", np.float64, (0,)),
-        to_arc_cm=column("ta", np.float64, (0,)),
-        from_cm=column("fc", np.float64, (0, 2)).reshape(-1, 2),
-        to_cm=column("tc", np.float64, (0, 2)).reshape(-1, 2),
-        length_cm=column("len", np.float64, (0,)),
-    )
-
-
-def _arc_lengths(polyline: np.ndarray) -> np.ndarray:
-    """Arc length at each vertex of a polyline."""
-    if len(polyline) < 2:
-        return np.zeros(len(polyline))
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(polyline, axis=0).T))])
-
-
-@njit(cache=True, nogil=True)
-def _links_kernel(
-    samples: np.ndarray,
-    polyline: np.ndarray,
-    cum: np.ndarray,
-    free: np.ndarray,
-    origin: np.ndarray,
-    resolution: float,
-    min_link: float,
-    max_link: float,
-):
-    """The links from ``samples`` (points along one path) to another ``polyline``: for each
-    sample, the straight segment to the polyline's nearest point, kept when it is
-    ``min_link``-``max_link`` long and free on ``free``. Returns the kept samples' indices,
-    the arcs of their ends on ``polyline``, the ends and the lengths. Compiled, so that the
-    path-net of the 600x600 map (30 ordered pairs of paths) costs no Python per pair beyond
-    one call: the same arithmetic as :func:`polyline_distances`, ``np.interp`` and
-    :func:`~dpf_gym.planning.smoothing.segments_free`."""
-    distance, arcs = polyline_distances(samples, polyline)
-    n = samples.shape[0]
-    idx = np.empty(n, np.int64)
-    ends = np.empty((n, 2))
-    count = 0
-    for k in range(n):
-        if not (distance[k] >= min_link and distance[k] <= max_link):
-            continue
-        if polyline.shape[0] == 1:
-            ex = polyline[0, 0]
-            ey = polyline[0, 1]
-        else:
-            ex = np.interp(arcs[k], cum, polyline[:, 0])
-            ey = np.interp(arcs[k], cum, polyline[:, 1])
-        if not _segment_free_cells(
-            free,
-            (samples[k, 0] - origin[0]) / resolution,
-            (samples[k, 1] - origin[1]) / resolution,
-            (ex - origin[0]) / resolution,
-            (ey - origin[1]) / resolution,
-        ):
-            continue
-        idx[count] = k
-        ends[count, 0] = ex
-        ends[count, 1] = ey
-        count += 1
-    idx = idx[:count].copy()
-    return idx, arcs[idx], ends[:count].copy(), distance[idx]

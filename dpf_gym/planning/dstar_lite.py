@@ -44,7 +44,8 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
-from dpf_gym.planning.search import _as_cell, _as_free, _pad_state
+from dpf_gym.planning.search import _as_cell, _as_free
+from dpf_gym.planning.search_kernels import _pad_state
 
 __all__ = ["DStarLite"]
 
