@@ -145,6 +145,7 @@ def _sample(grid: np.ndarray, x: float, y: float, ox: float, oy: float, res: flo
     return grid[row, col]
 
 
+# kernel length: every window velocity's rollout and score in one compiled double loop
 @njit(cache=True, nogil=True)
 def dwa_velocity(
     px: float,
