@@ -275,23 +275,10 @@ def _evaluation_imports() -> dict[str, set[str]]:
     return graph
 
 
-def test_evaluation_modules_import_one_way():
+def test_the_front_ends_are_imported_by_no_part():
+    # compare and sweeps sit on top of the evaluation parts (import cycles: test_architecture)
     graph = _evaluation_imports()
     assert {"plan", "backends", "results", "sweeps", "compare"} <= set(graph)
-    state: dict[str, str] = {}
-
-    def visit(module: str, trail: list[str]) -> None:
-        if state.get(module) == "done":
-            return
-        assert state.get(module) != "open", f"import cycle: {' -> '.join([*trail, module])}"
-        state[module] = "open"
-        for imported in sorted(graph.get(module, ())):
-            visit(imported, [*trail, module])
-        state[module] = "done"
-
-    for module in graph:
-        visit(module, [])
-    # the front ends are imported by no part
     assert not any({"compare", "sweeps"} & imports for imports in graph.values())
 
 
