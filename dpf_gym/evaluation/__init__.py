@@ -7,12 +7,17 @@
   parallel (``dpf-gym compare``).
 * :func:`sweep` (:func:`make_sweep_plan`, :func:`run_sweep`): every agent over a grid of
   scenario factors, on a local pool or on Ray (``dpf-gym sweep``).
-* The parts under both: :mod:`~dpf_gym.evaluation.plan` (what runs),
-  :mod:`~dpf_gym.evaluation.backends` (how it runs), :mod:`~dpf_gym.evaluation.results`
-  (the folder), :mod:`~dpf_gym.evaluation.records`, :mod:`~dpf_gym.evaluation.stats`.
+* The parts under both: :mod:`~dpf_gym.evaluation.plan` (what runs: the comparison's plan,
+  with :mod:`~dpf_gym.evaluation.sweep_plan`, :mod:`~dpf_gym.evaluation.jobs` and the names
+  of :mod:`~dpf_gym.evaluation.naming`), :mod:`~dpf_gym.evaluation.backends` (how it runs),
+  :mod:`~dpf_gym.evaluation.results` (the folder), :mod:`~dpf_gym.evaluation.records`,
+  :mod:`~dpf_gym.evaluation.stats`.
 * :func:`summarize`, :func:`describe`, :func:`bootstrap_mean_ci`: the statistics.
-* :mod:`~dpf_gym.evaluation.report`, :mod:`~dpf_gym.evaluation.plots`,
-  :mod:`~dpf_gym.evaluation.animation`: tables, figures, GIF (matplotlib loads only there).
+* :mod:`~dpf_gym.evaluation.report` (with the paper's figures, :mod:`~dpf_gym.evaluation.paper`),
+  :mod:`~dpf_gym.evaluation.plots`, :mod:`~dpf_gym.evaluation.animation`: tables, figures,
+  GIF (matplotlib loads only there).
+* :mod:`~dpf_gym.evaluation.explain`: why each failure failed (its causes, pictures and
+  summary in ``explain_causes``, ``explain_pictures``, ``explain_summary``).
 """
 
 from dpf_gym.evaluation.compare import run_compare

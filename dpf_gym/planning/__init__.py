@@ -1,12 +1,14 @@
 """Planning algorithms on plain arrays (no env, no agents).
 
-Grid search and distance fields (:mod:`~dpf_gym.planning.search`), potential fields
-(:mod:`~dpf_gym.planning.fields`), perceived bodies against paths and grids
-(:mod:`~dpf_gym.planning.obstacles`), smoothing (:mod:`~dpf_gym.planning.smoothing`),
-candidate paths with the path-net (:mod:`~dpf_gym.planning.alternatives`), incremental
-search (:mod:`~dpf_gym.planning.dstar_lite`), safe interval path planning on the bodies'
-known future (:mod:`~dpf_gym.planning.sipp`, the oracle's), and rectangles and outlines of
-an occupancy grid (:mod:`~dpf_gym.planning.rectangles`).
+Grid search and distance fields (:mod:`~dpf_gym.planning.search`, compiled in
+:mod:`~dpf_gym.planning.search_kernels`), potential fields (:mod:`~dpf_gym.planning.fields`),
+perceived bodies against paths and grids (:mod:`~dpf_gym.planning.obstacles`), smoothing
+(:mod:`~dpf_gym.planning.smoothing`), candidate paths (:mod:`~dpf_gym.planning.alternatives`)
+with their overlap (:mod:`~dpf_gym.planning.overlap`) and the path-net
+(:mod:`~dpf_gym.planning.path_net`), incremental search (:mod:`~dpf_gym.planning.dstar_lite`),
+safe interval path planning on the bodies' known future (:mod:`~dpf_gym.planning.sipp`, the
+oracle's, on the static grid of :mod:`~dpf_gym.planning.sipp_map`), and rectangles and
+outlines of an occupancy grid (:mod:`~dpf_gym.planning.rectangles`).
 """
 
 from __future__ import annotations
