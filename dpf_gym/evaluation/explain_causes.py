@@ -15,6 +15,8 @@ import numpy as np
 
 from dpf_gym.evaluation.records import EpisodeRecord
 
+__all__ = ["CAUSES", "Cause", "FailureState", "body_gaps", "diagnose", "heading_cm_s"]
+
 #: the robot's heading and speed: its displacement over this long before the last step (s)
 HEADING_WINDOW_S = 0.5
 #: a body this close (surface to surface, cm) counts as near (evading, waiting behind)

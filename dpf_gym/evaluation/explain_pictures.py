@@ -8,6 +8,8 @@ import numpy as np
 
 from dpf_gym.evaluation.explain_causes import Cause, FailureState, body_gaps, heading_cm_s
 
+__all__ = ["PICTURE_NEAR_CM", "PREDICTION_S", "plot_failure"]
+
 #: seconds of constant-velocity prediction drawn for each body near the robot
 PREDICTION_S = 2.5
 #: bodies whose surface is within this of the robot's get a prediction in the picture (cm)

@@ -14,6 +14,14 @@ from typing import Any
 from dpf_gym.evaluation.explain_causes import CAUSES, Cause
 from dpf_gym.evaluation.records import EpisodeRecord
 
+__all__ = [
+    "Explanation",
+    "append_summary_to_report",
+    "cause_counts",
+    "picture_name",
+    "write_summary",
+]
+
 
 @dataclass(frozen=True)
 class Explanation:
