@@ -471,6 +471,6 @@ def test_bad_protocol_options_name_the_field(option, value):
 def test_bad_local_controller_names_the_choices():
     env = gym.make(DYNAMIC_SMALL)
     with pytest.raises(ValueError, match="local_controller"):
-        make_agent("dpf", env.observation_space, env.action_space, local_controller="pid")
+        make_agent("dpf_plus", env.observation_space, env.action_space, local_controller="pid")
     with pytest.raises(AgentSpecError, match="switching"):
         parse_agent_spec("dpf:switching=maybe")

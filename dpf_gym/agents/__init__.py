@@ -18,21 +18,21 @@ and its parameters only (never the env). Registered names:
 * ``"rl"``: a trained stable-baselines3 policy, when :mod:`dpf_gym.agents.rl_agent` exists.
 
 A *spec* names an agent with parameters, ``NAME`` or ``NAME:KEY=VALUE[:KEY=VALUE...]``
-(``"dpf:switching=false"``, ``"astar:replan=on_block:safety_filter=true"``):
+(``"dpf:switching=false"``, ``"astar:replan=on_block:safety_filter=true"``,
+``"dpf_plus:orca.time_horizon_s=4"`` for a field of a nested group):
 :func:`parse_agent_spec` reads one, :func:`make_agent` accepts one in place of a name.
 Values are read as booleans (``true``/``false``), ``none``, integers, floats, or else strings.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 from gymnasium import spaces
 
 from dpf_gym.agents.astar_agent import AStarAgent, DijkstraAgent
-from dpf_gym.agents.base import STAT_KEYS, Agent, AgentParams
-from dpf_gym.agents.dpf_agent import DynamicDPFAgent, DynamicDPFPlusAgent
+from dpf_gym.agents.base import STAT_KEYS, Agent, AgentParams, build_params
+from dpf_gym.agents.dpf import DynamicDPFAgent, DynamicDPFPlusAgent
 from dpf_gym.agents.dstar_lite_agent import DStarLiteAgent
 from dpf_gym.agents.dwa_agent import DWAAgent
 from dpf_gym.agents.oracle_agent import OracleAgent
@@ -92,8 +92,9 @@ def spec_scalar(text: str) -> Any:
 def parse_agent_spec(spec: str) -> tuple[str, dict[str, Any]]:
     """``"NAME:KEY=VALUE:..."`` -> ``(NAME, {KEY: VALUE, ...})``, checked against the agent.
 
-    The agent must be registered and every key a field of its ``Params``; the parameters
-    are validated by building its ``Params`` (so a bad value fails here, not mid-run).
+    The agent must be registered and every key a field of its ``Params``, or ``GROUP.FIELD``
+    for a field of a nested group (``"dpf_plus:orca.time_horizon_s=4"``); the parameters are
+    validated by building its ``Params`` (so a bad value fails here, not mid-run).
 
     Raises:
         AgentSpecError: what is wrong, with the valid names.
@@ -114,16 +115,8 @@ def parse_agent_spec(spec: str) -> tuple[str, dict[str, Any]]:
         if key in params:
             raise AgentSpecError(f"agent spec {spec!r} sets {key!r} twice")
         params[key] = spec_scalar(value)
-    params_cls = AGENTS[name].Params
-    valid = [f.name for f in dataclasses.fields(params_cls)]
-    unknown = sorted(set(params) - set(valid))
-    if unknown:
-        raise AgentSpecError(
-            f"agent spec {spec!r}: unknown parameter(s) {unknown} for agent {name!r}; "
-            f"valid parameters: {valid}"
-        )
     try:
-        params_cls(**params)
+        build_params(AGENTS[name].Params, params, owner=f"agent {name!r}")
     except (TypeError, ValueError) as error:
         raise AgentSpecError(f"agent spec {spec!r}: {error}") from None
     return name, params

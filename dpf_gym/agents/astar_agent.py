@@ -35,7 +35,7 @@ import numpy as np
 
 from dpf_gym.agents.base import Agent, AgentParams
 from dpf_gym.agents.safety import SafetyParams, check_safety_params, make_safety_filter
-from dpf_gym.agents.tracking import PathTracker, RouteSamples, StaticMap
+from dpf_gym.agents.tracking import PLAN_MARGIN_CM, PathTracker, RouteSamples, StaticMap
 from dpf_gym.planning.obstacles import perceived_conflict_ahead, stamp_perceived
 from dpf_gym.planning.search import path_to_cm, shortest_path
 from dpf_gym.planning.smoothing import shortcut_path
@@ -86,7 +86,7 @@ class SearchParams(SafetyParams):
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
 
-    margin_cm: float = 2.0
+    margin_cm: float = PLAN_MARGIN_CM
     lookahead_cm: float = 12.0
     slowdown_radius_cm: float = 0.0
     speed_fraction: float = 1.0

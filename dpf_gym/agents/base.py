@@ -21,7 +21,10 @@ Planning time is split (DESIGN.md, "Metrics"): work done inside ``with self.offl
 ``plan_time_online_s``; ``plan_cpu_s`` is the process CPU time of both (all threads).
 
 Each agent class declares its parameters as a frozen dataclass ``Params`` with units in the
-field names; :func:`make_agent` refuses unknown names with the list of valid ones.
+field names; :func:`make_agent` refuses unknown names with the list of valid ones. A field
+may be a group of fields (a nested frozen dataclass, such as ``dpf_plus``'s ``orca``), set
+as a whole or field by field with a dotted key (``orca.time_horizon_s``): see
+:func:`build_params`.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from typing import Any, ClassVar
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["Agent", "AgentParams", "RobotFacts", "STAT_KEYS"]
+__all__ = ["Agent", "AgentParams", "RobotFacts", "STAT_KEYS", "build_params", "param_names"]
 
 #: keys every ``stats()`` dict has (scalars, cumulative over the episode)
 STAT_KEYS = (
@@ -88,6 +91,65 @@ class AgentParams:
     """Base of every agent's parameter dataclass (no fields)."""
 
 
+def _groups(cls: type) -> dict[str, Any]:
+    """The nested groups of a parameter dataclass: field name -> its default instance."""
+    groups = {}
+    for f in dataclasses.fields(cls):
+        default = f.default
+        if default is dataclasses.MISSING and f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        if dataclasses.is_dataclass(default) and not isinstance(default, type):
+            groups[f.name] = default
+    return groups
+
+
+def param_names(cls: type) -> list[str]:
+    """Every key a parameter dataclass takes: its fields, and ``GROUP.FIELD`` for each field
+    of a nested group (``orca.time_horizon_s``)."""
+    names = [f.name for f in dataclasses.fields(cls)]
+    for group, default in _groups(cls).items():
+        names += [f"{group}.{f.name}" for f in dataclasses.fields(default)]
+    return names
+
+
+def build_params(cls: type, params: Mapping[str, Any], owner: str | None = None) -> Any:
+    """``cls(**params)``, where a dotted key ``GROUP.FIELD`` sets one field of a nested group
+    (the group's default with that field replaced).
+
+    Args:
+        cls: the parameter dataclass.
+        params: field names (or dotted keys) to values.
+        owner: who takes them, for the messages (default: the class name).
+
+    Raises:
+        TypeError: an unknown key (the message lists the valid ones), or a group set both as
+            a whole and by a dotted key.
+        ValueError: a value the dataclass refuses (the message names the field).
+    """
+    owner = owner or cls.__name__
+    valid = param_names(cls)
+    unknown = sorted(set(params) - set(valid))
+    if unknown:
+        raise TypeError(f"unknown parameter(s) {unknown} for {owner}; valid parameters: {valid}")
+    flat = {key: value for key, value in params.items() if "." not in key}
+    nested: dict[str, dict[str, Any]] = {}
+    for key, value in params.items():
+        if "." in key:
+            group, _, name = key.partition(".")
+            nested.setdefault(group, {})[name] = value
+    groups = _groups(cls)
+    for group, values in nested.items():
+        if group in flat:
+            raise TypeError(
+                f"{owner}: {group!r} is set as a whole and by {sorted(values)} too; set one"
+            )
+        try:
+            flat[group] = dataclasses.replace(groups[group], **values)
+        except ValueError as error:
+            raise ValueError(f"{cls.__name__}.{group}: {error}") from None
+    return cls(**flat)
+
+
 class Agent(abc.ABC):
     """Base class: timing and bookkeeping around ``_reset`` and ``_predict``."""
 
@@ -108,13 +170,7 @@ class Agent(abc.ABC):
                 f"{type(self).__name__} needs the dpf_gym action space Box(-1, 1, (2,)), "
                 f"got {action_space}"
             )
-        valid = [f.name for f in dataclasses.fields(self.Params)]
-        unknown = sorted(set(params) - set(valid))
-        if unknown:
-            raise TypeError(
-                f"unknown parameter(s) {unknown} for agent {self.name!r}; valid parameters: {valid}"
-            )
-        self.params = self.Params(**params)
+        self.params = build_params(self.Params, params, owner=f"agent {self.name!r}")
         self.observation_space = observation_space
         self.action_space = action_space
         self._stats: dict[str, Any] = {}

@@ -44,11 +44,8 @@ Departures from the paper, all forced by the benchmark:
   the most progress along the preferred direction is sent (``sidestep_deg=0``: pure ORCA).
   Close to the body the half-plane faces straight back along the path, and the retreat and
   a sidestep's retreat-and-slide then make exactly the same progress, so the retreat is
-  kept; ``sidestep_tolerance`` counts answers within that fraction of the preferred speed
-  as tied and sends the fastest, on the side taken last (a test drives it out of a
-  head-on track). Off by default: on 400 tune seeds per map it gained 0-2 episodes of 800
-  for either agent at 0.001-0.03 (1-2 of 2400 at 0.01 on 1200 seeds), and it made
-  ``dpf_plus`` turn more on 300x150 (docs/tuning_dpf_plus.md, 12h).
+  kept. (A tie tolerance between the answers was measured and not adopted:
+  docs/notes/orca_sidestep_tolerance.md.)
   ``sidestep_keep_side`` (on, ``inf``, by default since issue 12k) instead keeps the side of
   the previous step's answer while ORCA keeps backing away: choosing afresh, the robot
   swapped sides every two or three steps while a body crossed in front of it. On 1200 tune
@@ -95,7 +92,7 @@ from dpf_gym.agents.astar_agent import (
 from dpf_gym.agents.base import AgentParams
 from dpf_gym.planning.rectangles import outline_segments
 
-__all__ = ["ORCAAgent", "ORCAParams", "BASELINES_HINT"]
+__all__ = ["ORCAAgent", "ORCAParams", "ORCALayerParams", "ORCALocalLayer", "BASELINES_HINT"]
 
 #: how to install what the agent needs
 BASELINES_HINT = "pip install dpf_gym[baselines]  (or: pip install navground)"
@@ -112,23 +109,34 @@ def navground_core() -> Any:
         ) from error
 
 
+#: the fields of the ORCA local layer, shared by :class:`ORCALayerParams` and :class:`ORCAParams`
+LAYER_FIELDS: tuple[str, ...] = (
+    "margin_cm",
+    "time_horizon_s",
+    "static_time_horizon_s",
+    "static_time_horizon_clear_s",
+    "clear_distance_cm",
+    "body_margin_cm",
+    "neighbor_range_cm",
+    "sidestep_deg",
+    "fallback_horizon_fraction",
+    "sidestep_keep_side",
+)
+
+
 @dataclass(frozen=True)
-class ORCAParams(SearchParams):
-    """Parameters of the ORCA agent: the A* agent's (:class:`SearchParams`: plan margin,
-    tracker, ``replan`` around perceived bodies, the traffic prior's weight in the A* plan)
-    plus ORCA's. ``traffic_weight`` is 4 here (the A* agent's is 0): the traffic prior that
-    ``dpf_plus`` took as its departure 14 (issue 12r), offered to ``orca`` and chosen by the
-    rule every default is chosen by (docs/tuning_baselines.md, 12r). On 2000 tune seeds of
-    Dynamic300x150 it solves 1962 against 1915, 13% faster; the prior exists only for the
-    maps it was learnt on, so elsewhere the plan is A*'s.
+class ORCALayerParams:
+    """Parameters of the ORCA local layer (:class:`ORCALocalLayer`), the ``orca`` agent's
+    defaults (tuned on the tune split, see :class:`ORCAParams`). ``dpf_plus`` nests one as
+    ``orca`` (``dpf_plus:orca.time_horizon_s=4``).
 
     Attributes:
+        margin_cm: inflation of the robot's disc for ORCA (cm).
         time_horizon_s: ORCA's horizon against the perceived bodies (s).
         static_time_horizon_s: ORCA's horizon against the static blocks (s).
         static_time_horizon_clear_s: ORCA's horizon against the static blocks on steps
             on which no perceived body's surface is within ``clear_distance_cm`` of the
-            robot's centre (s; 0: off, ``static_time_horizon_s`` on every step). Measured
-            for ``dpf_plus`` at 0.75 s (docs/tuning_dpf_plus.md, 12n); off by default.
+            robot's centre (s; 0: off, ``static_time_horizon_s`` on every step).
         clear_distance_cm: see ``static_time_horizon_clear_s`` (cm).
         body_margin_cm: clearance added to each perceived body's radius (cm).
         neighbor_range_cm: static segments and bodies farther than this are ignored (cm).
@@ -138,28 +146,81 @@ class ORCAParams(SearchParams):
             ``time_horizon_s`` (ORCA's linear program is infeasible: its answer violates
             one of its own half-planes), solve again with the bodies' horizon times this
             fraction (1: off, RVO2's least-penetration answer is kept).
-        sidestep_tolerance: how the sidestep is chosen, as a fraction of the preferred
-            speed: every answer (ORCA's own and the two sidesteps) whose progress along the
-            preferred direction is within this of the best one counts as a tie, and the
-            fastest of them is sent, among about equally fast ones the one on the side
-            taken last (0: the most progress alone, ties kept in that order).
         sidestep_keep_side: over consecutive steps on which ORCA backs away, keep the side
             (left or right of the preferred velocity) of the previous step's answer while
             an answer on that side makes at least the best progress less this fraction of
             the preferred speed (0: off, every step chooses afresh; ``inf``: always keep
             it while an answer moves to that side). The side is forgotten on the first
-            step on which ORCA does not back away. Only with ``sidestep_tolerance=0``,
-            which has its own side rule.
+            step on which ORCA does not back away.
+    """
 
-    ``margin_cm`` also inflates the robot's disc for ORCA. ORCA is the local layer, so the
-    shared safety filter stays off (``safety_filter`` must be false).
+    margin_cm: float = 2.0
+    time_horizon_s: float = 8.0
+    static_time_horizon_s: float = 1.0
+    static_time_horizon_clear_s: float = 0.0
+    clear_distance_cm: float = 40.0
+    body_margin_cm: float = 2.0
+    neighbor_range_cm: float = 150.0
+    sidestep_deg: float = 60.0
+    fallback_horizon_fraction: float = 0.015625
+    sidestep_keep_side: float = math.inf
+
+    def __post_init__(self) -> None:
+        check_layer_params(type(self).__name__, self)
+
+
+def check_layer_params(owner: str, params: Any) -> None:
+    """Refuse, by name, an ORCA layer field out of its range (``params``: an
+    :class:`ORCALayerParams` or an :class:`ORCAParams`)."""
+    _check_positive(
+        owner,
+        time_horizon_s=params.time_horizon_s,
+        static_time_horizon_s=params.static_time_horizon_s,
+        neighbor_range_cm=params.neighbor_range_cm,
+    )
+    _check_non_negative(
+        owner,
+        margin_cm=params.margin_cm,
+        body_margin_cm=params.body_margin_cm,
+        static_time_horizon_clear_s=params.static_time_horizon_clear_s,
+        clear_distance_cm=params.clear_distance_cm,
+    )
+    if not (isinstance(params.sidestep_deg, (int, float)) and 0 <= params.sidestep_deg < 180):
+        raise ValueError(f"{owner}.sidestep_deg={params.sidestep_deg!r} must be in [0, 180)")
+    fraction = params.fallback_horizon_fraction
+    if not (isinstance(fraction, (int, float)) and 0 < fraction <= 1):
+        raise ValueError(
+            f"{owner}.fallback_horizon_fraction={fraction!r} must be in (0, 1] "
+            "(1 turns the fallback off)"
+        )
+    keep = params.sidestep_keep_side
+    if not (isinstance(keep, (int, float)) and keep >= 0 and not math.isnan(keep)):
+        raise ValueError(
+            f"{owner}.sidestep_keep_side={keep!r} must be >= 0 (a fraction of the "
+            "preferred speed; 0: off, inf: always keep the side)"
+        )
+
+
+@dataclass(frozen=True)
+class ORCAParams(SearchParams):
+    """Parameters of the ORCA agent: the A* agent's (:class:`SearchParams`: plan margin,
+    tracker, ``replan`` around perceived bodies, the traffic prior's weight in the A* plan)
+    plus the ORCA layer's (:class:`ORCALayerParams`, whose attributes these fields are;
+    ``margin_cm`` inflates both the plan and the robot's disc for ORCA). ``traffic_weight``
+    is 4 here (the A* agent's is 0): the traffic prior that ``dpf_plus`` uses, offered to
+    ``orca`` and chosen by the rule every default is chosen by (docs/tuning_baselines.md).
+    On 2000 tune seeds of Dynamic300x150 it solves 1962 against 1915, 13% faster; the prior
+    exists only for the maps it was learnt on, so elsewhere the plan is A*'s.
+
+    ORCA is the local layer, so the shared safety filter stays off (``safety_filter`` must
+    be false).
 
     Defaults tuned on the tune split (``scripts/tune_baselines.py``, docs/tuning_baselines.md:
     ``replan``, ``time_horizon_s`` and ``body_margin_cm`` re-swept on 400 tune seeds per
-    dynamic map after every layer change below; ``body_margin_cm`` and
+    dynamic map after every layer change; ``body_margin_cm`` and
     ``fallback_horizon_fraction`` on 400 tune seeds per map for this agent and
-    ``dpf_plus``'s layer alike, docs/tuning_dpf_plus.md, section 12g;
-    ``sidestep_keep_side`` on 1200 tune seeds per map for both, section 12k).
+    ``dpf_plus``'s layer alike; ``sidestep_keep_side`` on 1200 tune seeds per map for both;
+    docs/tuning_dpf_plus.md).
     """
 
     time_horizon_s: float = 8.0
@@ -170,7 +231,6 @@ class ORCAParams(SearchParams):
     neighbor_range_cm: float = 150.0
     sidestep_deg: float = 60.0
     fallback_horizon_fraction: float = 0.015625
-    sidestep_tolerance: float = 0.0
     sidestep_keep_side: float = math.inf
     traffic_weight: float = 4.0
 
@@ -182,44 +242,11 @@ class ORCAParams(SearchParams):
                 f"{owner}.safety_filter=True is not allowed: ORCA is the agent's local layer "
                 "(use astar:safety_filter=true for A* with the shared filter)"
             )
-        _check_positive(
-            owner,
-            time_horizon_s=self.time_horizon_s,
-            static_time_horizon_s=self.static_time_horizon_s,
-            neighbor_range_cm=self.neighbor_range_cm,
-        )
-        _check_non_negative(
-            owner,
-            body_margin_cm=self.body_margin_cm,
-            static_time_horizon_clear_s=self.static_time_horizon_clear_s,
-            clear_distance_cm=self.clear_distance_cm,
-        )
-        if not (isinstance(self.sidestep_deg, (int, float)) and 0 <= self.sidestep_deg < 180):
-            raise ValueError(f"{owner}.sidestep_deg={self.sidestep_deg!r} must be in [0, 180)")
-        fraction = self.fallback_horizon_fraction
-        if not (isinstance(fraction, (int, float)) and 0 < fraction <= 1):
-            raise ValueError(
-                f"{owner}.fallback_horizon_fraction={fraction!r} must be in (0, 1] "
-                "(1 turns the fallback off)"
-            )
-        tolerance = self.sidestep_tolerance
-        if not (isinstance(tolerance, (int, float)) and 0 <= tolerance <= 1):
-            raise ValueError(
-                f"{owner}.sidestep_tolerance={tolerance!r} must be in [0, 1] (a fraction of "
-                "the preferred speed; 0: the most progress alone)"
-            )
-        keep = self.sidestep_keep_side
-        if not (isinstance(keep, (int, float)) and keep >= 0 and not math.isnan(keep)):
-            raise ValueError(
-                f"{owner}.sidestep_keep_side={keep!r} must be >= 0 (a fraction of the "
-                "preferred speed; 0: off, inf: always keep the side)"
-            )
-        if keep > 0 and tolerance > 0:
-            raise ValueError(
-                f"{owner}.sidestep_keep_side={keep!r} and sidestep_tolerance={tolerance!r} "
-                "are two ways of choosing the sidestep's side: set sidestep_keep_side=0 to "
-                "use the tolerance"
-            )
+        check_layer_params(owner, self)
+
+    def layer(self) -> ORCALayerParams:
+        """The ORCA layer's fields of these parameters."""
+        return ORCALayerParams(**{name: getattr(self, name) for name in LAYER_FIELDS})
 
 
 def _segment_distances(segments: np.ndarray, point: Any) -> np.ndarray:
@@ -291,11 +318,13 @@ class ORCALocalLayer:
     Args:
         map_prior: ``info["map_prior"]`` (its occupancy gives the static line obstacles).
         robot: ``info["robot"]`` as :class:`~dpf_gym.agents.base.RobotFacts`.
-        params: the ORCA fields of :class:`ORCAParams` (``margin_cm`` inflates the robot).
+        params: the layer's :class:`ORCALayerParams` (``margin_cm`` inflates the robot).
         n_tracked: rows of the observation's tracked-body arrays.
     """
 
-    def __init__(self, map_prior: dict[str, Any], robot: Any, params: ORCAParams, n_tracked: int):
+    def __init__(
+        self, map_prior: dict[str, Any], robot: Any, params: ORCALayerParams, n_tracked: int
+    ) -> None:
         core = self._core = navground_core()
         self._segments = _map_outline(map_prior)
         self.params = params
@@ -326,9 +355,6 @@ class ORCALocalLayer:
         self.sidesteps = 0
         #: steps on which ORCA's program was infeasible and the shorter horizon was used
         self.fallbacks = 0
-        #: the side (+1 left of the preferred velocity, -1 right, 0 none yet) of the last
-        #: sidestep chosen under ``sidestep_tolerance``
-        self._side = 0.0
         #: the side (+1 left of the preferred velocity, -1 right, 0 none) kept under
         #: ``sidestep_keep_side`` while ORCA keeps backing away
         self._kept_side = 0.0
@@ -440,13 +466,9 @@ class ORCALocalLayer:
                 behavior.time_horizon = horizon
         return self._sidestep(chosen, preferred)
 
-    #: answers within this fraction of the preferred speed of the fastest count as equally
-    #: fast when ``sidestep_tolerance`` picks a side
-    _SIDE_SLACK = 0.05
-
     def _sidestep(self, chosen: np.ndarray, preferred: np.ndarray) -> np.ndarray:
         """The symmetry breaking of the module docstring (``sidestep_deg``,
-        ``sidestep_tolerance``)."""
+        ``sidestep_keep_side``)."""
         params = self.params
         cx, cy = chosen.tolist()
         if params.sidestep_deg > 0 and cx * float(preferred[0]) + cy * float(preferred[1]) < 0.0:
@@ -461,34 +483,12 @@ class ORCALocalLayer:
                 answers.append(self._orca(rotation @ preferred))
             self.sidesteps += 1
             progress = [float(answer @ preferred) for answer in answers]
-            tolerance = params.sidestep_tolerance
-            if tolerance == 0.0:
-                best = 0
-                for k in (1, 2):
-                    if progress[k] > progress[best] + 1e-9:
-                        best = k
-                if params.sidestep_keep_side > 0.0:
-                    best = self._keep_side(answers, progress, best, preferred)
-                return answers[best]
-            # near the body ORCA's half-plane faces straight back along the plan, and the
-            # pure retreat and a sidestep's retreat-and-slide make the same progress: the
-            # fastest of the near-ties slides out of the body's track instead of backing
-            # away in front of it; among about equally fast ones (within 5% of the preferred
-            # speed) the one on the side taken last, so that the robot does not weave
-            norm = float(np.hypot(*preferred))
-            floor = max(progress) - tolerance * norm * norm
-            eligible = [k for k in range(3) if progress[k] >= floor - 1e-9]
-            speed = {k: float(np.hypot(*answers[k])) for k in eligible}
-            fastest = max(speed.values())
-            contenders = [k for k in eligible if speed[k] >= fastest - self._SIDE_SLACK * norm]
-            unit = preferred / norm
-
-            def lateral(k: int) -> float:
-                return float(unit[0] * answers[k][1] - unit[1] * answers[k][0])
-
-            best = max(contenders, key=lambda k: (self._side * lateral(k), -k))
-            if abs(lateral(best)) > 1e-6:
-                self._side = 1.0 if lateral(best) > 0 else -1.0
+            best = 0
+            for k in (1, 2):
+                if progress[k] > progress[best] + 1e-9:
+                    best = k
+            if params.sidestep_keep_side > 0.0:
+                best = self._keep_side(answers, progress, best, preferred)
             return answers[best]
         self._kept_side = 0.0
         return chosen
@@ -561,7 +561,10 @@ class ORCAAgent(SearchAgent):
         super()._reset(observation, info)  # the A* plan, the tracker, the replanning state
         with self.offline():
             self._layer = ORCALocalLayer(
-                info["map_prior"], self.robot, self.params, len(observation["obstacles_mask"])
+                info["map_prior"],
+                self.robot,
+                self.params.layer(),
+                len(observation["obstacles_mask"]),
             )
 
     def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:

@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from dpf_gym.agents.base import AgentParams
+from dpf_gym.agents.tracking import PLAN_MARGIN_CM, StaticMap
 from dpf_gym.planning.smoothing import _segment_free_cells
 
 __all__ = [
@@ -112,6 +113,45 @@ def _time_to_contact(
 
 
 @njit(cache=True, nogil=True)
+def _turned(want_x: float, want_y: float, angle: float, scale: float):
+    """The wanted velocity turned by ``angle`` (rad) and scaled: one of the filter's fan."""
+    ca = math.cos(angle)
+    sa = math.sin(angle)
+    return scale * (ca * want_x - sa * want_y), scale * (sa * want_x + ca * want_y)
+
+
+@njit(cache=True, nogil=True)
+def _first_contact(
+    vx: float,
+    vy: float,
+    rel_pos: np.ndarray,
+    vel: np.ndarray,
+    radius: np.ndarray,
+    mask: np.ndarray,
+    robot_radius: float,
+    margin: float,
+    horizon: float,
+) -> float:
+    """The earliest contact (s) of the robot at velocity ``(vx, vy)`` with a perceived body
+    under constant velocities, within ``horizon`` (inf: none)."""
+    ttc = math.inf
+    for k in range(mask.shape[0]):
+        if mask[k] < 0.5:
+            continue
+        t = _time_to_contact(
+            rel_pos[k, 0],
+            rel_pos[k, 1],
+            vel[k, 0] - vx,
+            vel[k, 1] - vy,
+            radius[k] + robot_radius + margin,
+            horizon,
+        )
+        if t < ttc:
+            ttc = t
+    return ttc
+
+
+@njit(cache=True, nogil=True)
 def safe_velocity(
     px: float,
     py: float,
@@ -165,25 +205,8 @@ def safe_velocity(
                     angle = math.radians(angles[a_index])
                 else:
                     angle = math.radians(angles2[a_index - len(angles)])
-                scale = 1.0 if s_index == 0 else 0.5
-                ca = math.cos(angle)
-                sa = math.sin(angle)
-                vx = scale * (ca * want_x - sa * want_y)
-                vy = scale * (sa * want_x + ca * want_y)
-            ttc = math.inf
-            for k in range(mask.shape[0]):
-                if mask[k] < 0.5:
-                    continue
-                t = _time_to_contact(
-                    rel_pos[k, 0],
-                    rel_pos[k, 1],
-                    vel[k, 0] - vx,
-                    vel[k, 1] - vy,
-                    radius[k] + robot_radius + margin,
-                    horizon,
-                )
-                if t < ttc:
-                    ttc = t
+                vx, vy = _turned(want_x, want_y, angle, 1.0 if s_index == 0 else 0.5)
+            ttc = _first_contact(vx, vy, rel_pos, vel, radius, mask, robot_radius, margin, horizon)
             static_ok = True
             if vx != 0.0 or vy != 0.0:
                 static_ok = _segment_free_cells(
@@ -302,15 +325,12 @@ def policy_safety_filter(
 ) -> VelocitySafetyFilter:
     """The filter a learned policy is shielded with (``rl:safety_filter=true``, and its
     student in ``dpf-gym imitate --student-safety-filter``): the planners' safe grid at their
-    default margin (``SearchParams.margin_cm``) for the robot of ``info["robot"]``
+    default margin (:data:`~dpf_gym.agents.tracking.PLAN_MARGIN_CM`) for the robot of ``info["robot"]``
     (:class:`~dpf_gym.agents.base.RobotFacts`); ``params`` default to
     ``SafetyParams(safety_filter=True)``."""
-    from dpf_gym.agents.astar_agent import SearchParams
-    from dpf_gym.agents.tracking import StaticMap
-
     params = params if params is not None else SafetyParams(safety_filter=True)
     if not params.safety_filter:
         raise ValueError("policy_safety_filter: params.safety_filter is False; nothing to build")
-    filter_ = make_safety_filter(StaticMap(map_prior, SearchParams.margin_cm), robot, params)
+    filter_ = make_safety_filter(StaticMap(map_prior, PLAN_MARGIN_CM), robot, params)
     assert filter_ is not None
     return filter_

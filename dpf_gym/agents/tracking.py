@@ -43,7 +43,11 @@ from dpf_gym.planning.fields import StaticField, repulsive_potential, static_fie
 from dpf_gym.planning.obstacles import carve_disc
 from dpf_gym.planning.smoothing import _segment_free_cells
 
-__all__ = ["PathTracker", "StaticMap", "safety_grid"]
+__all__ = ["PLAN_MARGIN_CM", "PathTracker", "StaticMap", "safety_grid"]
+
+#: the planners' default extra inflation of the static map beyond the robot radius (cm):
+#: the search agents' ``margin_cm`` and the safe grid of a learned policy's safety filter
+PLAN_MARGIN_CM = 2.0
 
 #: extra inflation (in cells) of the safety grid: a cell centre at clearance >= r + 0.75
 #: cell keeps every point of the cell (at most sqrt(2)/2 cell away) at clearance >= r.
