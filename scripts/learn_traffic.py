@@ -11,7 +11,7 @@ The learning agent is ``dpf_plus`` without a prior (``--agent`` to change it). A
 sees only around the routes it drives, and ``dpf_plus`` alone nearly always drives the
 shortest corridor, so the learning runs in ``--rounds`` rounds over fresh seeds: from the
 second round on, the agent plans with the prior learnt so far (``--explore-agent``, a
-heavy ``traffic_weight``), which sends it down the corridors the earlier rounds found
+heavy ``traffic.weight``), which sends it down the corridors the earlier rounds found
 quiet or never saw, and their counts are added. Only ``train`` seeds are used, so the tune
 and test splits stay unseen. Episodes run on ``--workers`` processes; the counts are
 integers summed over episodes, so the file is the same for any number of workers. Writes
@@ -68,10 +68,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--episodes", type=int, default=600, help="train seeds (default 600, as shipped)"
     )
-    parser.add_argument("--agent", default="dpf_plus:traffic_weight=0", help="learning agent")
+    parser.add_argument("--agent", default="dpf_plus:traffic.weight=0", help="learning agent")
     parser.add_argument(
         "--explore-agent",
-        default="dpf_plus:traffic_weight=2",
+        default="dpf_plus:traffic.weight=2",
         help="the agent of the second and later rounds (it plans with the prior so far)",
     )
     parser.add_argument("--rounds", type=int, default=3, help="learning rounds (default 3)")

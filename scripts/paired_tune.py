@@ -8,7 +8,7 @@ spec is compared with the reference spec (default: the first one in the records)
 id and, for successes, pooled over the env ids.
 
     dpf-gym compare --split tune --seed 1200 --episodes 800 --env Dynamic300x150-v0 \\
-        --agents dpf_plus,dpf_plus:yield_stand_margin_cm=2 --no-figures --out runs/a
+        --agents dpf_plus,dpf_plus:yielding.max_s=3 --no-figures --out runs/a
     python scripts/paired_tune.py runs/a [runs/b ...] [--reference dpf_plus]
 
 Records of test seeds are refused: choices are made on the train and tune splits only

@@ -61,12 +61,6 @@ def static_records():
 # --------------------------------------------------------------------------- registry
 
 
-def test_registry_has_every_planner():
-    assert set(PLANNERS) <= set(AGENTS)
-    for name in PLANNERS:
-        assert AGENTS[name].name == name
-
-
 def test_unknown_agent_lists_valid_names():
     env = gym.make(STATIC)
     with pytest.raises(ValueError, match="unknown agent 'nope'") as error:
@@ -417,19 +411,3 @@ def test_tracker_carrot_is_near_the_longest_free_look_ahead_at_a_corner():
             break
     assert np.hypot(*(position - path[-1])) < 1.0
     assert shortened >= 10  # the guard did shorten the look-ahead (the test is not vacuous)
-
-
-def test_tracker_ramps_down_within_slowdown_radius_only_when_asked():
-    path = np.array([[0.0, 50.0], [100.0, 50.0]])
-    speeds = {}
-    for radius in (0.0, 15.0):
-        tracker = PathTracker(lookahead_cm=15.0, slowdown_radius_cm=radius)
-        tracker.set_path(path)
-        at = {}
-        for x in np.arange(0.0, 99.25, 0.5):  # the robot driven along the path
-            tracker.command(np.array([x, 50.0]))
-            at[float(x)] = tracker.speed()
-        speeds[radius] = [at[50.0], at[92.5], at[99.0]]
-    assert speeds[0.0] == [1.0, 1.0, 1.0]
-    # 15 cm ramp: full speed 50 cm out, half of it 7.5 cm out, the 0.3 floor 1 cm out
-    assert speeds[15.0] == pytest.approx([1.0, 0.5, 0.3])

@@ -81,13 +81,12 @@ def test_orca_without_extra_names_it(monkeypatch):
         make_agent("orca", env.observation_space, env.action_space)
 
 
-def test_dpf_with_the_orca_layer_without_extra_names_it(monkeypatch):
+def test_dpf_plus_with_the_orca_layer_without_extra_names_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "navground", None)
     monkeypatch.setitem(sys.modules, "navground.core", None)
     env = gym.make(STATIC)
-    for spec in ("dpf_plus", "dpf:local_controller=orca"):
-        with pytest.raises(ImportError, match=r"pip install dpf_gym\[baselines\]"):
-            make_agent(spec, env.observation_space, env.action_space)
+    with pytest.raises(ImportError, match=r"pip install dpf_gym\[baselines\]"):
+        make_agent("dpf_plus", env.observation_space, env.action_space)
     make_agent("dpf_plus:local_controller=tracker", env.observation_space, env.action_space)
 
 
@@ -238,11 +237,11 @@ def test_orca_layer_static_segments_equal_a_test_of_every_segment():
     # the segments within range that testing all of them gives, all along a long drive
     pytest.importorskip("navground")
     from dpf_gym.agents.base import RobotFacts
-    from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
+    from dpf_gym.agents.orca_agent import ORCALayerParams, ORCALocalLayer
 
     env = gym.make(DYNAMIC_LARGE)
     _, info = env.reset(seed=1_000_000)
-    layer = ORCALocalLayer(info["map_prior"], RobotFacts.from_info(info), ORCAParams(), 8)
+    layer = ORCALocalLayer(info["map_prior"], RobotFacts.from_info(info), ORCALayerParams(), 8)
     a = layer._segments[:, :2]
     ab = layer._segments[:, 2:] - a
     rng = np.random.default_rng(0)
@@ -294,7 +293,7 @@ def _layer_and_observation(fraction: float, bodies, velocity=(0.0, 0.0), **param
     observation with ``bodies`` (relative position, velocity, radius) around a robot at
     :data:`OPEN_GROUND` of the 600x600 map. Also returns the robot's facts."""
     from dpf_gym.agents.base import RobotFacts
-    from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
+    from dpf_gym.agents.orca_agent import ORCALayerParams, ORCALocalLayer
 
     env = gym.make(DYNAMIC_LARGE)
     obs, info = env.reset(seed=1_000_000)
@@ -302,7 +301,7 @@ def _layer_and_observation(fraction: float, bodies, velocity=(0.0, 0.0), **param
     layer = ORCALocalLayer(
         info["map_prior"],
         RobotFacts.from_info(info),
-        ORCAParams(fallback_horizon_fraction=fraction, **params),
+        ORCALayerParams(fallback_horizon_fraction=fraction, **params),
         len(obs["obstacles_mask"]),
     )
     observation = {key: np.zeros_like(value) for key, value in obs.items()}
@@ -373,58 +372,6 @@ def test_orca_fallback_changes_nothing_while_the_program_is_feasible():
         assert np.array_equal(answers[0], answers[1])
 
 
-def _head_on_drive(tolerance: float, steps: int = 150):
-    """A robot already backing away at 4 cm/s, a body 30 cm ahead coming straight at it at
-    6 cm/s, the preferred velocity straight at the body (the plan runs through it): the
-    ORCA layer's answers integrated at the control period in open ground of the 600x600 map
-    (the drive stays within 50 cm of :data:`OPEN_GROUND` until the body has passed).
-    Returns the closest centre distance, the robot's reach (its radius plus the body's), the
-    step the body passed the robot (or None), and the sides (sign of the lateral speed) of
-    the answers that moved sideways."""
-    from dpf_gym.agents.orca_agent import ORCAParams
-
-    layer, observation = _layer_and_observation(
-        ORCAParams().fallback_horizon_fraction,
-        [((30.0, 0.0), (-6.0, 0.0), 8.0)],
-        velocity=(-4.0, 0.0),
-        sidestep_tolerance=tolerance,
-        sidestep_keep_side=0.0,  # the tolerance's own side rule
-    )
-    robot = layer.robot
-    position = np.array(OPEN_GROUND)
-    velocity = np.array([-4.0, 0.0])
-    body, body_velocity = position + (30.0, 0.0), np.array([-6.0, 0.0])
-    closest, passed, sides = np.inf, None, []
-    for step in range(steps):
-        observation["position"][:] = position
-        observation["velocity"][:] = velocity
-        observation["obstacles_rel_pos"][0] = body - position
-        velocity = layer.command(observation, np.array([8.0, 0.0]))
-        if abs(velocity[1]) > 0.5:
-            sides.append(np.sign(velocity[1]))
-        position = position + velocity * robot.control_dt_s
-        body = body + body_velocity * robot.control_dt_s
-        closest = min(closest, float(np.hypot(*(body - position))))
-        if passed is None and body[0] < position[0]:
-            passed = step
-    return closest, robot.radius_cm + 8.0, passed, sides
-
-
-def test_orca_sidestep_tolerance_slides_out_of_a_head_on_track_instead_of_backing_away():
-    pytest.importorskip("navground")
-    # off: ORCA's pure retreat and both sidesteps make the same progress, the retreat is
-    # kept, and the robot backs away in front of the body for the whole 15 s
-    closest, reach, passed, _ = _head_on_drive(0.0)
-    assert passed is None
-    assert closest >= reach
-    # on: the faster of the tied answers slides out of the body's track, on one side only,
-    # and the body passes within 5 s without touching the robot
-    closest, reach, passed, sides = _head_on_drive(0.1)
-    assert passed is not None and passed < 50
-    assert closest >= reach
-    assert sides and len(set(sides)) == 1
-
-
 def _crossing_drive(keep_side: float, steps: int = 100):
     """A robot at rest that pursues a straight path along +x (its preferred velocity at
     full speed toward the point 12 cm ahead on the path, as the tracker gives it) while a
@@ -475,22 +422,13 @@ def test_orca_sidestep_keep_side_does_not_swap_sides_while_backing_away():
 
 @pytest.mark.parametrize(
     "params", [{"sidestep_keep_side": -1.0}, {"sidestep_keep_side": float("nan")},
-               {"sidestep_keep_side": "yes"},
-               {"sidestep_keep_side": 1.0, "sidestep_tolerance": 0.01}]
+               {"sidestep_keep_side": "yes"}]
 )  # fmt: skip
 def test_orca_sidestep_keep_side_bad_values_name_the_field(params):
     from dpf_gym.agents.orca_agent import ORCAParams
 
     with pytest.raises(ValueError, match="sidestep_keep_side"):
         ORCAParams(**params)
-
-
-@pytest.mark.parametrize("value", [-0.1, 1.5, "some"])
-def test_orca_sidestep_tolerance_out_of_range_names_the_field(value):
-    from dpf_gym.agents.orca_agent import ORCAParams
-
-    with pytest.raises(ValueError, match="sidestep_tolerance"):
-        ORCAParams(sidestep_tolerance=value)
 
 
 @pytest.mark.parametrize("value", [0, -0.5, 1.5, "half"])

@@ -1,15 +1,16 @@
-"""``dpf_plus``'s departures from ``dpf``: taut candidate paths (issue 12).
+"""``dpf_plus``'s departures from ``dpf``, and the specs that reach them.
 
 What a user relies on: :func:`dpf_gym.planning.taut_path` never lengthens a candidate and
 keeps every segment free on the inflated grid (checked by sampling segments every 0.05 cell,
-independently of the Amanatides-Woo walk the function uses); ``dpf`` with its defaults
-drives the candidates exactly as :func:`candidate_paths` returns them (the paper's method is
-unchanged); ``dpf_plus`` drives taut ones and still reaches the goal on the static map.
+independently of the Amanatides-Woo walk the function uses); ``dpf`` drives the candidates
+exactly as :func:`candidate_paths` returns them (the paper's method is unchanged);
+``dpf_plus`` drives taut ones and still reaches the goal on the static map; a dotted spec
+key reaches one field of a nested group and a bad one is named; ``dpf_plus`` with every
+departure turned off drives exactly as ``dpf``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import gymnasium as gym
@@ -17,9 +18,8 @@ import numpy as np
 import pytest
 
 import dpf_gym  # noqa: F401
-from dpf_gym.agents import make_agent
-from dpf_gym.agents.dpf_agent import DPFParams, DPFPlusParams
-from dpf_gym.config import MovingBodyConfig
+from dpf_gym.agents import AgentSpecError, make_agent, parse_agent_spec
+from dpf_gym.agents.dpf import DPFPlusParams
 from dpf_gym.evaluation import run_episode
 from dpf_gym.evaluation.runner import agent_reset_info
 from dpf_gym.grid import inflate
@@ -97,7 +97,7 @@ def test_taut_path_rejects_bad_spacing_and_leaves_short_paths():
 
 def test_bad_taut_passes_named():
     with pytest.raises(ValueError, match="taut_passes"):
-        DPFParams(taut_passes=-1)
+        DPFPlusParams(taut_passes=-1)
 
 
 def _reset(spec: str, env_id: str, seed: int):
@@ -109,7 +109,6 @@ def _reset(spec: str, env_id: str, seed: int):
 
 
 def test_dpf_defaults_keep_the_papers_candidates():
-    assert DPFParams().taut_passes == 0
     prior, free, candidates = _candidates(DYNAMIC_LARGE, 0)
     agent = _reset("dpf", DYNAMIC_LARGE, 0)
     paths = agent._stats["candidate_paths_cm"]
@@ -119,7 +118,6 @@ def test_dpf_defaults_keep_the_papers_candidates():
 
 
 def test_dpf_plus_drives_taut_candidates():
-    assert DPFPlusParams().taut_passes > 0
     plain = _reset("dpf_plus:taut_passes=0", DYNAMIC_LARGE, 0)._stats["candidate_paths_cm"]
     taut = _reset("dpf_plus", DYNAMIC_LARGE, 0)._stats["candidate_paths_cm"]
     assert len(plain) == len(taut)
@@ -139,137 +137,83 @@ def test_dpf_plus_reaches_the_goal_on_the_static_map(seed):
     assert record.path_length_cm <= 1.02 * astar.path_length_cm
 
 
-# --- issue 12d: ORCA output filter, ORCA horizon, yield speed -----------------------------
-
-
-def test_blend_is_a_convex_combination_of_previous_and_new():
-    from dpf_gym.agents.dpf_agent import _blend
-
-    new, previous = (10.0, -4.0), (-2.0, 6.0)
-    for b in (0.0, 0.25, 0.5, 0.9):
-        got = _blend(new, previous, b)
-        assert got == pytest.approx(((1 - b) * 10.0 + b * -2.0, (1 - b) * -4.0 + b * 6.0))
-    assert _blend(new, previous, 0.0) == new
+# --------------------------------------------------------------------------- the ORCA layer
 
 
 @pytest.mark.parametrize(
-    "field, value",
+    "key, value",
     [
-        ("orca_smoothing", -0.1),
-        ("orca_smoothing", 1.0),
-        ("yield_speed_fraction", 1.0),
-        ("yield_speed_fraction", -0.5),
-        ("orca_time_horizon_s", -1.0),
-        ("orca_body_margin_cm", -1.0),
-        ("orca_static_time_horizon_s", 0.0),
-        ("orca_static_time_horizon_s", float("nan")),
-        ("orca_static_time_horizon_clear_s", -0.5),
-        ("orca_clear_distance_cm", -1.0),
-        ("orca_fallback_horizon_fraction", 0.0),
-        ("orca_fallback_horizon_fraction", 1.5),
-        ("orca_sidestep_tolerance", -0.1),
-        ("orca_sidestep_tolerance", 2.0),
-        ("orca_sidestep_deg", -10.0),
-        ("orca_sidestep_deg", 180.0),
-        ("orca_sidestep_keep_side", -1.0),
-        ("orca_sidestep_keep_side", float("nan")),
+        ("orca.time_horizon_s", -1.0),
+        ("orca.body_margin_cm", -1.0),
+        ("orca.static_time_horizon_s", 0.0),
+        ("orca.static_time_horizon_s", float("nan")),
+        ("orca.static_time_horizon_clear_s", -0.5),
+        ("orca.clear_distance_cm", -1.0),
+        ("orca.fallback_horizon_fraction", 0.0),
+        ("orca.fallback_horizon_fraction", 1.5),
+        ("orca.sidestep_deg", -10.0),
+        ("orca.sidestep_deg", 180.0),
+        ("orca.sidestep_keep_side", -1.0),
+        ("orca.sidestep_keep_side", float("nan")),
+        ("yielding.horizon_cm", -1.0),
+        ("yielding.max_s", -2.0),
     ],
 )
-def test_bad_orca_and_yield_fields_named(field, value):
-    with pytest.raises(ValueError, match=field):
-        DPFParams(**{field: value})
+def test_bad_nested_fields_named(key, value):
+    group, name = key.split(".")
+    env = gym.make(STATIC)
+    with pytest.raises(ValueError, match=rf"DPFPlusParams\.{group}: .*{name}"):
+        make_agent("dpf_plus", env.observation_space, env.action_space, **{key: value})
 
 
-def test_new_fields_default_off_for_dpf():
-    params = DPFParams()
-    assert (params.orca_smoothing, params.orca_time_horizon_s, params.yield_speed_fraction) == (
-        0.0,
-        0.0,
-        0.0,
+def test_a_misspelled_nested_key_is_named_with_the_valid_ones():
+    with pytest.raises(
+        AgentSpecError, match=r"orca\.time_horizon.*valid parameters.*orca\.time_horizon_s"
+    ):
+        parse_agent_spec("dpf_plus:orca.time_horizon=4")
+    with pytest.raises(TypeError, match=r"'orca'.*as a whole"):
+        from dpf_gym.agents.orca_agent import ORCALayerParams
+
+        env = gym.make(STATIC)
+        make_agent(
+            "dpf_plus:orca.time_horizon_s=4",
+            env.observation_space,
+            env.action_space,
+            orca=ORCALayerParams(),
+        )
+    with pytest.raises(AgentSpecError, match=r"DPFPlusParams\.orca=4 must be a ORCALayerParams"):
+        parse_agent_spec("dpf_plus:orca=4")
+    with pytest.raises(AgentSpecError, match=r"unknown parameter.*'orca\.time_horizon_s'"):
+        parse_agent_spec("dpf:orca.time_horizon_s=4")  # the paper's method has no ORCA layer
+
+
+def test_a_nested_spec_key_reaches_the_orca_layer_and_keeps_the_groups_other_fields():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    default = _reset("dpf_plus", DYNAMIC_LARGE, 0)._orca
+    short = _reset("dpf_plus:orca.time_horizon_s=3", DYNAMIC_LARGE, 0)._orca
+    assert short._behavior.time_horizon == pytest.approx(1.5)  # what navground reads: half
+    assert default._behavior.time_horizon == pytest.approx(2.5)
+    # every other field of the group keeps dpf_plus's value, not the class default
+    assert short.params.static_time_horizon_clear_s == default.params.static_time_horizon_clear_s
+    walls = _reset("dpf_plus:orca.static_time_horizon_s=0.5", DYNAMIC_LARGE, 0)._orca
+    assert walls._behavior.static_time_horizon == pytest.approx(0.5)
+
+
+def test_the_nested_ablation_changes_the_drive_and_a_spec_of_defaults_does_not():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    plain = run_episode("dpf_gym/Dynamic300x150-v0", "dpf_plus", 1_000_067)
+    same = run_episode(
+        "dpf_gym/Dynamic300x150-v0", "dpf_plus:orca.time_horizon_s=5:traffic.weight=0.5", 1_000_067
+    )
+    other = run_episode("dpf_gym/Dynamic300x150-v0", "dpf_plus:orca.time_horizon_s=2", 1_000_067)
+    assert (same.travel_time_s, same.path_length_cm) == (plain.travel_time_s, plain.path_length_cm)
+    assert (other.travel_time_s, other.path_length_cm) != (
+        plain.travel_time_s,
+        plain.path_length_cm,
     )
 
 
-def test_orca_time_horizon_reaches_the_orca_layer_only_for_dpf_plus():
-    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
-    from dpf_gym.agents.orca_agent import ORCAParams
-
-    assert ORCAParams().time_horizon_s == 8.0  # the orca agent's own default stays
-    plain = _reset("dpf_plus:orca_time_horizon_s=0", DYNAMIC_LARGE, 0)
-    assert plain._orca.params.time_horizon_s == ORCAParams().time_horizon_s
-    short = _reset("dpf_plus:orca_time_horizon_s=3", DYNAMIC_LARGE, 0)
-    assert short._orca.params.time_horizon_s == 3.0
-    assert short._orca._behavior.time_horizon == pytest.approx(1.5)
-
-
-def test_orca_margin_and_fallback_reach_the_layer_and_default_to_the_orca_agents():
-    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
-    from dpf_gym.agents.orca_agent import ORCAParams
-
-    default = _reset("dpf_plus", DYNAMIC_LARGE, 0)._orca.params
-    assert default.body_margin_cm == ORCAParams().body_margin_cm
-    assert default.fallback_horizon_fraction == ORCAParams().fallback_horizon_fraction
-    # the ablation of departure 8: the layer as it was before the fallback and the 2 cm
-    before = _reset(
-        "dpf_plus:orca_body_margin_cm=1:orca_fallback_horizon_fraction=1", DYNAMIC_LARGE, 0
-    )._orca.params
-    assert (before.body_margin_cm, before.fallback_horizon_fraction) == (1.0, 1.0)
-    assert before.time_horizon_s == 5.0  # dpf_plus's own horizon is kept
-    assert default.sidestep_tolerance == ORCAParams().sidestep_tolerance
-    spec = "dpf_plus:orca_sidestep_tolerance=0.01:orca_sidestep_keep_side=0"
-    tied = _reset(spec, DYNAMIC_LARGE, 0)._orca.params
-    assert (tied.sidestep_tolerance, tied.sidestep_keep_side) == (0.01, 0.0)
-    with pytest.raises(ValueError, match="orca_sidestep_keep_side=0"):
-        DPFPlusParams(orca_sidestep_tolerance=0.01)  # with the inherited side rule
-    assert default.sidestep_deg == ORCAParams().sidestep_deg
-    wide = _reset("dpf_plus:orca_sidestep_deg=90", DYNAMIC_LARGE, 0)._orca.params
-    assert (wide.sidestep_deg, wide.sidestep_tolerance) == (90.0, ORCAParams().sidestep_tolerance)
-    # the side rule (departure 11) is the orca agent's; its ablation turns it off
-    assert default.sidestep_keep_side == ORCAParams().sidestep_keep_side == float("inf")
-    ablated = _reset("dpf_plus:orca_sidestep_keep_side=0", DYNAMIC_LARGE, 0)._orca.params
-    assert ablated.sidestep_keep_side == 0.0
-    assert default.static_time_horizon_s == ORCAParams().static_time_horizon_s
-    walls = _reset("dpf_plus:orca_static_time_horizon_s=0.5", DYNAMIC_LARGE, 0)._orca
-    assert walls.params.static_time_horizon_s == 0.5
-    assert walls._behavior.static_time_horizon == pytest.approx(0.5)  # what navground reads
-    # departure 12: dpf_plus shortens the wall horizon away from bodies; the orca agent does not
-    assert default.static_time_horizon_clear_s == 0.75
-    assert ORCAParams().static_time_horizon_clear_s == 0
-    off = _reset("dpf_plus:orca_static_time_horizon_clear_s=0", DYNAMIC_LARGE, 0)._orca.params
-    assert off.static_time_horizon_clear_s == 0
-    clear = _reset(
-        "dpf_plus:orca_static_time_horizon_clear_s=0.75:orca_clear_distance_cm=30", DYNAMIC_LARGE, 0
-    )._orca.params
-    assert (clear.static_time_horizon_clear_s, clear.clear_distance_cm) == (0.75, 30.0)
-
-
-def test_orca_smoothing_filters_the_orca_output():
-    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
-    env = gym.make(DYNAMIC_LARGE)
-    obs, info = env.reset(seed=0)
-    agent = make_agent("dpf_plus:orca_smoothing=0.5", env.observation_space, env.action_space)
-    agent.reset(obs, agent_reset_info(info, agent))
-    outputs = iter([np.array([10.0, 0.0]), np.array([0.0, 10.0])])
-    agent._orca.command = lambda observation, preferred: next(outputs)
-    px, py = (float(v) for v in obs["position"])
-    speed = agent.robot.max_speed_cm_s
-    agent._tracker.update(obs["position"])  # the carrot of this step, as _predict sets it
-    seen = bool(obs["obstacles_mask"].any())
-    first = agent._tracker_command(obs, px, py, seen) * speed
-    second = agent._tracker_command(obs, px, py, seen) * speed
-    np.testing.assert_allclose(first, [10.0, 0.0], rtol=1e-6)  # nothing to blend with yet
-    np.testing.assert_allclose(second, [5.0, 5.0], rtol=1e-6)  # 0.5 * new + 0.5 * previous
-
-
-# --------------------------------------------------------------------------- switch_after_s
-
-#: a slow body sweeping the 35 cm corridor over the cup (the shortest route), which the
-#: robot cannot pass: D-PF with switching goes under the cup (as in tests/test_agents.py)
-CORRIDOR_BLOCKER = MovingBodyConfig(
-    motion="crossing",
-    radius_cm=8.0,
-    waypoints_cm=((175.0, 124.0), (175.0, 141.0)),
-    speed_cm_s_range=(1.0, 2.0),
-)
+# --------------------------------------------------------------------------- switching
 
 
 def _first_switch(env: gym.Env, spec: str, seed: int) -> tuple[int, list[float]]:
@@ -290,41 +234,14 @@ def _first_switch(env: gym.Env, spec: str, seed: int) -> tuple[int, list[float]]
     return -1, remaining
 
 
-def test_switch_after_s_does_not_switch_while_the_robot_drives_on():
-    env = gym.make(STATIC, moving_bodies=(CORRIDOR_BLOCKER,))
-    step_now, remaining = _first_switch(env, "dpf_plus:switch_cost=eq6:switch_after_s=0", seed=2)
-    assert step_now >= 30
-    assert remaining[step_now - 30] - remaining[step_now] > 0.5 * 8.0 * 3.0  # driving on
-    step_late, _ = _first_switch(env, "dpf_plus:switch_cost=eq6:switch_after_s=3", seed=2)
-    assert step_late == -1 or step_late > step_now + 30
-
-
-#: dpf_plus before switch_cost="time": eq. 6 costs, switching only once stalled for 5 s
-STALL_RULE = "dpf_plus:switch_cost=eq6:switch_after_s=5"
-
-
-def test_a_stalled_robot_switches_out_of_the_patrolled_lane():
-    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
-    # tune seed: eq. 6 picks the shortest candidate through the lane of the box patrolling
-    # x = 110 cm, and the robot gets stuck behind the box (docs/tuning_dpf_plus.md)
-    env = gym.make("dpf_gym/Dynamic300x150-v0")
-    step, remaining = _first_switch(env, STALL_RULE, seed=1_000_045)
-    window = round(5.0 / 0.1)  # control period 0.1 s
-    assert step >= window
-    progress = remaining[step - window] - remaining[step]
-    # stalled: less than half the cruising distance (8 cm/s) over the window; one control
-    # step of slack, since ``remaining`` is read before each step's tracker update
-    assert progress < 0.5 * 8.0 * 5.0 + 0.8, progress
-
-
 def test_the_time_cost_switches_before_the_robot_stalls():
     pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
-    # the same seed: the box is seen heading for the robot's crossing while the robot still
-    # drives at full speed; the predicted wait beats the detour, so the switch comes first
+    # tune seed: eq. 6 picks the shortest candidate through the lane of the box patrolling
+    # x = 110 cm (docs/tuning_dpf_plus.md); the box is seen heading for the robot's crossing
+    # while the robot still drives at full speed, and the predicted wait beats the detour
     env = gym.make("dpf_gym/Dynamic300x150-v0")
     step, remaining = _first_switch(env, "dpf_plus", seed=1_000_045)
-    late, _ = _first_switch(env, STALL_RULE, seed=1_000_045)
-    assert 0 <= step < late
+    assert step >= 0
     assert remaining[max(step - 10, 0)] - remaining[step] > 0.5 * 8.0 * 1.0  # still driving
 
 
@@ -357,7 +274,6 @@ def test_join_range_reaches_candidates_beyond_the_longest_link():
     # the robot on the lower candidate, 59 cm from the upper one at its nearest
     short = _direct_joins("dpf_plus:join_range_cm=0")  # 0: max_link_cm's 60 cm
     assert short and all(length <= 60.0 + 1e-6 and free for length, free in short)
-    assert DPFPlusParams().join_range_cm == 150.0 and DPFParams().join_range_cm == 0.0
     long = _direct_joins("dpf_plus")
     assert long and all(length <= 150.0 + 1e-6 and free for length, free in long)
     assert max(length for length, _ in long) > 60.0  # a join the 60 cm range cannot offer
@@ -366,28 +282,24 @@ def test_join_range_reaches_candidates_beyond_the_longest_link():
 @pytest.mark.parametrize("value", [-1.0, "far"])
 def test_bad_join_range_named(value):
     with pytest.raises((ValueError, TypeError), match="join_range_cm"):
-        DPFParams(join_range_cm=value)
+        DPFPlusParams(join_range_cm=value)
 
 
-def test_dpf_plus_defaults_and_ablation():
-    params = DPFPlusParams()
-    assert params.switching and params.switch_cost == "time" and params.switch_after_s == 0
-    assert DPFParams().switch_cost == "eq6" and DPFParams().switch_after_s == 0.0  # the paper's
-    # the documented ablation spec of every departure gives back dpf's parameters exactly
-    spec = (
-        "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
-        "yield_horizon_cm=0:yield_max_s=5:orca_time_horizon_s=0:join_range_cm=0:"
-        "block_predict_s=none:orca_static_time_horizon_clear_s=none:"
-        "yield_open_clearance_cm=none:traffic_weight=0"
-    )
-    env = gym.make(STATIC)
-    agent = make_agent(spec, env.observation_space, env.action_space)
-    assert dataclasses.asdict(agent.params) == dataclasses.asdict(DPFParams())
+#: every departure of dpf_plus turned off (docs/tuning_dpf_plus.md): the paper's method
+ALL_DEPARTURES_OFF = (
+    "dpf_plus:local_controller=potential_field:replan=true:switch_cost=eq6:taut_passes=0:"
+    "join_range_cm=0:block_predict_s=none:yielding.horizon_cm=0:traffic.weight=0"
+)
 
 
-def test_bad_switch_after_named():
-    with pytest.raises(ValueError, match="switch_after_s"):
-        DPFParams(switch_after_s=-1.0)
+def test_dpf_plus_with_every_departure_off_drives_as_dpf():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
+    env_id, seed = "dpf_gym/Dynamic300x150-v0", 1_000_045
+    paper, ablated = run_episode(env_id, "dpf", seed), run_episode(env_id, ALL_DEPARTURES_OFF, seed)
+    keys = ("outcome", "travel_time_s", "path_length_cm", "switches", "replans", "steps")
+    assert [getattr(ablated, k) for k in keys] == [getattr(paper, k) for k in keys]
+    plus = run_episode(env_id, "dpf_plus", seed)
+    assert [getattr(plus, k) for k in keys] != [getattr(paper, k) for k in keys]
 
 
 @pytest.mark.parametrize(
@@ -395,7 +307,7 @@ def test_bad_switch_after_named():
 )
 def test_bad_switch_cost_named(field, value):
     with pytest.raises(ValueError, match=field):
-        DPFParams(**{field: value})
+        DPFPlusParams(**{field: value})
 
 
 # --------------------------------------------------------------------------- block_predict_s
@@ -423,14 +335,14 @@ def _blocked_by_a_body_rushing_at_the_route(spec: str) -> bool:
 
 
 def test_block_predict_s_caps_the_prediction_of_the_blocking_test_alone():
+    pytest.importorskip("navground.core", reason="dpf_plus needs the baselines extra")
     assert _blocked_by_a_body_rushing_at_the_route("dpf")  # predict_s = 2 s reaches the route
-    assert not _blocked_by_a_body_rushing_at_the_route("dpf:block_predict_s=0.5")
-    assert _blocked_by_a_body_rushing_at_the_route("dpf:block_predict_s=2:predict_s=0.5")
-    assert DPFParams().block_predict_s is None  # dpf: the one predict_s, as before
-    assert DPFPlusParams().block_predict_s == 1.0
+    assert _blocked_by_a_body_rushing_at_the_route("dpf_plus:block_predict_s=none")
+    assert not _blocked_by_a_body_rushing_at_the_route("dpf_plus:block_predict_s=0.5")
+    assert _blocked_by_a_body_rushing_at_the_route("dpf_plus:block_predict_s=2:predict_s=0.5")
 
 
 @pytest.mark.parametrize("value", [-0.5, "soon"])
 def test_bad_block_predict_s_named(value):
     with pytest.raises((ValueError, TypeError), match="block_predict_s"):
-        DPFParams(block_predict_s=value)
+        DPFPlusParams(block_predict_s=value)

@@ -1,11 +1,11 @@
-"""The traffic prior (:mod:`dpf_gym.agents.traffic`) and ``traffic_weight``: what a user
-relies on.
+"""The traffic prior (:mod:`dpf_gym.agents.traffic`) and ``dpf_plus``'s ``traffic.weight``:
+what a user relies on.
 
 A prior counts, per 10 cm cell of a fixed map, the bodies an agent saw there per step the
-cell was in view (in the tracker's range and line of sight over the map prior's blocks).
-It applies only on the map it was learnt on. With ``traffic_weight`` the D-PF route costs
-add the weight times the expected number of bodies within contact reach along the route, so
-of two routes the robot takes the one where fewer bodies were seen.
+cell was in view (in the tracker's range and line of sight over the map prior's blocks),
+and the time the robot took per cm it drove there. It applies only on the map it was
+learnt on. With ``traffic.weight`` the D-PF route costs add the weight times the time lost
+along the route, so of two routes the robot takes the one where it was seen to lose less.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from scenario_world import open_scenario, scenario_text
 
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent, traffic
-from dpf_gym.agents.dpf_agent import DPFParams, DPFPlusParams
 from dpf_gym.agents.traffic import CELL_CM, TrafficCounter, TrafficPrior, map_key
 from dpf_gym.evaluation.runner import agent_reset_info, run_episode
 
@@ -89,21 +88,6 @@ def test_rate_counts_bodies_per_step_in_view(two_ways):
     assert shrunk[_cell((45, 75))] > 0.0
 
 
-def test_contact_grid_covers_the_contact_reach(two_ways):
-    _, _, info = two_ways
-    counter = TrafficCounter(info["map_prior"], tracking_range_cm=150.0)
-    body = (45.0, 135.0)  # the centre of its cell
-    for _ in range(10):
-        counter.observe(_observation((25.0, 75.0), [body]))
-    grid = counter.prior().contact_grid(info["map_prior"], prior_steps=0.0)
-    assert grid.shape == info["map_prior"]["occupancy"].shape
-    reach = 10.0 + 8.0  # robot radius + body radius
-    assert grid[135, 45] == pytest.approx(1.0, abs=0.05)  # a body always within reach
-    assert grid[135, 45 + int(reach) + 12] == 0.0  # beyond reach and the cell blur
-    # summed over the map: the contact disc's area, in cm^2 (one body always there)
-    assert grid.sum() == pytest.approx(np.pi * reach**2, rel=0.08)
-
-
 def test_delay_is_the_time_lost_per_cm_driven(two_ways):
     _, _, info = two_ways
     counter = TrafficCounter(info["map_prior"], control_dt_s=0.1)
@@ -135,8 +119,6 @@ def test_prior_applies_only_to_its_map(two_ways):
     occupancy[0, 0] = not occupancy[0, 0]
     other["occupancy"] = occupancy
     assert map_key(other) != map_key(info["map_prior"])
-    with pytest.raises(ValueError, match="learnt on another map"):
-        prior.contact_grid(other)
     with pytest.raises(ValueError, match="learnt on another map"):
         prior.delay_grid(other, 8.0)
 
@@ -200,43 +182,31 @@ def _route_side(env, observation, info, spec):
     return "north" if y > 75.0 else "south"
 
 
-@pytest.mark.parametrize("field", ["delay", "contact"])
 @pytest.mark.parametrize("busy_y, expected", [(130.0, "south"), (20.0, "north")])
-def test_the_robot_takes_the_quiet_corridor(two_ways, prior_dir, busy_y, expected, field):
+def test_the_robot_takes_the_quiet_corridor(two_ways, prior_dir, busy_y, expected):
     env, observation, info = two_ways
-    spec = f"dpf_plus:traffic_field={field}"
-    sides = {_route_side(env, observation, info, f"{spec}:traffic_weight=0")}
+    sides = {_route_side(env, observation, info, "dpf_plus:traffic.weight=0")}
     _busy_prior(info, busy_y).save(prior_dir / "two_ways.npz")
-    assert _route_side(env, observation, info, f"{spec}:traffic_weight=0") in sides
-    assert _route_side(env, observation, info, f"{spec}:traffic_weight=0.5") == expected
+    assert _route_side(env, observation, info, "dpf_plus:traffic.weight=0") in sides
+    assert _route_side(env, observation, info, "dpf_plus") == expected
 
 
 def test_no_prior_on_this_map_plans_as_without(prior_dir):
     env_id = "dpf_gym/Dynamic300x150-v0"
     records = [
-        run_episode(env_id, spec, 1_000_003) for spec in ("dpf_plus", "dpf_plus:traffic_weight=0")
+        run_episode(env_id, spec, 1_000_003) for spec in ("dpf_plus", "dpf_plus:traffic.weight=0")
     ]
     assert records[0].path_length_cm == records[1].path_length_cm
     assert records[0].steps == records[1].steps
 
 
 @pytest.mark.parametrize(
-    "name, bad",
-    [
-        ("traffic_weight", -1.0),
-        ("traffic_weight", math.nan),
-        ("traffic_shrink", -5.0),
-        ("traffic_field", "busy"),
-    ],
+    "name, bad", [("weight", -1.0), ("weight", math.nan), ("shrink", -5.0), ("weight", "busy")]
 )
-def test_bad_values_are_refused_by_name(name, bad):
-    with pytest.raises(ValueError, match=name):
-        DPFPlusParams(**{name: bad})
-
-
-def test_defaults():
-    assert DPFPlusParams().traffic_weight == 0.5 and DPFPlusParams().traffic_field == "delay"
-    assert DPFParams().traffic_weight == 0.0  # the paper's method has no prior
+def test_bad_values_are_refused_by_name(two_ways, name, bad):
+    env, _, _ = two_ways
+    with pytest.raises(ValueError, match=f"traffic: TrafficParams.{name}"):
+        make_agent("dpf_plus", env.observation_space, env.action_space, **{f"traffic.{name}": bad})
 
 
 def test_learning_is_the_same_on_one_or_two_workers(tmp_path):
@@ -292,7 +262,7 @@ def test_search_without_a_prior_plans_as_without(two_ways, prior_dir):
     assert np.array_equal(paths[0], paths[1])
 
 
-@pytest.mark.parametrize("name, bad", [("traffic_weight", -1.0), ("traffic_field", "busy")])
+@pytest.mark.parametrize("name, bad", [("traffic_weight", -1.0), ("traffic_shrink", "busy")])
 def test_search_agents_refuse_bad_traffic_values(name, bad):
     from dpf_gym.agents.astar_agent import SearchParams
 

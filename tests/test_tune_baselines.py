@@ -1,4 +1,5 @@
-"""scripts/tune_baselines.py: the baselines' defaults are rows of its grids, the choice rule
+"""scripts/tune_baselines.py: the baselines' defaults are rows of its grids (the default row
+drives as the shipped agent), the choice rule
 is dpf_plus's (a lead beyond noise, or level or ahead and faster), and a small run on the
 tune split resumes from its records and gives the same table."""
 
@@ -22,17 +23,17 @@ def tune():
 
 
 @pytest.mark.parametrize("agent", ["orca", "dwa", "dstar_lite"])
-def test_every_agents_defaults_are_a_row_of_its_grid(tune, agent):
-    # a default changed without re-tuning (or a grid that drops it) fails here, not after
-    # an hour of episodes
+def test_the_default_row_drives_as_the_shipped_agent(tune, agent):
+    # the row the table marks as the defaults must measure the agent a user gets: a default
+    # changed without re-tuning (or a grid that drops it) fails here, not after an hour
     pytest.importorskip("navground.core", reason="orca needs the baselines extra")
-    from dpf_gym.agents import AGENTS
+    from dpf_gym.evaluation.runner import run_episode
 
     spec = tune._default_spec(agent)
-    defaults = AGENTS[agent].Params()
-    for part in spec.split(":")[1:]:
-        name, value = part.split("=")
-        assert str(getattr(defaults, name)).lower() == value
+    assert spec != agent  # the row spells its grid's values out
+    keys = ("outcome", "travel_time_s", "path_length_cm", "steps", "collisions")
+    row, shipped = (run_episode(tune.ENVS[0], name, 1_000_001) for name in (spec, agent))
+    assert [getattr(row, k) for k in keys] == [getattr(shipped, k) for k in keys]
 
 
 def _row(spec, success, only, only_default, default=False, collision=0, time_s=50.0):

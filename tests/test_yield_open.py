@@ -1,9 +1,9 @@
-"""No wait before a crossing in open space (``yield_open_clearance_cm``): what a user relies on.
+"""No wait before a crossing in open space (``yielding.open_clearance_cm``): what a user relies on.
 
-``yield_horizon_cm`` stops the robot before a body crossing its route, for at most
-``yield_max_s``. With ``yield_open_clearance_cm`` it does not wait where the map prior's
-clearance at the first conflict is at least that many cm, and waits as before nearer the
-blocks. ``dpf_plus`` sets 50 cm (departure 13); ``dpf`` leaves it off. Checked on a straight
+``yielding.horizon_cm`` stops the robot before a body crossing its route, for at most
+``yielding.max_s``. With ``yielding.open_clearance_cm`` it does not wait where the map
+prior's clearance at the first conflict is at least that many cm, and waits as before nearer
+the blocks (``dpf_plus`` sets 50 cm, docs/tuning_dpf_plus.md). Checked on a straight
 route in an open world (clearance 75 cm on the route's middle) and in a 40 cm corridor
 (clearance 20 cm), with the same synthetic bodies crossing ahead.
 """
@@ -16,7 +16,6 @@ from scenario_world import open_scenario
 
 import dpf_gym  # noqa: F401
 from dpf_gym.agents import make_agent
-from dpf_gym.agents.dpf_agent import DPFParams, DPFPlusParams
 from dpf_gym.evaluation.runner import agent_reset_info
 
 WORLD = """\
@@ -82,20 +81,20 @@ def test_the_prior_clearance_on_the_route(open_world, corridor):
 
 
 def test_in_the_open_the_robot_does_not_wait(open_world):
-    plain = _agent(open_world, "dpf_plus:yield_open_clearance_cm=none")
+    plain = _agent(open_world, "dpf_plus:yielding.open_clearance_cm=none")
     default = _agent(open_world, "dpf_plus")
     waited = [case for case in CASES if _yields(plain, open_world, *case)]
     assert len(waited) >= 5  # the plain yield waits for these crossings ...
     for case in waited:
         assert not _yields(default, open_world, *case), case  # ... dpf_plus does not
     # a threshold above the clearance there leaves every wait as it was
-    high = _agent(open_world, "dpf_plus:yield_open_clearance_cm=80")
+    high = _agent(open_world, "dpf_plus:yielding.open_clearance_cm=80")
     for case in CASES:
         assert _yields(high, open_world, *case) == _yields(plain, open_world, *case), case
 
 
 def test_near_the_blocks_the_robot_waits_as_before(corridor):
-    plain = _agent(corridor, "dpf_plus:yield_open_clearance_cm=none")
+    plain = _agent(corridor, "dpf_plus:yielding.open_clearance_cm=none")
     default = _agent(corridor, "dpf_plus")
     waits = 0
     for case in CASES:
@@ -105,12 +104,9 @@ def test_near_the_blocks_the_robot_waits_as_before(corridor):
     assert waits >= 5
 
 
-def test_defaults():
-    assert DPFPlusParams().yield_open_clearance_cm == 50.0
-    assert DPFParams().yield_open_clearance_cm is None
-
-
 @pytest.mark.parametrize("value", [-1.0, "open", True, float("nan")])
-def test_bad_values_are_refused_by_name(value):
-    with pytest.raises(ValueError, match="yield_open_clearance_cm"):
-        DPFPlusParams(yield_open_clearance_cm=value)
+def test_bad_values_are_refused_by_name(open_world, value):
+    env, _, _ = open_world
+    key = "yielding.open_clearance_cm"
+    with pytest.raises(ValueError, match="yielding: YieldParams.open_clearance_cm"):
+        make_agent("dpf_plus", env.observation_space, env.action_space, **{key: value})

@@ -63,8 +63,6 @@ class SearchParams(SafetyParams):
     Attributes:
         margin_cm: extra inflation of the static map beyond the robot radius (cm).
         lookahead_cm: tracker look-ahead (cm).
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down (cm;
-            0, the default: full speed into the goal, see :mod:`dpf_gym.agents.tracking`).
         speed_fraction: cruising speed as a fraction of the env's maximum speed.
         smooth: shortcut the grid path (line of sight on the inflated grid).
         replan: ``"never"`` (blind to moving bodies, as in the paper) or ``"on_block"``.
@@ -76,19 +74,17 @@ class SearchParams(SafetyParams):
         traffic_weight: weight of the traffic prior (:mod:`dpf_gym.agents.traffic`, learnt
             by ``dpf_plus`` on ``train`` seeds of this very map) in the search: a move into
             a cell costs its length times ``1 + weight * prior``, the prior being the time
-            lost per cm there (``traffic_field="delay"``, in cm at full speed) or the bodies
-            within contact reach (``"contact"``). 0 (the default) = off; on a map without a
+            lost per cm there (in cm at full speed). 0 (the default) = off; on a map without a
             prior the search is as with 0. What ``dpf_plus``'s departure 14 adds to its
             route costs, offered here so that the baselines can use it too.
-        traffic_shrink: see :class:`~dpf_gym.agents.dpf_agent.DPFParams`.
-        traffic_field: ``"delay"`` or ``"contact"``.
+        traffic_shrink: how strongly a rarely observed cell of the prior is pulled towards
+            the map's mean (see :class:`~dpf_gym.agents.dpf.plus_params.TrafficParams`).
 
     The robot's speed and control period come from ``info["robot"]``, not from here.
     """
 
     margin_cm: float = PLAN_MARGIN_CM
     lookahead_cm: float = 12.0
-    slowdown_radius_cm: float = 0.0
     speed_fraction: float = 1.0
     smooth: bool = True
     replan: Literal["never", "on_block"] = "never"
@@ -99,7 +95,6 @@ class SearchParams(SafetyParams):
     replan_interval_s: float = 1.0
     traffic_weight: float = 0.0
     traffic_shrink: float = 100.0
-    traffic_field: Literal["delay", "contact"] = "delay"
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -112,7 +107,6 @@ class SearchParams(SafetyParams):
         _check_non_negative(
             owner,
             margin_cm=self.margin_cm,
-            slowdown_radius_cm=self.slowdown_radius_cm,
             block_margin_cm=self.block_margin_cm,
             predict_s=self.predict_s,
             sweep_s=self.sweep_s,
@@ -120,9 +114,6 @@ class SearchParams(SafetyParams):
             traffic_weight=self.traffic_weight,
             traffic_shrink=self.traffic_shrink,
         )
-        from dpf_gym.agents.traffic import check_traffic_field
-
-        check_traffic_field(owner, self.traffic_field)
         if not 0 < self.speed_fraction <= 1:
             raise ValueError(f"{owner}.speed_fraction={self.speed_fraction!r} must be in (0, 1]")
         if self.replan not in ("never", "on_block"):
@@ -176,11 +167,12 @@ class SearchAgent(Agent):
         from dpf_gym.agents.traffic import route_traffic
 
         with self.offline():
-            self._traffic = route_traffic(self._map, params, self.robot.max_speed_cm_s)
+            self._traffic = route_traffic(
+                self._map, params.traffic_weight, params.traffic_shrink, self.robot.max_speed_cm_s
+            )
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         self._tracker = PathTracker(
             lookahead_cm=params.lookahead_cm,
-            slowdown_radius_cm=params.slowdown_radius_cm,
             speed_fraction=params.speed_fraction,
         )
         self._tracker.set_safety_grid(self._map.safe_free, self._map.prior)

@@ -67,8 +67,6 @@ class DStarLiteParams(SafetyParams):
     Attributes:
         margin_cm: extra inflation of the static map beyond the robot radius (cm).
         lookahead_cm: tracker look-ahead (cm).
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down (cm;
-            0, the default: full speed into the goal, see :mod:`dpf_gym.agents.tracking`).
         speed_fraction: cruising speed as a fraction of the env's maximum speed.
         smooth: shortcut each grid path on the stamped grid.
         body_margin_cm: clearance added to a perceived body's stamp beyond the robot radius
@@ -86,7 +84,6 @@ class DStarLiteParams(SafetyParams):
     safety_filter: bool = True
     margin_cm: float = 2.0
     lookahead_cm: float = 12.0
-    slowdown_radius_cm: float = 0.0
     speed_fraction: float = 1.0
     smooth: bool = True
     body_margin_cm: float = 3.0
@@ -102,7 +99,6 @@ class DStarLiteParams(SafetyParams):
         _check_non_negative(
             owner,
             margin_cm=self.margin_cm,
-            slowdown_radius_cm=self.slowdown_radius_cm,
             body_margin_cm=self.body_margin_cm,
             sweep_s=self.sweep_s,
             update_interval_s=self.update_interval_s,
@@ -133,7 +129,6 @@ class DStarLiteAgent(Agent):
         start = np.asarray(observation["position"], dtype=np.float64)
         self._tracker = PathTracker(
             lookahead_cm=params.lookahead_cm,
-            slowdown_radius_cm=params.slowdown_radius_cm,
             speed_fraction=params.speed_fraction,
         )
         self._tracker.set_safety_grid(self._map.safe_free, self._map.prior)

@@ -2,8 +2,8 @@
 
 The robot moves along the normalised total force (the paper's Algorithm 2, corrected as
 DESIGN.md's errata say), at ``speed_fraction`` of the maximum speed (the paper normalises
-the force to magnitude 1), slowing down within ``slowdown_radius_cm`` of the goal only if
-that is set (0 by default; see :mod:`dpf_gym.agents.tracking` for why):
+the force to magnitude 1), into the goal (see :mod:`dpf_gym.agents.tracking` for why no
+ramp):
 
 * attraction to the goal, the standard conic-quadratic form (Choset et al., *Principles of
   Robot Motion*, 2005, sec. 4.1): ``F_att = k_attr * (goal - x)`` within
@@ -65,7 +65,6 @@ class PotentialFieldParams(SafetyParams):
         d0_cm: influence distance of the repulsion (surface clearance, cm).
         rho_min_cm: floor of the clearance in the force (keeps it finite on contact).
         speed_fraction: cruising speed as a fraction of the env's maximum speed.
-        slowdown_radius_cm: distance to the goal over which the speed ramps down (0: none).
         stuck_window_s: time window of the local-minimum test (s).
         min_progress_cm: progress toward the goal the window must show (cm).
 
@@ -78,7 +77,6 @@ class PotentialFieldParams(SafetyParams):
     d0_cm: float = 30.0
     rho_min_cm: float = 0.5
     speed_fraction: float = 1.0
-    slowdown_radius_cm: float = 0.0
     stuck_window_s: float = 5.0
     min_progress_cm: float = 5.0
 
@@ -96,7 +94,6 @@ class PotentialFieldParams(SafetyParams):
         _check_non_negative(
             owner,
             k_rep_cm2=self.k_rep_cm2,
-            slowdown_radius_cm=self.slowdown_radius_cm,
             min_progress_cm=self.min_progress_cm,
         )
         if not 0 < self.speed_fraction <= 1:
@@ -197,8 +194,7 @@ class PotentialFieldAgent(Agent):
         norm = math.hypot(fx, fy)
         if norm < 1e-12:
             return np.zeros(2, dtype=np.float32)
-        ramp = distance / params.slowdown_radius_cm if params.slowdown_radius_cm > 0 else 1.0
-        speed = params.speed_fraction * min(max(ramp, 0.3), 1.0)
+        speed = params.speed_fraction
         command = np.array([fx / norm * speed, fy / norm * speed], dtype=np.float32)
         if self._safety is not None:
             command = self._safety.filter_command(observation, command)

@@ -15,14 +15,12 @@ how they plan. Each control step the tracker
    path (drive back onto it). Earlier releases halved the look-ahead instead: rounding a
    corner, the carrot then jumped between the full and the half look-ahead step after
    step, and each jump turned the robot (docs/tuning_dpf_plus.md, 12l);
-4. sets the speed: full speed (``speed_fraction`` of the maximum); with
-   ``slowdown_radius_cm > 0`` it falls linearly to ``min_speed_fraction`` within that arc
-   length of the goal. The default is no ramp (0): the env ends the episode once the robot
-   is within ``goal_tolerance_cm`` (5 cm) of the goal, a disc that a robot moving at most
-   0.8 cm per step cannot overshoot, and the oracle, the yardstick of every time ratio,
-   drives into it at full speed (so did the paper's D-PF: its force is normalised to
-   magnitude 1). The 15 cm ramp of earlier releases cost every tracker agent about 0.8 s
-   per episode at equal success (docs/tuning_dpf_plus.md, 12i).
+4. sets the speed: ``speed_fraction`` of the maximum, into the goal: the env ends the
+   episode once the robot is within ``goal_tolerance_cm`` (5 cm) of the goal, a disc that a
+   robot moving at most 0.8 cm per step cannot overshoot, and the oracle, the yardstick of
+   every time ratio, drives into it at full speed (so did the paper's D-PF: its force is
+   normalised to magnitude 1). A ramp down before the goal cost every tracker agent about
+   0.8 s per episode at equal success (docs/notes/goal_slowdown.md).
 
 The action is ``speed * unit(carrot - position)``; the env multiplies it by its maximum
 speed (8 cm/s by default) and clips it to the unit disc. All the geometry runs in one
@@ -278,13 +276,10 @@ def _track_kernel(
 
 
 class PathTracker:
-    """Pure-pursuit tracking of a polyline with a corner-cutting guard and goal slow-down.
+    """Pure-pursuit tracking of a polyline with a corner-cutting guard.
 
     Args:
         lookahead_cm: distance of the carrot along the path ahead of the robot's projection.
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down
-            (0: none, full speed into the goal; see the module docstring).
-        min_speed_fraction: the speed (fraction of the maximum) at the goal.
         speed_fraction: the cruising speed (fraction of the maximum).
         window_cm: arc window around the last projection searched each step.
     """
@@ -292,21 +287,14 @@ class PathTracker:
     def __init__(
         self,
         lookahead_cm: float = 12.0,
-        slowdown_radius_cm: float = 0.0,
-        min_speed_fraction: float = 0.3,
         speed_fraction: float = 1.0,
         window_cm: float = 40.0,
     ) -> None:
         if lookahead_cm <= 0:
             raise ValueError(f"lookahead_cm={lookahead_cm!r} must be > 0")
-        if not 0 < min_speed_fraction <= speed_fraction <= 1:
-            raise ValueError(
-                "need 0 < min_speed_fraction <= speed_fraction <= 1, got "
-                f"{min_speed_fraction!r} and {speed_fraction!r}"
-            )
+        if not 0 < speed_fraction <= 1:
+            raise ValueError(f"speed_fraction={speed_fraction!r} must be in (0, 1]")
         self.lookahead_cm = float(lookahead_cm)
-        self.slowdown_radius_cm = float(slowdown_radius_cm)
-        self.min_speed_fraction = float(min_speed_fraction)
         self.speed_fraction = float(speed_fraction)
         self.window_cm = float(window_cm)
         self._free = np.ones((1, 1), dtype=np.bool_)
@@ -374,9 +362,8 @@ class PathTracker:
         return cx, cy
 
     def speed(self) -> float:
-        """Speed fraction for the current progress (cruise, ramping down at the goal)."""
-        ramp = self.remaining_cm / self.slowdown_radius_cm if self.slowdown_radius_cm > 0 else 1
-        return self.speed_fraction * min(max(ramp, self.min_speed_fraction), 1.0)
+        """The speed fraction of the command (the cruising speed, into the goal)."""
+        return self.speed_fraction
 
     def command(self, position: np.ndarray) -> np.ndarray:
         """The normalised velocity command toward the carrot (updates the projection)."""

@@ -22,10 +22,9 @@ MovingAI maps, a changed scenario) there is none and the agents that use one pla
 without it.
 
 **What it gives.** :meth:`TrafficPrior.delay_grid`: per cell of the map prior, the time
-the robot lost per cm it drove there (what ``dpf_plus`` and ``orca`` plan with);
-:meth:`TrafficPrior.contact_grid`: the expected number of bodies whose centre lies within a
-robot radius plus the mean body radius (a body in contact with a robot standing there), at
-a time the place is in view.
+the robot lost per cm it drove there (what ``dpf_plus`` and ``orca`` plan with). (The
+density of bodies within contact reach, :meth:`TrafficPrior.rate` spread over a contact
+disc, was measured as a route cost and not adopted: docs/notes/traffic_contact_field.md.)
 
 Learning is offline and per step vectorised: the in-view cells of a robot cell are one
 boolean row (compiled line-of-sight marching, computed the first time the robot stands in
@@ -49,7 +48,6 @@ from dpf_gym.agents.tracking import map_key
 
 __all__ = [
     "TRAFFIC_DIR",
-    "check_traffic_field",
     "route_traffic",
     "traffic_cost_grid",
     "TrafficCounter",
@@ -247,25 +245,6 @@ class TrafficPrior:
             else np.where(seen, self.bodies / np.maximum(self.seen, 1), 0.0)
         )
 
-    def contact_grid(self, map_prior: Mapping[str, Any], prior_steps: float = 100.0) -> np.ndarray:
-        """Per cell of ``map_prior``: the expected number of bodies within contact reach
-        (the robot's radius plus the mean body radius) of the cell's centre."""
-        self._check_map(map_prior)
-        from scipy.ndimage import convolve
-
-        rate = self.rate(prior_steps)
-        reach = float(map_prior["robot_radius_cm"]) + self.body_radius_cm
-        # the contact disc, in coarse cells, with each cell weighted by the part of it inside
-        k = int(math.ceil(reach / CELL_CM))
-        fine = 8
-        offsets = (np.arange(-k * fine, (k + 1) * fine) + 0.5) / fine - 0.5
-        ox, oy = np.meshgrid(offsets, offsets)
-        inside = (np.hypot(ox * CELL_CM, oy * CELL_CM) <= reach).astype(np.float64)
-        n = 2 * k + 1
-        kernel = inside.reshape(n, fine, n, fine).mean(axis=(1, 3))
-        coarse = convolve(rate, kernel, mode="constant", cval=0.0)
-        return self._to_map(coarse, map_prior)
-
     def delay_grid(
         self, map_prior: Mapping[str, Any], max_speed_cm_s: float, prior_cm: float = 200.0
     ) -> np.ndarray:
@@ -368,46 +347,28 @@ _grids: dict[tuple, np.ndarray | None] = {}
 
 
 def traffic_cost_grid(
-    static_map: Any, weight: float, shrink: float, kind: str, max_speed_cm_s: float
+    static_map: Any, weight: float, shrink: float, max_speed_cm_s: float
 ) -> np.ndarray | None:
-    """``weight`` times the shipped prior's grid of ``static_map``'s map (a
-    :class:`~dpf_gym.agents.tracking.StaticMap`; ``kind`` ``"delay"``, the time lost per cm
-    in cm at ``max_speed_cm_s``, or ``"contact"``), or ``None`` where no prior was learnt
-    on that map. Cached per map and parameters."""
-    key = (static_map.map_key, float(weight), float(shrink), kind, float(max_speed_cm_s))
+    """``weight`` times the shipped prior's delay grid of ``static_map``'s map (a
+    :class:`~dpf_gym.agents.tracking.StaticMap`; the time lost per cm in cm at
+    ``max_speed_cm_s``, :meth:`TrafficPrior.delay_grid` with ``shrink`` pseudo-cm), or
+    ``None`` where no prior was learnt on that map. Cached per map and parameters."""
+    key = (static_map.map_key, float(weight), float(shrink), float(max_speed_cm_s))
     if key not in _grids:
         learnt = find_traffic_prior(static_map.prior)
         grid = None
         if learnt is not None:
-            if kind == "delay":
-                grid = learnt.delay_grid(static_map.prior, max_speed_cm_s, shrink)
-            else:
-                grid = learnt.contact_grid(static_map.prior, shrink)
-            grid = float(weight) * grid
+            grid = float(weight) * learnt.delay_grid(static_map.prior, max_speed_cm_s, shrink)
         if len(_grids) >= 8:
             _grids.pop(next(iter(_grids)))
         _grids[key] = grid
     return _grids[key]
 
 
-def check_traffic_field(owner: str, field: str) -> None:
-    """Refuse, by name, a ``traffic_field`` other than ``"delay"`` or ``"contact"``."""
-    if field not in ("delay", "contact"):
-        raise ValueError(
-            f"{owner}.traffic_field={field!r} must be 'delay' (time lost per cm driven) or "
-            "'contact' (bodies within contact reach)"
-        )
-
-
-def route_traffic(static_map: Any, params: Any, max_speed_cm_s: float) -> np.ndarray | None:
-    """:func:`traffic_cost_grid` for an agent's ``traffic_weight``, ``traffic_shrink`` and
-    ``traffic_field`` parameters; ``None`` when the weight is 0 or the map has no prior."""
-    if params.traffic_weight <= 0.0:
+def route_traffic(
+    static_map: Any, weight: float, shrink: float, max_speed_cm_s: float
+) -> np.ndarray | None:
+    """:func:`traffic_cost_grid`, or ``None`` when ``weight`` is 0 (off)."""
+    if weight <= 0.0:
         return None
-    return traffic_cost_grid(
-        static_map,
-        params.traffic_weight,
-        params.traffic_shrink,
-        params.traffic_field,
-        max_speed_cm_s,
-    )
+    return traffic_cost_grid(static_map, weight, shrink, max_speed_cm_s)

@@ -30,7 +30,7 @@ from dpf_gym.agents.dpf.plus_params import DPFPlusParams
 from dpf_gym.agents.dpf.selection import time_cost
 from dpf_gym.agents.dpf.tracker import pursuit_command
 from dpf_gym.agents.tracking import StaticMap
-from dpf_gym.agents.traffic import traffic_cost_grid
+from dpf_gym.agents.traffic import route_traffic
 from dpf_gym.planning.fields import sample_grid
 from dpf_gym.planning.obstacles import perceived_conflict_ahead
 from dpf_gym.planning.smoothing import taut_path
@@ -55,11 +55,7 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
     # -- the hooks of DynamicDPFAgent ------------------------------------------------------
     def _traffic_grid(self, static_map: StaticMap) -> np.ndarray | None:
         traffic = self.params.traffic
-        if traffic.weight <= 0.0:
-            return None
-        return traffic_cost_grid(
-            static_map, traffic.weight, traffic.shrink, "delay", self.robot.max_speed_cm_s
-        )
+        return route_traffic(static_map, traffic.weight, traffic.shrink, self.robot.max_speed_cm_s)
 
     def _local_layer(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         self._orca = None
