@@ -84,13 +84,14 @@ def test_unknown_parameter_lists_valid_ones(name):
         ("astar", {"replan": "sometimes"}),
         ("dijkstra", {"margin_cm": -1.0}),
         ("pf", {"d0_cm": 0.0}),
-        ("dpf", {"max_stretch": 0.9}),
-        ("dpf", {"n_alternatives": -1}),
+        ("dpf", {"paths.max_stretch": 0.9}),
+        ("dpf", {"paths.n_alternatives": -1}),
+        ("dpf", {"local.speed_fraction": 1.5}),
     ],
 )
 def test_invalid_parameter_value_names_the_field(name, params):
     env = gym.make(STATIC)
-    field = next(iter(params))
+    field = next(iter(params)).rpartition(".")[2]
     with pytest.raises(ValueError, match=field):
         make_agent(name, env.observation_space, env.action_space, **params)
 

@@ -367,15 +367,15 @@ def test_agent_specs_parse_typed_values_and_name_what_is_wrong():
         "astar",
         {"replan": "on_block", "safety_filter": True},
     )
-    assert parse_agent_spec("dpf:n_alternatives=3:max_stretch=1.5")[1] == {
-        "n_alternatives": 3,
-        "max_stretch": 1.5,
+    assert parse_agent_spec("dpf:paths.n_alternatives=3:paths.max_stretch=1.5")[1] == {
+        "paths.n_alternatives": 3,
+        "paths.max_stretch": 1.5,
     }
     for spec, message in [
         ("nope:x=1", "unknown agent 'nope'"),
         ("dpf:switching", "is not KEY=VALUE"),
         ("dpf:swtiching=false", "unknown parameter"),
-        ("dpf:max_stretch=0.5", "max_stretch"),
+        ("dpf:paths.max_stretch=0.5", "max_stretch"),
         ("dpf:replan=true:replan=false", "twice"),
     ]:
         with pytest.raises(AgentSpecError, match=message):

@@ -92,7 +92,7 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
             static_map.prior,
             start_cm=observation["position"],
             goal_cm=observation["goal"],
-            **params.candidate_kwargs(),  # exactly what the agent's reset asks for
+            **params.paths.candidate_kwargs(),  # exactly what the agent's reset asks for
         )
         cands_t.append(time.perf_counter() - started)
         started = time.perf_counter()
@@ -100,7 +100,7 @@ def measure_initial_plan(repeats: int) -> dict[str, float]:
             candidates.paths_cm,
             free,
             static_map.prior,
-            **params.path_net_kwargs(),
+            **params.paths.path_net_kwargs(),
         )
         net_t.append(time.perf_counter() - started)
         started = time.perf_counter()
