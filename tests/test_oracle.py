@@ -1,4 +1,4 @@
-"""The privileged channel, SIPP and the oracle agent (issue 11: the yardstick)."""
+"""The privileged channel, SIPP and the oracle agent (the yardstick)."""
 
 from __future__ import annotations
 

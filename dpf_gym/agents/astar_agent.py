@@ -75,8 +75,8 @@ class SearchParams(SafetyParams):
             by ``dpf_plus`` on ``train`` seeds of this very map) in the search: a move into
             a cell costs its length times ``1 + weight * prior``, the prior being the time
             lost per cm there (in cm at full speed). 0 (the default) = off; on a map without a
-            prior the search is as with 0. What ``dpf_plus``'s departure 14 adds to its
-            route costs, offered here so that the baselines can use it too.
+            prior the search is as with 0. What ``dpf_plus``'s ``traffic.weight`` adds to
+            its route costs, offered here so that the baselines can use it too.
         traffic_shrink: how strongly a rarely observed cell of the prior is pulled towards
             the map's mean (see :class:`~dpf_gym.agents.dpf.plus_params.TrafficParams`).
 

@@ -46,12 +46,12 @@ Departures from the paper, all forced by the benchmark:
   a sidestep's retreat-and-slide then make exactly the same progress, so the retreat is
   kept. (A tie tolerance between the answers was measured and not adopted:
   docs/notes/orca_sidestep_tolerance.md.)
-  ``sidestep_keep_side`` (on, ``inf``, by default since issue 12k) instead keeps the side of
+  ``sidestep_keep_side`` (on, ``inf``, by default) keeps the side of
   the previous step's answer while ORCA keeps backing away: choosing afresh, the robot
   swapped sides every two or three steps while a body crossed in front of it. On 1200 tune
-  seeds per map it gained this agent 11 episodes of 2400 (300x150 1137 -> 1144, 600x600
-  1174 -> 1178; smoothness 4.48 -> 3.93 rad/m on 300x150) and ``dpf_plus`` 2
-  (docs/tuning_dpf_plus.md, 12k).
+  seeds per map it gained this agent 11 episodes of 2400 (300x150 1144 against 1137, 600x600
+  1178 against 1174; smoothness 3.93 against 4.48 rad/m on 300x150) and ``dpf_plus`` 2
+  (docs/tuning_dpf_plus.md).
 * **Infeasible programs.** When no velocity keeps every perceived body off for the horizon
   (ORCA's linear program has no solution; seen as an answer that violates one of its own
   half-planes), RVO2 answers the velocity of least penetration, which does not depend on
@@ -60,8 +60,8 @@ Departures from the paper, all forced by the benchmark:
   not reciprocate and mostly pass, so the program is solved again over
   ``fallback_horizon_fraction`` of the horizon, where it has room and the preferred
   velocity counts again (``1``: RVO2's answer). The static blocks keep their own horizon.
-  On the tune split it turned collisions into successes for both agents (docs/tuning_dpf_plus.md,
-  12g); it does not stop a robot backing away in front of a body once the program is
+  On the tune split it turned collisions into successes for both agents
+  (docs/tuning_dpf_plus.md); it does not stop a robot backing away in front of a body once the program is
   feasible again (that seed drives as long with it as without).
 * A global A* path supplies the preferred velocity (the paper's agents head straight for
   their goals). With ``replan="on_block"`` (the A* agent's shared replanning,

@@ -14,7 +14,7 @@ how they plan. Each control step the tracker
    is free, then half the shortest; if none is free it is the robot's projection onto the
    path (drive back onto it). Earlier releases halved the look-ahead instead: rounding a
    corner, the carrot then jumped between the full and the half look-ahead step after
-   step, and each jump turned the robot (docs/tuning_dpf_plus.md, 12l);
+   step, and each jump turned the robot (docs/tuning_dpf_plus.md, the corner guard);
 4. sets the speed: ``speed_fraction`` of the maximum, into the goal: the env ends the
    episode once the robot is within ``goal_tolerance_cm`` (5 cm) of the goal, a disc that a
    robot moving at most 0.8 cm per step cannot overshoot, and the oracle, the yardstick of
@@ -405,7 +405,7 @@ class RouteSamples:
     def ahead(self, progress_cm: float, horizon_cm: float) -> tuple[np.ndarray, np.ndarray]:
         """Samples within ``horizon_cm`` ahead of arc ``progress_cm`` and their arc ahead.
 
-        Off the per-step path since issue 12m (the per-step checks use
+        Not on the per-step path (the per-step checks use
         :func:`~dpf_gym.planning.obstacles.conflict_ahead` on the whole arrays); the
         switch costs call it."""
         lo = int(np.searchsorted(self.arc_cm, progress_cm, side="left"))
