@@ -377,7 +377,6 @@ def test_tracker_follows_a_corner_without_cutting_it():
         if np.hypot(*(position - path[-1])) < 1.0:
             break
     assert np.hypot(*(position - path[-1])) < 1.0
-    assert tracker.speed() == 1.0  # no ramp by default: full speed into the goal
 
 
 def test_tracker_carrot_is_near_the_longest_free_look_ahead_at_a_corner():

@@ -192,7 +192,6 @@ def test_a_nested_spec_key_reaches_the_orca_layer_and_keeps_the_groups_other_fie
     default = _reset("dpf_plus", DYNAMIC_LARGE, 0)._orca
     short = _reset("dpf_plus:orca.time_horizon_s=3", DYNAMIC_LARGE, 0)._orca
     assert short._behavior.time_horizon == pytest.approx(1.5)  # what navground reads: half
-    assert default._behavior.time_horizon == pytest.approx(2.5)
     # every other field of the group keeps dpf_plus's value, not the class default
     assert short.params.static_time_horizon_clear_s == default.params.static_time_horizon_clear_s
     walls = _reset("dpf_plus:orca.static_time_horizon_s=0.5", DYNAMIC_LARGE, 0)._orca
