@@ -10,6 +10,7 @@ potential-field controller and the safety filter (:mod:`~dpf_gym.agents.dpf.trac
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import Any, ClassVar
 
 import numpy as np
@@ -41,8 +42,8 @@ class DynamicDPFAgent(Agent):
         """The traffic prior's cost per cm of each cell (None: none, the paper's costs)."""
         return None
 
-    def _local_layer(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
-        """Build a local layer other than the potential field (none here)."""
+    def _reset_local_layer(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+        """Build a local layer other than the potential field and its state (none here)."""
 
     def _shape_candidates(self, paths: list[np.ndarray]) -> list[np.ndarray]:
         """The candidates as the routes use them (as generated here)."""
@@ -98,7 +99,7 @@ class DynamicDPFAgent(Agent):
         self._safety = make_safety_filter(static_map, self.robot, params)
         with self.offline():
             traffic = self._traffic_grid(static_map)
-        self._local_layer(observation, info)
+        self._reset_local_layer(observation, info)
         self._goal = np.asarray(observation["goal"], dtype=np.float64)
         start = np.asarray(observation["position"], dtype=np.float64)
         self._tracker = PathTracker(
@@ -224,7 +225,9 @@ class DynamicDPFAgent(Agent):
         if params.replan and self._blocked_steps * self.robot.control_dt_s >= params.replan_after_s:
             self._replan(observation)
 
-    def _switch_options(self, observation: dict[str, np.ndarray]):
+    def _switch_options(
+        self, observation: dict[str, np.ndarray]
+    ) -> Iterator[tuple[Route, np.ndarray, str]]:
         """:func:`~dpf_gym.agents.dpf.switching.switch_options` from where the robot stands."""
         return switch_options(
             self._found,

@@ -57,7 +57,7 @@ class DynamicDPFPlusAgent(DynamicDPFAgent):
         traffic = self.params.traffic
         return route_traffic(static_map, traffic.weight, traffic.shrink, self.robot.max_speed_cm_s)
 
-    def _local_layer(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
+    def _reset_local_layer(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None:
         self._orca = None
         self._yield_steps = 0
         if self.params.local_controller == "orca":
