@@ -367,15 +367,15 @@ def test_agent_specs_parse_typed_values_and_name_what_is_wrong():
         "astar",
         {"replan": "on_block", "safety_filter": True},
     )
-    assert parse_agent_spec("dpf:n_alternatives=3:max_stretch=1.5")[1] == {
-        "n_alternatives": 3,
-        "max_stretch": 1.5,
+    assert parse_agent_spec("dpf:paths.n_alternatives=3:paths.max_stretch=1.5")[1] == {
+        "paths.n_alternatives": 3,
+        "paths.max_stretch": 1.5,
     }
     for spec, message in [
         ("nope:x=1", "unknown agent 'nope'"),
         ("dpf:switching", "is not KEY=VALUE"),
         ("dpf:swtiching=false", "unknown parameter"),
-        ("dpf:max_stretch=0.5", "max_stretch"),
+        ("dpf:paths.max_stretch=0.5", "max_stretch"),
         ("dpf:replan=true:replan=false", "twice"),
     ]:
         with pytest.raises(AgentSpecError, match=message):
@@ -471,6 +471,6 @@ def test_bad_protocol_options_name_the_field(option, value):
 def test_bad_local_controller_names_the_choices():
     env = gym.make(DYNAMIC_SMALL)
     with pytest.raises(ValueError, match="local_controller"):
-        make_agent("dpf", env.observation_space, env.action_space, local_controller="pid")
+        make_agent("dpf_plus", env.observation_space, env.action_space, local_controller="pid")
     with pytest.raises(AgentSpecError, match="switching"):
         parse_agent_spec("dpf:switching=maybe")

@@ -14,15 +14,13 @@ how they plan. Each control step the tracker
    is free, then half the shortest; if none is free it is the robot's projection onto the
    path (drive back onto it). Earlier releases halved the look-ahead instead: rounding a
    corner, the carrot then jumped between the full and the half look-ahead step after
-   step, and each jump turned the robot (docs/tuning_dpf_plus.md, 12l);
-4. sets the speed: full speed (``speed_fraction`` of the maximum); with
-   ``slowdown_radius_cm > 0`` it falls linearly to ``min_speed_fraction`` within that arc
-   length of the goal. The default is no ramp (0): the env ends the episode once the robot
-   is within ``goal_tolerance_cm`` (5 cm) of the goal, a disc that a robot moving at most
-   0.8 cm per step cannot overshoot, and the oracle, the yardstick of every time ratio,
-   drives into it at full speed (so did the paper's D-PF: its force is normalised to
-   magnitude 1). The 15 cm ramp of earlier releases cost every tracker agent about 0.8 s
-   per episode at equal success (docs/tuning_dpf_plus.md, 12i).
+   step, and each jump turned the robot (docs/tuning_dpf_plus.md, the corner guard);
+4. sets the speed: ``speed_fraction`` of the maximum, into the goal: the env ends the
+   episode once the robot is within ``goal_tolerance_cm`` (5 cm) of the goal, a disc that a
+   robot moving at most 0.8 cm per step cannot overshoot, and the oracle, the yardstick of
+   every time ratio, drives into it at full speed (so did the paper's D-PF: its force is
+   normalised to magnitude 1). A ramp down before the goal cost every tracker agent about
+   0.8 s per episode at equal success (docs/notes/goal_slowdown.md).
 
 The action is ``speed * unit(carrot - position)``; the env multiplies it by its maximum
 speed (8 cm/s by default) and clips it to the unit disc. All the geometry runs in one
@@ -43,7 +41,11 @@ from dpf_gym.planning.fields import StaticField, repulsive_potential, static_fie
 from dpf_gym.planning.obstacles import carve_disc
 from dpf_gym.planning.smoothing import _segment_free_cells
 
-__all__ = ["PathTracker", "StaticMap", "safety_grid"]
+__all__ = ["PLAN_MARGIN_CM", "PathTracker", "StaticMap", "safety_grid"]
+
+#: the planners' default extra inflation of the static map beyond the robot radius (cm):
+#: the search agents' ``margin_cm`` and the safe grid of a learned policy's safety filter
+PLAN_MARGIN_CM = 2.0
 
 #: extra inflation (in cells) of the safety grid: a cell centre at clearance >= r + 0.75
 #: cell keeps every point of the cell (at most sqrt(2)/2 cell away) at clearance >= r.
@@ -274,13 +276,10 @@ def _track_kernel(
 
 
 class PathTracker:
-    """Pure-pursuit tracking of a polyline with a corner-cutting guard and goal slow-down.
+    """Pure-pursuit tracking of a polyline with a corner-cutting guard.
 
     Args:
         lookahead_cm: distance of the carrot along the path ahead of the robot's projection.
-        slowdown_radius_cm: arc length before the goal over which the speed ramps down
-            (0: none, full speed into the goal; see the module docstring).
-        min_speed_fraction: the speed (fraction of the maximum) at the goal.
         speed_fraction: the cruising speed (fraction of the maximum).
         window_cm: arc window around the last projection searched each step.
     """
@@ -288,21 +287,14 @@ class PathTracker:
     def __init__(
         self,
         lookahead_cm: float = 12.0,
-        slowdown_radius_cm: float = 0.0,
-        min_speed_fraction: float = 0.3,
         speed_fraction: float = 1.0,
         window_cm: float = 40.0,
     ) -> None:
         if lookahead_cm <= 0:
             raise ValueError(f"lookahead_cm={lookahead_cm!r} must be > 0")
-        if not 0 < min_speed_fraction <= speed_fraction <= 1:
-            raise ValueError(
-                "need 0 < min_speed_fraction <= speed_fraction <= 1, got "
-                f"{min_speed_fraction!r} and {speed_fraction!r}"
-            )
+        if not 0 < speed_fraction <= 1:
+            raise ValueError(f"speed_fraction={speed_fraction!r} must be in (0, 1]")
         self.lookahead_cm = float(lookahead_cm)
-        self.slowdown_radius_cm = float(slowdown_radius_cm)
-        self.min_speed_fraction = float(min_speed_fraction)
         self.speed_fraction = float(speed_fraction)
         self.window_cm = float(window_cm)
         self._free = np.ones((1, 1), dtype=np.bool_)
@@ -370,9 +362,8 @@ class PathTracker:
         return cx, cy
 
     def speed(self) -> float:
-        """Speed fraction for the current progress (cruise, ramping down at the goal)."""
-        ramp = self.remaining_cm / self.slowdown_radius_cm if self.slowdown_radius_cm > 0 else 1
-        return self.speed_fraction * min(max(ramp, self.min_speed_fraction), 1.0)
+        """The speed fraction of the command (the cruising speed, into the goal)."""
+        return self.speed_fraction
 
     def command(self, position: np.ndarray) -> np.ndarray:
         """The normalised velocity command toward the carrot (updates the projection)."""
@@ -414,7 +405,7 @@ class RouteSamples:
     def ahead(self, progress_cm: float, horizon_cm: float) -> tuple[np.ndarray, np.ndarray]:
         """Samples within ``horizon_cm`` ahead of arc ``progress_cm`` and their arc ahead.
 
-        Off the per-step path since issue 12m (the per-step checks use
+        Not on the per-step path (the per-step checks use
         :func:`~dpf_gym.planning.obstacles.conflict_ahead` on the whole arrays); the
         switch costs call it."""
         lo = int(np.searchsorted(self.arc_cm, progress_cm, side="left"))
