@@ -21,10 +21,10 @@ ZERO = np.zeros(2, dtype=np.float32)
 
 # -- 11. Gymnasium conventions ---------------------------------------------------------------
 def test_step_after_termination_raises_until_reset() -> None:
-    # start 1 cm from the goal: the first step terminates with success
-    env = gym.make("dpf_gym/Static300x150-v0", start_cm=(279.0, 130.0), start_goal_jitter_cm=0.0)
+    # start 5.5 cm from the goal: one full-speed step towards it (0.8 cm) ends the episode
+    env = gym.make("dpf_gym/Static300x150-v0", start_cm=(274.5, 130.0), start_goal_jitter_cm=0.0)
     env.reset(seed=0)
-    *_, terminated, truncated, info = env.step(ZERO)
+    *_, terminated, truncated, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
     assert terminated and info["metrics"]["outcome"] == "success"
     for stepper in (env, env.unwrapped):  # through the registered wrappers and without them
         with pytest.raises(RuntimeError, match="reset"):

@@ -91,7 +91,23 @@ def _records_path(results: str) -> Path:
             f"{results}: no records.csv there; give a dpf-gym compare results folder (or its "
             "records.csv), or leave RESULTS out and run episodes with --env/--agents"
         )
+    if _is_sweep(path.parent / "config.json"):
+        raise SystemExit(
+            f"{results} is a dpf-gym sweep folder (records per factor cell), and explain "
+            "reads a dpf-gym compare folder; run dpf-gym compare on the world you want to "
+            "look into, then dpf-gym explain that folder"
+        )
     return path
+
+
+def _is_sweep(config_path: Path) -> bool:
+    import json
+
+    try:
+        config = json.loads(config_path.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(config, dict) and config.get("kind") == "sweep"
 
 
 def _agent_list(text: str | None) -> list[str] | None:

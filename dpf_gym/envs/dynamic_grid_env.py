@@ -79,6 +79,7 @@ from gymnasium import spaces
 
 from dpf_gym.config import EnvConfig
 from dpf_gym.envs.checks import check_bodies, check_endpoints
+from dpf_gym.envs.config_checks import check_env_config
 from dpf_gym.envs.display import NO_DISPLAY_WARNING, display_available, draw_world, new_renderer
 from dpf_gym.envs.episode import map_prior, setup_episode, size_source, world_size
 from dpf_gym.envs.observation import (
@@ -119,6 +120,7 @@ class DynamicGridEnv(gym.Env):
             )
         base = config if config is not None else get_preset(preset)
         self.config: EnvConfig = base.with_overrides(overrides)
+        check_env_config(self.config)
         self.preset = preset
         self.render_mode = render_mode
         # human mode without a display: say so once, then draw nothing and never sleep

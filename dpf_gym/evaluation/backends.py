@@ -54,6 +54,7 @@ __all__ = [
     "LocalBackend",
     "RayBackend",
     "chunk_size",
+    "local_workers",
     "make_backend",
     "run_chunk",
     "run_job",
@@ -385,6 +386,19 @@ class RayBackend:
                 ray.shutdown()
 
 
+def local_workers(workers: int) -> int:
+    """The processes a local run uses for ``workers``: at most one per CPU (more only makes
+    every episode slower; records are the same), with a warning when that caps it."""
+    cpus = os.cpu_count() or 1
+    if workers > cpus:
+        print(
+            f"warning: --workers {workers} is more than the {cpus} CPUs here; using {cpus}",
+            file=sys.stderr,
+        )
+        return cpus
+    return int(workers)
+
+
 def make_backend(
     name: str = "local",
     workers: int = 1,
@@ -407,14 +421,8 @@ def make_backend(
     """
     if isinstance(workers, bool) or int(workers) != workers or workers < 1:
         raise EvaluationError(f"--workers must be >= 1, got {workers}")
-    cpus = os.cpu_count() or 1
-    if name == "local" and workers > cpus:
-        # more processes than cores only makes every episode slower (records are the same)
-        print(
-            f"warning: --workers {workers} is more than the {cpus} CPUs here; using {cpus}",
-            file=sys.stderr,
-        )
-        workers = cpus
+    if name == "local":
+        workers = local_workers(workers)
     if name not in BACKENDS:
         raise EvaluationError(f"unknown --backend {name!r}; valid backends: {', '.join(BACKENDS)}")
     if name == "local":

@@ -309,6 +309,7 @@ def run_compare(
 
     if workers < 1:
         raise CompareError(f"--workers must be >= 1, got {workers}")
+    workers = backends.local_workers(workers)  # what runs is what summary.json records
     console = console or Console()
     out_dir = Path(out_dir)
     started = time.perf_counter()

@@ -53,10 +53,18 @@ def valid_env_ids() -> list[str]:
 
 def resolve_env_id(name: str) -> str:
     """``name`` as a full env id (``dpf_gym/`` may be left out); CompareError if unknown."""
+    from dpf_gym.envs.ids import SCENARIO_ENV_ID
+
     valid = valid_env_ids()
     for candidate in (name, f"dpf_gym/{name}"):
         if candidate in valid:
             return candidate
+    if SCENARIO_ENV_ID in (name, f"dpf_gym/{name}"):
+        raise CompareError(
+            f"{name} needs its world file: dpf-gym compare takes it as "
+            f"{name}:scenario=FILE.yaml (a YAML scenario file, or a bundled scenario's name such "
+            "as dynamic_600x600); dpf-gym sweep runs the preset and Random-v0 ids"
+        )
     raise CompareError(f"unknown env id {name!r}; valid env ids: {', '.join(valid)}")
 
 

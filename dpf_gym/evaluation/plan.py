@@ -19,7 +19,7 @@ moving-body draws.
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -55,6 +55,7 @@ __all__ = [
     "agent_label",
     "agent_params_for",
     "cannot_run",
+    "check_runnable",
     "has_moving_bodies",
     "make_plan",
     "make_sweep_plan",
@@ -247,8 +248,7 @@ def make_plan(
         for env_id in resolved_envs
         if (digest := scenario_file_digest(env_id)) is not None
     }
-    if not any(agents_by_env.values()):
-        raise CompareError("none of the requested agents can run on the requested envs")
+    check_runnable(agents is not None, resolved_agents, agents_by_env, skipped)
     return ComparePlan(
         env_ids=tuple(resolved_envs),
         agents=tuple(all_agents),
@@ -278,6 +278,34 @@ def _check_numbers(episodes: int | None, seed: int, split: str) -> None:
 
     if split not in SPLITS:
         raise CompareError(f"unknown --split {split!r}; valid splits: {', '.join(SPLITS)}")
+
+
+def check_runnable(
+    named: bool,
+    requested: Sequence[str],
+    agents_by_env: Mapping[str, Sequence[str]],
+    skipped: Mapping[str, Mapping[str, str]],
+) -> None:
+    """Refuse a plan in which nothing runs, or (``named``: the user listed the agents) in
+    which an agent the user named does not run: one that runs on no env, or one whose own
+    parameters fail (``rl:policy=nosuch``). The default agent set skips with a note instead.
+
+    Raises:
+        CompareError: what cannot run where, and why.
+    """
+    if not any(agents_by_env.values()):
+        raise CompareError("none of the requested agents can run on the requested envs")
+    if not named:
+        return
+    for agent in requested:
+        reasons = {env: why[agent] for env, why in skipped.items() if agent in why}
+        never = not any(agent in runnable for runnable in agents_by_env.values())
+        if reasons and (never or ":" in agent):
+            env_id, reason = next(iter(reasons.items()))
+            raise CompareError(
+                f"agent {agent!r} cannot run on {env_id}: {reason}; fix the agent spec, or "
+                "leave the agent out of --agents"
+            )
 
 
 def _agents_by_env(

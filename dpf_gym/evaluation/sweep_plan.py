@@ -162,6 +162,12 @@ def make_sweep_plan(
             note(f"note: skipping agent {agent!r} on {env_id}: {reason}")
     if not runnable:
         raise EvaluationError(f"none of the requested agents can run on {env_id}")
+    if agents is not None:
+        for agent, reason in skipped.items():
+            raise EvaluationError(
+                f"agent {agent!r} cannot run on {env_id}: {reason}; fix the agent spec, or "
+                "leave the agent out of --agents"
+            )
     return SweepPlan(
         env_id=env_id,
         factors=resolved,

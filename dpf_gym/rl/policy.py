@@ -13,6 +13,7 @@ stable-baselines3 and torch are imported only inside :func:`load_policy`, so thi
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import zipfile
@@ -86,6 +87,25 @@ def world_fingerprint(map_prior: Mapping[str, Any], layout_varies: bool) -> dict
         "robot_radius_cm": float(map_prior["robot_radius_cm"]),
         "static_layout_sha256": None if layout_varies else digest.hexdigest()[:16],
     }
+
+
+@functools.cache
+def recorded_env_world(env_id: str) -> dict[str, Any] | None:
+    """The world fingerprint of a preset id's fixed map (None for an id whose map is drawn
+    anew per episode, or one that is not a dpf_gym preset): what a policy that records only
+    its ``env_id`` was trained in."""
+    import gymnasium as gym
+
+    from dpf_gym.envs.ids import ENV_IDS
+
+    if env_id not in ENV_IDS or env_id.endswith("Random-v0"):
+        return None
+    env = gym.make(env_id)
+    try:
+        _, info = env.reset(seed=0)
+    finally:
+        env.close()
+    return world_fingerprint(info["map_prior"], layout_varies=False)
 
 
 def _describe_world(world: Mapping[str, Any]) -> str:
@@ -337,10 +357,13 @@ class LoadedPolicy:
 
     def check_world(self, map_prior: Mapping[str, Any]) -> None:
         """Raise :class:`PolicyEnvMismatchError` if ``map_prior`` (an env's reset info) shows
-        another world than the one recorded at training. Models trained before worlds were
-        recorded, and general policies, pass."""
-        trained = self.config.get("world")
-        if not trained or self.general:
+        another world than the one recorded at training. A model trained before worlds were
+        recorded is checked against the world of the preset id it records; general policies,
+        and such models of ``Random-v0``, pass."""
+        if self.general:
+            return
+        trained = self.config.get("world") or recorded_env_world(self.env_id)
+        if not trained:
             return
         here = world_fingerprint(map_prior, layout_varies=trained["static_layout_sha256"] is None)
         if here != trained:

@@ -1,0 +1,72 @@
+"""Checks of an env config that span its sections (the world against the episode rules and
+the robot): run when an env is built, so ``gym.make`` refuses or warns before any episode."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+from dpf_gym.config import EnvConfig, EpisodeConfig, RobotConfig, WorldConfig
+
+__all__ = ["check_body_speeds", "check_env_config", "check_goal_tolerance"]
+
+
+def check_env_config(config: EnvConfig) -> None:
+    """Every cross-section check of ``config``.
+
+    Raises:
+        ValueError: a goal tolerance that reaches from the start to the goal.
+    """
+    check_goal_tolerance(config.world, config.episode)
+    check_body_speeds(config.world, config.robot, config.episode)
+
+
+def check_goal_tolerance(world: WorldConfig, episode: EpisodeConfig) -> None:
+    """Refuse a goal tolerance that reaches from the start to the goal: every episode would
+    succeed before the robot moves."""
+    tolerance = episode.goal_tolerance_cm
+    if world.random is not None:
+        reach = world.random.min_start_goal_distance_cm
+        what = f"RandomWorldConfig.min_start_goal_distance_cm={reach:g}"
+        if reach <= 0:
+            reach = math.hypot(world.width_cm, world.height_cm)
+            what = f"the map's diagonal ({reach:g} cm)"
+    else:
+        reach = math.dist(world.start_cm, world.goal_cm)
+        what = f"the distance from start_cm to goal_cm ({reach:g} cm)"
+    if tolerance >= reach:
+        raise ValueError(
+            f"EpisodeConfig.goal_tolerance_cm={tolerance!r} is invalid: must be below {what}, "
+            "or every episode succeeds before the robot moves"
+        )
+
+
+def check_body_speeds(world: WorldConfig, robot: RobotConfig, episode: EpisodeConfig) -> None:
+    """Warn about moving bodies so fast that one physics substep carries them farther than
+    their own size plus the robot's radius: contacts with the robot may then be missed."""
+    substep_s = episode.control_dt_s / episode.physics_substeps
+    bodies = [
+        (f"moving body {i} speed_cm_s_range", max(b.speed_cm_s_range), min(b.half_extent_cm))
+        for i, b in enumerate(world.moving_bodies)
+    ]
+    if world.random is not None:
+        rnd = world.random
+        bodies.append(
+            (
+                "RandomWorldConfig.moving_speed_cm_s_range",
+                max(rnd.moving_speed_cm_s_range),
+                min(rnd.moving_radius_cm_range),
+            )
+        )
+    for what, speed, half_cm in bodies:
+        gap_cm = half_cm + robot.robot_radius_cm
+        if speed * substep_s > gap_cm:
+            warnings.warn(
+                f"{what} reaches {speed:g} cm/s: one physics substep "
+                f"({substep_s:g} s) carries the body {speed * substep_s:g} cm, farther than "
+                f"its half size plus the robot's radius ({gap_cm:g} cm), so contacts may be "
+                f"missed; keep it at or below {gap_cm / substep_s:g} cm/s or raise "
+                "physics_substeps",
+                UserWarning,
+                stacklevel=3,
+            )
