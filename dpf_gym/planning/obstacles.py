@@ -9,10 +9,6 @@
 * :func:`wait_to_clear` is the shortest wait before setting off along the path ahead after
   which no perceived body, at constant velocity, is in conflict with it (the same test):
   the predicted delay that ``dpf_plus`` weighs against a detour when a body blocks its route.
-* Both take, through :func:`perceived_conflict_ahead` and :func:`perceived_wait`, optional
-  turn points (``obstacles_turn_cm``, learnt by :class:`~dpf_gym.agents.turn_memory.TurnMemory`
-  from the observations): a body is then predicted to turn back where it was seen turning.
-  Without them the prediction is constant velocity, computed exactly as it always was.
 * :func:`stamp_discs` writes bodies into a copy of a free grid as temporary obstacles
   (discs, optionally swept along a short constant-velocity prediction), for replanning.
 * :func:`carve_disc` frees the cells around a point that the base grid allows, so a search
@@ -70,7 +66,7 @@ def first_conflict(
     """
     return _conflict_in(
         samples_cm, arc_ahead_cm, 0.0, 0, samples_cm.shape[0], robot_x, robot_y, rel_pos, vel,
-        radius, mask, robot_radius_cm + margin_cm, speed_cm_s, predict_s, _no_turns(mask),
+        radius, mask, robot_radius_cm + margin_cm, speed_cm_s, predict_s,
     )  # fmt: skip
 
 
@@ -106,21 +102,21 @@ def conflict_ahead(
     """
     return _conflict_ahead(
         samples_cm, arcs_cm, progress_cm, horizon_cm, robot_x, robot_y, rel_pos, vel, radius,
-        mask, robot_radius_cm, margin_cm, speed_cm_s, predict_s, _no_turns(mask),
+        mask, robot_radius_cm, margin_cm, speed_cm_s, predict_s,
     )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def _conflict_ahead(
     samples_cm, arcs_cm, progress_cm, horizon_cm, robot_x, robot_y, rel_pos, vel, radius, mask,
-    robot_radius_cm, margin_cm, speed_cm_s, predict_s, turns,
+    robot_radius_cm, margin_cm, speed_cm_s, predict_s,
 ):  # fmt: skip
-    """:func:`conflict_ahead` with each body's turn points (:func:`_body_at`)."""
+    """:func:`conflict_ahead` (the compiled body both entry points share)."""
     lo = np.searchsorted(arcs_cm, progress_cm, side="left")
     hi = np.searchsorted(arcs_cm, progress_cm + horizon_cm, side="right")
     i, k = _conflict_in(
         samples_cm, arcs_cm, progress_cm, lo, hi, robot_x, robot_y, rel_pos, vel, radius, mask,
-        robot_radius_cm + margin_cm, speed_cm_s, predict_s, turns,
+        robot_radius_cm + margin_cm, speed_cm_s, predict_s,
     )  # fmt: skip
     return i, k, lo, hi
 
@@ -128,7 +124,7 @@ def _conflict_ahead(
 @njit(cache=True, nogil=True)
 def _conflict_in(
     samples, arcs, origin, lo, hi, robot_x, robot_y, rel_pos, vel, radius, mask, clearance_cm,
-    speed_cm_s, predict_s, turns,
+    speed_cm_s, predict_s,
 ):  # fmt: skip
     """The first sample of ``lo:hi`` (``arcs[i] - origin`` ahead of the robot) and the body
     in conflict with it, ``(-1, -1)`` if none."""
@@ -136,7 +132,7 @@ def _conflict_in(
         t = min((arcs[i] - origin) / speed_cm_s, predict_s)
         k = _body_at(
             samples[i, 0], samples[i, 1], t, robot_x, robot_y, rel_pos, vel, radius, mask,
-            clearance_cm, turns,
+            clearance_cm,
         )  # fmt: skip
         if k >= 0:
             return i, k
@@ -144,40 +140,14 @@ def _conflict_in(
 
 
 @njit(cache=True, nogil=True)
-def _no_turns(mask):
-    """Turn points for :func:`_body_at` that no body reaches: constant velocity throughout."""
-    return np.full((mask.shape[0], 2), np.inf)
-
-
-@njit(cache=True, nogil=True)
-def _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance_cm, turns):
-    """The first perceived body whose predicted position at ``t`` is closer to ``(x, y)``
-    than its radius plus ``clearance_cm``, or -1.
-
-    A body keeps its velocity until it has gone ``turns[k, 0]`` cm along it, where it turns
-    back; if ``turns[k, 1]`` (the distance back to a turn point behind it) is finite too, it
-    shuttles between the two points. Infinite distances (:func:`_no_turns`) give constant
-    velocity, computed exactly as before turn points existed.
-    """
+def _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance_cm):
+    """The first perceived body whose constant-velocity position at ``t`` is closer to
+    ``(x, y)`` than its radius plus ``clearance_cm``, or -1."""
     for k in range(mask.shape[0]):
         if mask[k] < 0.5:
             continue
-        ahead = turns[k, 0]
-        speed = math.hypot(vel[k, 0], vel[k, 1]) if ahead < math.inf else 0.0
-        travelled = speed * t
-        if travelled <= ahead:  # always without a turn point ahead: no hypot then
-            bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
-            by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
-        else:
-            behind = turns[k, 1]
-            if behind < math.inf:
-                span = ahead + behind
-                phase = (travelled + behind) % (2.0 * span)
-                offset = (phase if phase <= span else 2.0 * span - phase) - behind
-            else:
-                offset = 2.0 * ahead - travelled
-            bx = robot_x + rel_pos[k, 0] + vel[k, 0] / speed * offset
-            by = robot_y + rel_pos[k, 1] + vel[k, 1] / speed * offset
+        bx = robot_x + rel_pos[k, 0] + vel[k, 0] * t
+        by = robot_y + rel_pos[k, 1] + vel[k, 1] * t
         limit = radius[k] + clearance_cm
         if (x - bx) ** 2 + (y - by) ** 2 < limit * limit:
             return k
@@ -221,16 +191,16 @@ def wait_to_clear(
     """
     return _wait_to_clear(
         samples_cm, arc_ahead_cm, robot_x, robot_y, rel_pos, vel, radius, mask,
-        robot_radius_cm, margin_cm, speed_cm_s, horizon_s, step_s, _no_turns(mask),
+        robot_radius_cm, margin_cm, speed_cm_s, horizon_s, step_s,
     )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def _wait_to_clear(
     samples_cm, arc_ahead_cm, robot_x, robot_y, rel_pos, vel, radius, mask, robot_radius_cm,
-    margin_cm, speed_cm_s, horizon_s, step_s, turns,
+    margin_cm, speed_cm_s, horizon_s, step_s,
 ):  # fmt: skip
-    """:func:`wait_to_clear` with each body's turn points (:func:`_body_at`)."""
+    """:func:`wait_to_clear` (the compiled body both entry points share)."""
     if not (step_s > 0.0 and speed_cm_s > 0.0):
         raise ValueError("wait_to_clear: step_s and speed_cm_s must be > 0 (a wait grid, a speed)")
     clearance = robot_radius_cm + margin_cm
@@ -242,7 +212,7 @@ def _wait_to_clear(
             if t > horizon_s:
                 break
             x, y = samples_cm[i, 0], samples_cm[i, 1]
-            k = _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance, turns)
+            k = _body_at(x, y, t, robot_x, robot_y, rel_pos, vel, radius, mask, clearance)
             if k >= 0:
                 clear = False
                 break
@@ -359,10 +329,8 @@ def perceived_conflict_ahead(
     speed_cm_s: float,
     predict_s: float,
 ) -> tuple[int, int, int, int]:
-    """:func:`conflict_ahead` against the perceived bodies of an observation; with
-    ``obstacles_turn_cm`` in it (a ``(K, 2)`` array: how far each body goes along its
-    velocity before it turns back, and how far behind it its other turn point lies; inf
-    where none is known), each body is predicted to turn there."""
+    """:func:`conflict_ahead` against the perceived bodies of an observation (its
+    ``obstacles_*`` arrays)."""
     mask = observation["obstacles_mask"]
     return _conflict_ahead(
         samples_cm,
@@ -379,23 +347,7 @@ def perceived_conflict_ahead(
         margin_cm,
         speed_cm_s,
         predict_s,
-        _turns_of(observation),
     )
-
-
-#: the no-turn array per body count, made once (the kernels only read it)
-_NO_TURNS: dict[int, np.ndarray] = {}
-
-
-def _turns_of(observation: dict[str, np.ndarray]) -> np.ndarray:
-    turns = observation.get("obstacles_turn_cm")
-    if turns is None:
-        k = observation["obstacles_mask"].shape[0]
-        turns = _NO_TURNS.get(k)
-        if turns is None:
-            turns = _NO_TURNS[k] = np.full((k, 2), np.inf)
-            turns.flags.writeable = False
-    return turns
 
 
 def perceived_wait(
@@ -410,8 +362,7 @@ def perceived_wait(
     step_s: float,
 ) -> float:
     """:func:`wait_to_clear` against the perceived bodies of an observation (its
-    ``obstacles_*`` arrays, turn points as in :func:`perceived_conflict_ahead`), the robot at
-    ``robot_xy``."""
+    ``obstacles_*`` arrays), the robot at ``robot_xy``."""
     return float(
         _wait_to_clear(
             samples_cm,
@@ -427,7 +378,6 @@ def perceived_wait(
             speed_cm_s,
             horizon_s,
             step_s,
-            _turns_of(observation),
         )
     )
 
