@@ -62,7 +62,7 @@ def play(job: tuple[str, int, str, bool]) -> tuple[str, str, str]:
         from dpf_gym.agents.orca_agent import ORCALocalLayer, ORCAParams
 
         layer = ORCALocalLayer(
-            reset_info["map_prior"], robot, ORCAParams(), len(observation["obstacles_mask"])
+            reset_info["map_prior"], robot, ORCAParams().layer(), len(observation["obstacles_mask"])
         )
     try:
         while True:

@@ -234,7 +234,10 @@ class RLAgent(Agent):
 
             with self.offline():
                 self._layer = ORCALocalLayer(
-                    info["map_prior"], self.robot, ORCAParams(), len(observation["obstacles_mask"])
+                    info["map_prior"],
+                    self.robot,
+                    ORCAParams().layer(),
+                    len(observation["obstacles_mask"]),
                 )
 
     def _predict(self, observation: dict[str, np.ndarray], deterministic: bool) -> np.ndarray:
