@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from gymnasium.wrappers import TimeLimit
 
-import dpf_gym  # noqa: F401
+import dpf_gym.rl  # noqa: F401 - registers the "rl" agent
 from dpf_gym.agents import make_agent
 from dpf_gym.agents.reset_info import agent_reset_info
 from dpf_gym.config import EnvConfig, MovingBodyConfig, WorldConfig
