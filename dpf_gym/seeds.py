@@ -1,4 +1,4 @@
-"""The public table of seed splits (DESIGN.md, "Seeds"), used by everything that picks seeds.
+"""The public table of seed splits (docs/protocol.md, "Seeds"), used by everything that picks seeds.
 
 | split | seeds | what for |
 |---|---|---|

@@ -12,7 +12,7 @@ id and, for successes, pooled over the env ids.
     python scripts/paired_tune.py runs/a [runs/b ...] [--reference dpf_plus]
 
 Records of test seeds are refused: choices are made on the train and tune splits only
-(DESIGN.md, "Seeds").
+(docs/protocol.md, "Seeds").
 """
 
 from __future__ import annotations

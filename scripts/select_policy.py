@@ -1,7 +1,7 @@
 """Choose a training run's model on the ``tune`` split, the way the shipped policies were chosen.
 
 A run's own evaluations during training (``--eval-episodes``, 20 by default) are too noisy to
-pick a checkpoint by (DESIGN.md, "Seeds"; the 600x600 policy's log in its config shows a
+pick a checkpoint by (docs/protocol.md, "Seeds"; the 600x600 policy's log in its config shows a
 20-episode pick 12 points off its 200-episode rate). This script plays every candidate of a
 run — its checkpoints (``DIR/checkpoints/ppo_N_steps.zip``), or the rounds of a ``dpf-gym
 imitate`` run (``DIR/rounds/round_N.zip``), and the trainer's own pick (``DIR/model.zip``) — on the same seeds of the ``tune`` split, ``--episodes-per-env`` per

@@ -12,10 +12,10 @@ Modelled on SB3's ``PolicyPredictor`` so an SB3 model and a planner are intercha
   and the agent's current plan as plain arrays for a renderer.
 
 Agents are built from the spaces and their own parameters only: never from the env, its
-physics world or its RNG (the fairness boundary of DESIGN.md). The runner hands ``reset``
+physics world or its RNG (the fairness boundary of docs/design.md). The runner hands ``reset``
 an info holding only ``map_prior`` and ``robot``.
 
-Planning time is split (DESIGN.md, "Metrics"): work done inside ``with self.offline():``
+Planning time is split (docs/protocol.md, "Metrics"): work done inside ``with self.offline():``
 (per-map preprocessing such as distance transforms and potentials, cached per map) is
 ``plan_time_offline_s``; everything else in ``reset`` and ``predict`` is
 ``plan_time_online_s``; ``plan_cpu_s`` is the process CPU time of both (all threads).
@@ -158,7 +158,7 @@ class Agent(abc.ABC):
     #: parameter dataclass of the agent
     Params: ClassVar[type[AgentParams]] = AgentParams
     #: True for an agent that needs the env's privileged channel (``info["future_bodies"]``,
-    #: the bodies' true future; DESIGN.md, the fairness boundary): only such an agent gets
+    #: the bodies' true future; docs/design.md, the fairness boundary): only such an agent gets
     #: it from the runner, and every table marks its rows
     privileged: ClassVar[bool] = False
 

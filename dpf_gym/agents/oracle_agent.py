@@ -2,7 +2,7 @@
 
 It is the benchmark's yardstick, not a competitor: it reads the env's privileged channel
 (``info["future_bodies"]``, every body's position at every control period), which no other
-agent may know (DESIGN.md, the fairness boundary), and says how early the goal can be
+agent may know (docs/design.md, the fairness boundary), and says how early the goal can be
 reached without any contact. Every table marks its rows "(privileged)".
 
 Planning: Safe Interval Path Planning (M. Phillips and M. Likhachev, "SIPP: Safe Interval

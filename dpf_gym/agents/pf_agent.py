@@ -1,7 +1,7 @@
 """Plain artificial potential field (Khatib 1986), the reactive baseline that Dynamic D-PF fixes.
 
 The robot moves along the normalised total force (the paper's Algorithm 2, corrected as
-DESIGN.md's errata say), at ``speed_fraction`` of the maximum speed (the paper normalises
+docs/design.md's errata of the paper say), at ``speed_fraction`` of the maximum speed (the paper normalises
 the force to magnitude 1), into the goal (see :mod:`dpf_gym.agents.tracking` for why no
 ramp):
 

@@ -1,6 +1,6 @@
 """The shared local layer's velocity safety filter: one copy, switched on by a parameter.
 
-DESIGN.md's rule: planners differ in how they plan; what turns a plan into a safe command is
+docs/design.md's rule: planners differ in how they plan; what turns a plan into a safe command is
 shared and named. Every planner agent (A*, Dijkstra, plain PF, Dynamic D-PF) takes the
 parameters of :class:`SafetyParams`; with ``safety_filter=True`` its wanted velocity goes
 through :class:`VelocitySafetyFilter` before it is sent, so an ablation of the filter is a

@@ -9,7 +9,7 @@ view, nor about a patrolling box that will keep coming back to a corridor. A
 :class:`TrafficPrior` carries that knowledge: for each 10 cm cell of a fixed map, how often
 a body's centre was seen in it while the cell was in view.
 
-**What it is learnt from.** Nothing but what an agent may see (DESIGN.md, the fairness
+**What it is learnt from.** Nothing but what an agent may see (docs/design.md, the fairness
 boundary): ``map_prior`` and the observations of the agent's own episodes on ``train``
 seeds. In view means what the env's tracker reports: within the tracking range and in line
 of sight over the map prior's blocks. A cell's count of bodies is divided by the steps it

@@ -1,4 +1,4 @@
-"""One record per episode: the metrics every agent is scored on (DESIGN.md, "Metrics").
+"""One record per episode: the metrics every agent is scored on (docs/protocol.md, "Metrics").
 
 Records are stored one per line in ``records.csv`` (columns :data:`RECORD_FIELDS`, after the
 factor columns of a sweep when there are any: see ``extra_fields``). The file

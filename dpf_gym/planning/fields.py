@@ -7,7 +7,7 @@ between the robot's disc and the nearest obstacle surface)::
     F_rep(rho) = -grad U_rep = k_rep * (1/rho - 1/d0) / rho**2 * n
 
 with ``n`` the unit vector pointing *away* from the obstacle (``curPos - obs``). This is the
-project's correction of the paper (DESIGN.md, "errata"): Algorithm 2's ``1/distance - d0``
+project's correction of the paper (docs/design.md, "Dynamic D-PF as implemented": the paper's errata): Algorithm 2's ``1/distance - d0``
 becomes ``1/rho - 1/d0``, the force acts only inside ``d0``, and eq. 3's direction
 ``obs - curPos`` (which would attract) is reversed. ``k_rep`` is in cm^2, so ``U_rep`` is
 dimensionless and ``integral U_rep ds`` along a path is in cm: that is the ``f_obs`` of the

@@ -22,7 +22,7 @@
 :class:`DynamicDPFPlusAgent` (``dpf_plus``, :mod:`~dpf_gym.agents.dpf.plus`) adds its
 departures, each a field of :class:`DPFPlusParams` (docs/tuning_dpf_plus.md).
 
-Defaults (see :class:`DPFParams`) were tuned on ``train``-split seeds (DESIGN.md, "Seeds"):
+Defaults (see :class:`DPFParams`) were tuned on ``train``-split seeds (docs/protocol.md, "Seeds"):
 with them D-PF reached the goal without collision on train seeds 0-29 of
 ``dpf_gym/Dynamic600x600-v0`` (mean 879 cm, 111 s, 2.8 switches, 3.6 replans per episode),
 train seeds 0-9 of ``dpf_gym/Dynamic300x150-v0`` and 0-11 of ``dpf_gym/Random-v0``, and drove
