@@ -34,6 +34,19 @@ nav:
   - Tuning:
       - dpf_plus: tuning_dpf_plus.md
       - Baselines: tuning_baselines.md
+      - Measured, not adopted: notes/README.md
+      - "A stop instead of a slow turning command": notes/creep_stop.md
+      - "A speed ramp before the goal": notes/goal_slowdown.md
+      - "A first-order filter on ORCA's output": notes/orca_output_filter.md
+      - "ORCA's sidestep angle for dpf_plus": notes/orca_sidestep_angle.md
+      - "A tie between ORCA's retreat and its sidestep": notes/orca_sidestep_tolerance.md
+      - "ORCA's horizon against the walls": notes/orca_wall_horizon.md
+      - "Variants screened and never shipped": notes/other_variants.md
+      - "Switching only while stalled": notes/switch_when_stalled.md
+      - "The bodies' contact density as the traffic cost": notes/traffic_contact_field.md
+      - "Learnt turn points of the perceived bodies": notes/turn_memory.md
+      - "Creeping instead of stopping while yielding": notes/yield_creep.md
+      - "A yield that stands": notes/yield_stand.md
   - API reference: api.md
   - Changelog: changelog.md
 

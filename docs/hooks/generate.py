@@ -272,6 +272,7 @@ def env_ids() -> str:
 
 @cache
 def _agents() -> dict[str, type]:
+    import dpf_gym.rl  # noqa: F401 - registers the "rl" agent
     from dpf_gym.agents import AGENTS
 
     return dict(AGENTS)
