@@ -105,3 +105,24 @@ def test_sigkill_of_compare_leaves_no_worker_behind(tmp_path):
     while time.monotonic() < deadline and any(_alive(pid) for pid in spawned):
         time.sleep(0.2)
     assert not [pid for pid in spawned if _alive(pid)], "processes outlived a killed compare"
+
+
+def test_a_scenario_file_edited_during_a_run_stops_it_and_nothing_mixes(tmp_path):
+    import shutil
+
+    from dpf_gym.evaluation.compare import make_plan, run_compare
+    from dpf_gym.maps.bundled import scenario_path
+
+    world = tmp_path / "world.yaml"
+    shutil.copy(scenario_path("dynamic_300x150"), world)
+    plan = make_plan([f"Scenario-v0:scenario={world}"], agents=["astar"], episodes=2)
+    original = world.read_text()
+    world.write_text(original.replace("max_episode_steps:", "max_episode_steps: 900 #", 1))
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError, match="changed since this run started"):
+        run_compare(plan, out, workers=1, progress=False, figures=False)
+    records = out / "records.csv"
+    assert not records.exists() or len(records.read_text().splitlines()) <= 1
+    world.write_text(original)  # restored: the same run finishes
+    run_compare(plan, out, workers=1, progress=False, figures=False)
+    assert len((out / "records.csv").read_text().splitlines()) == 3

@@ -230,6 +230,8 @@ class TrafficPrior:
     meta: dict[str, Any]
     time_s: np.ndarray
     travel_cm: np.ndarray
+    #: the file it was read from ("" when learnt in this process), for messages
+    source: str = ""
 
     def rate(self, prior_steps: float = 100.0) -> np.ndarray:
         """Bodies seen per step in view, per coarse cell. A cell seen for few steps is
@@ -264,10 +266,18 @@ class TrafficPrior:
         return self._to_map(np.maximum(lost, 0.0), map_prior)
 
     def _check_map(self, map_prior: Mapping[str, Any]) -> None:
+        where = self.source or "TrafficPrior"
         if map_key(map_prior) != self.key:
             raise ValueError(
-                "TrafficPrior: the prior was learnt on another map "
+                f"{where}: the prior was learnt on another map "
                 f"(key {self.key[:12]}..., this map's {map_key(map_prior)[:12]}...)"
+            )
+        expected = _coarse_shape(map_prior)
+        if self.seen.shape != expected:
+            raise ValueError(
+                f"{where}: a {self.seen.shape[0]}x{self.seen.shape[1]} grid of {CELL_CM:g} cm "
+                f"cells does not fit this map ({expected[0]}x{expected[1]} cells); relearn it "
+                "with scripts/learn_traffic.py"
             )
 
     @staticmethod
@@ -308,6 +318,7 @@ class TrafficPrior:
                     meta=json.loads(str(data["meta"])),
                     time_s=np.asarray(data["time_s"], dtype=np.float64),
                     travel_cm=np.asarray(data["travel_cm"], dtype=np.float64),
+                    source=str(path),
                 )
         except FileNotFoundError:
             raise FileNotFoundError(
@@ -318,9 +329,35 @@ class TrafficPrior:
                 f"{path} is not a readable traffic prior ({exc}); relearn it with "
                 "scripts/learn_traffic.py"
             ) from exc
-        if prior.seen.shape != prior.bodies.shape or prior.time_s.shape != prior.seen.shape:
-            raise ValueError(f"{path}: 'seen' and 'bodies' differ in shape; relearn it")
+        _check_arrays(prior, path)
         return prior
+
+
+#: no count or sum of a real prior comes near this (2**53: where float64 stops counting)
+_MOST = 2.0**53
+
+
+def _check_arrays(prior: TrafficPrior, path: Path) -> None:
+    """Refuse a prior whose grids disagree in shape or hold values no learner writes."""
+    grids = {
+        "seen": prior.seen,
+        "bodies": prior.bodies,
+        "time_s": prior.time_s,
+        "travel_cm": prior.travel_cm,
+    }
+    shapes = {name: grid.shape for name, grid in grids.items()}
+    if len(set(shapes.values())) != 1 or prior.seen.ndim != 2:
+        raise ValueError(f"{path}: its grids differ in shape or are not 2-D ({shapes}); relearn it")
+    for name, grid in grids.items():
+        bad = ~np.isfinite(grid) | (grid < 0) | (grid > _MOST)
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            raise ValueError(
+                f"{path}: {name} holds {grid[row, col].item()!r} at cell ({row}, {col}) (every count "
+                "and sum is finite, >= 0 and below 2**53); relearn it with scripts/learn_traffic.py"
+            )
+    if not (math.isfinite(prior.body_radius_cm) and prior.body_radius_cm >= 0):
+        raise ValueError(f"{path}: body_radius_cm is {prior.body_radius_cm!r}; relearn it")
 
 
 _found: dict[str, TrafficPrior | None] = {}

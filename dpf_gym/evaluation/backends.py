@@ -114,10 +114,27 @@ def _env_for(job: Job) -> Any:
     key = (job.env_id, job.cell, bool(privileged))
     env = _ENVS.get(key)
     if env is None:
+        _check_world_file(job)
         while len(_ENVS) >= _MAX_ENVS:
             _ENVS.pop(next(iter(_ENVS))).close()
         env = _ENVS[key] = make_env(job.env_id, **kwargs, **privileged)
     return env
+
+
+def _check_world_file(job: Job) -> None:
+    """Refuse to build a scenario env from a file that changed since the run was planned:
+    the records would mix two worlds under one configuration."""
+    if job.world_digest is None:
+        return
+    from dpf_gym.evaluation.plan import scenario_file_digest
+
+    now = scenario_file_digest(job.env_id)
+    if now != job.world_digest:
+        raise EvaluationError(
+            f"the scenario file of {job.env_id} changed since this run started "
+            f"({job.world_digest[:19]}... then, {str(now)[:19]}... now); restore it to finish "
+            "this run, or start the edited world in another --out folder"
+        )
 
 
 def run_job(job: Job) -> EpisodeRecord:

@@ -30,6 +30,9 @@ class Job:
     agent: str
     seed: int
     cell: tuple[tuple[str, Any], ...] = ()
+    #: ``"sha256:..."`` of the scenario file an env spec plays, as the plan read it (None for
+    #: other envs): a process that builds the env checks the file still holds it
+    world_digest: str | None = None
 
     @property
     def key(self) -> tuple[str, str, int]:

@@ -123,7 +123,7 @@ class ComparePlan:
     def jobs(self) -> list[Job]:
         """Every episode, in the canonical order of ``records.csv`` (env, agent, seed)."""
         return [
-            Job(env_id, agent, seed)
+            Job(env_id, agent, seed, world_digest=self.world_files.get(env_id))
             for env_id in self.env_ids
             for agent in self.agents_by_env[env_id]
             for seed in self.seeds(env_id)
