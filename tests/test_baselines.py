@@ -219,17 +219,20 @@ def test_same_seed_same_record(name):
     assert first == second
 
 
-def test_compare_skips_orca_with_a_note_naming_the_extra_when_navground_is_missing(monkeypatch):
+def test_without_navground_compare_skips_orca_by_default_and_refuses_it_by_name(monkeypatch):
     import sys
 
-    from dpf_gym.evaluation.compare import make_plan
+    from dpf_gym.evaluation.compare import CompareError, make_plan
 
     monkeypatch.setitem(sys.modules, "navground", None)
     monkeypatch.setitem(sys.modules, "navground.core", None)
     notes: list[str] = []
-    plan = make_plan(["Static300x150-v0"], ["astar", "orca"], 1, note=notes.append)
-    assert plan.agents_by_env["dpf_gym/Static300x150-v0"] == ("astar",)
+    plan = make_plan(["Static300x150-v0"], None, 1, note=notes.append)  # every agent
+    assert "orca" not in plan.agents_by_env["dpf_gym/Static300x150-v0"]
+    assert "astar" in plan.agents_by_env["dpf_gym/Static300x150-v0"]
     assert any("'orca'" in n and "dpf_gym[baselines]" in n for n in notes), notes
+    with pytest.raises(CompareError, match=r"agent 'orca' cannot run.*dpf_gym\[baselines\]"):
+        make_plan(["Static300x150-v0"], ["astar", "orca"], 1, note=notes.append)
 
 
 def test_orca_layer_static_segments_equal_a_test_of_every_segment():
