@@ -12,6 +12,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from processes import alive, children
 
 import dpf_gym.rl  # noqa: F401 - registers the "rl" agent (and the env ids)
 from dpf_gym.cli import main
@@ -409,19 +410,6 @@ def test_an_edited_movingai_map_is_read_again(tmp_path) -> None:
 # -- item 8: processes and workers ------------------------------------------------------------
 
 
-def _children(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
-    return [int(line) for line in out.split()]
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as handle:
-            return handle.read().split()[2] != "Z"  # a zombie has ended
-    except FileNotFoundError:
-        return False
-
-
 def test_sigterm_ends_every_worker_and_the_run_resumes(tmp_path):
     import signal
     import time
@@ -437,14 +425,14 @@ def test_sigterm_ends_every_worker_and_the_run_resumes(tmp_path):
         if records.exists() and len(records.read_text().splitlines()) >= 3:
             break
         time.sleep(0.2)
-    workers = [c for c in _children(process.pid) if _alive(c)]
+    workers = [c for c in children(process.pid) if alive(c)]
     assert workers, "the compare never started its workers"
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 143, err
     assert "run the same command again to resume" in err
     time.sleep(1.0)
-    assert not [w for w in workers if _alive(w)], "worker processes outlived the run"
+    assert not [w for w in workers if alive(w)], "worker processes outlived the run"
     kept = len(records.read_text().splitlines()) - 1
     assert 2 <= kept < 30
     finished = subprocess.run(args, capture_output=True, text=True, timeout=300)

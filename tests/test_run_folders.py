@@ -11,6 +11,7 @@ import sys
 import time
 
 import pytest
+from processes import alive, children
 
 from dpf_gym.cli import main
 from dpf_gym.evaluation.errors import EvaluationError
@@ -71,19 +72,6 @@ def test_a_folder_another_process_holds_is_refused_naming_its_pid(tmp_path, caps
     release_folder(out)
 
 
-def _children(pid: int) -> list[int]:
-    found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
-    return [int(line) for line in found.split()]
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as handle:
-            return handle.read().split()[2] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc and pgrep")
 def test_sigkill_of_compare_leaves_no_worker_behind(tmp_path):
     out = tmp_path / "results"
@@ -97,14 +85,14 @@ def test_sigkill_of_compare_leaves_no_worker_behind(tmp_path):
         if records.exists() and len(records.read_text().splitlines()) >= 3:
             break
         time.sleep(0.2)
-    spawned = [c for c in _children(process.pid) if _alive(c)]
+    spawned = [c for c in children(process.pid) if alive(c)]
     assert spawned, "the compare never started its workers"
     os.kill(process.pid, signal.SIGKILL)
     process.wait(timeout=10)
     deadline = time.monotonic() + 20
-    while time.monotonic() < deadline and any(_alive(pid) for pid in spawned):
+    while time.monotonic() < deadline and any(alive(pid) for pid in spawned):
         time.sleep(0.2)
-    assert not [pid for pid in spawned if _alive(pid)], "processes outlived a killed compare"
+    assert not [pid for pid in spawned if alive(pid)], "processes outlived a killed compare"
 
 
 def test_a_scenario_file_edited_during_a_run_stops_it_and_nothing_mixes(tmp_path):

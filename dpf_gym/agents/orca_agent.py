@@ -223,15 +223,16 @@ class ORCAParams(SearchParams):
     docs/tuning_dpf_plus.md).
     """
 
-    time_horizon_s: float = 8.0
-    static_time_horizon_s: float = 1.0
-    static_time_horizon_clear_s: float = 0.0
-    clear_distance_cm: float = 40.0
-    body_margin_cm: float = 2.0
-    neighbor_range_cm: float = 150.0
-    sidestep_deg: float = 60.0
-    fallback_horizon_fraction: float = 0.015625
-    sidestep_keep_side: float = math.inf
+    # the layer's fields, flat (orca:time_horizon_s=...), with the layer's own defaults
+    time_horizon_s: float = ORCALayerParams.time_horizon_s
+    static_time_horizon_s: float = ORCALayerParams.static_time_horizon_s
+    static_time_horizon_clear_s: float = ORCALayerParams.static_time_horizon_clear_s
+    clear_distance_cm: float = ORCALayerParams.clear_distance_cm
+    body_margin_cm: float = ORCALayerParams.body_margin_cm
+    neighbor_range_cm: float = ORCALayerParams.neighbor_range_cm
+    sidestep_deg: float = ORCALayerParams.sidestep_deg
+    fallback_horizon_fraction: float = ORCALayerParams.fallback_horizon_fraction
+    sidestep_keep_side: float = ORCALayerParams.sidestep_keep_side
     traffic_weight: float = 4.0
 
     def __post_init__(self) -> None:

@@ -20,9 +20,7 @@ CompareError = EvaluationError
 class SweepInterrupted(RuntimeError):
     """The run was stopped (Ctrl-C) after ``done`` of ``total`` episodes were saved."""
 
-    def __init__(
-        self, done: int, total: int, records_path: Path, signal_number: int = 2
-    ) -> None:
+    def __init__(self, done: int, total: int, records_path: Path, signal_number: int = 2) -> None:
         super().__init__(
             f"interrupted: {done} of {total} episodes are saved in {records_path}; run the "
             "same command again to resume"

@@ -26,6 +26,7 @@ __all__ = [
     "config_differences",
     "jsonable",
     "prepare_out_dir",
+    "run_files",
 ]
 
 RECORDS_NAME = "records.csv"
@@ -40,6 +41,19 @@ class StoredPlan(Protocol):
     def to_json(self) -> dict[str, Any]: ...
 
     def config_labels(self) -> dict[str, str]: ...
+
+
+def run_files(out_dir: Path, figures: list[str]) -> dict[str, Path]:
+    """Every file a finished compare or sweep leaves in ``out_dir``, by name: records,
+    configuration, summary, report, and the named figures."""
+    files = {
+        "records": out_dir / RECORDS_NAME,
+        "config": out_dir / CONFIG_NAME,
+        "summary": out_dir / "summary.json",
+        "report": out_dir / "report.md",
+    }
+    files.update({name: out_dir / name for name in figures})
+    return files
 
 
 def prepare_out_dir(out_dir: str | os.PathLike, plan: StoredPlan) -> int:

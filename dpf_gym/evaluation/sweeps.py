@@ -32,7 +32,12 @@ from dpf_gym.evaluation.plan import (
     make_sweep_plan,
 )
 from dpf_gym.evaluation.records import EpisodeRecord, write_rows
-from dpf_gym.evaluation.results import CONFIG_NAME, RECORDS_NAME, jsonable, prepare_out_dir
+from dpf_gym.evaluation.results import (
+    RECORDS_NAME,
+    jsonable,
+    prepare_out_dir,
+    run_files,
+)
 
 __all__ = [
     "SweepResult",
@@ -214,13 +219,7 @@ def _write_summary_and_report(
     """Write ``summary.json`` and ``report.md``; returns every file of the run by name."""
     from dpf_gym.evaluation import sweep_report
 
-    files = {
-        "records": out_dir / RECORDS_NAME,
-        "config": out_dir / CONFIG_NAME,
-        "summary": out_dir / "summary.json",
-        "report": out_dir / "report.md",
-    }
-    files.update({name: out_dir / name for name, _ in figure_list})
+    files = run_files(out_dir, [name for name, _ in figure_list])
     payload = {
         "config": plan.to_json(),
         "skipped": plan.skipped,
