@@ -355,13 +355,19 @@ class RayBackend:
                             os.environ.pop(name, None)
                         else:
                             os.environ[name] = value
-        except (ConnectionError, RuntimeError, ValueError, TimeoutError) as error:
-            where = (
-                f"the Ray cluster at --address {self.address}" if self.address else "a local Ray"
-            )
+        except Exception as error:  # noqa: BLE001 - Ray raises bare Exception on a failed start
+            if self.address:
+                where = f"join the Ray cluster at --address {self.address}"
+                what = "check the address (ray status on the head node prints it) or leave --address out"
+            else:
+                where = "start a local Ray"
+                what = (
+                    "Ray's processes need several GB of memory and address space: free memory "
+                    "or lift a memory limit (ulimit -v), lower --workers, or use --backend local"
+                )
+            first = str(error).strip().splitlines()[0] if str(error).strip() else ""
             raise EvaluationError(
-                f"cannot start or join {where}: {type(error).__name__}: {error}; check the "
-                "address (ray status on the head node prints it) or leave --address out"
+                f"cannot {where}: {type(error).__name__}: {first}; {what}"
             ) from None
         return True
 

@@ -71,6 +71,11 @@ def resolve_movingai_map(name_or_path: str | Path) -> Path:
     path = Path(name_or_path)
     if path.is_file():
         return path
+    if path.is_dir():
+        raise IsADirectoryError(
+            f"movingai_map={str(name_or_path)!r} is a folder; give a .map file in it or a "
+            f"bundled map's name ({list(movingai_names())})"
+        )
     text = str(name_or_path)
     stem = text[: -len(".map")] if text.endswith(".map") else text
     if "/" not in text and stem in movingai_names():

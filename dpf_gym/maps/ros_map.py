@@ -112,6 +112,10 @@ def _where(path: Path, node_lines: dict[str, int], key: str) -> str:
 def _read_yaml(path: Path) -> tuple[dict[str, Any], dict[str, int]]:
     import yaml
 
+    if path.is_dir():
+        raise IsADirectoryError(
+            f"ROS map {str(path)!r} is a folder; give the path of the map_server .yaml file in it"
+        )
     if not path.is_file():
         raise FileNotFoundError(f"ROS map file {str(path)!r} does not exist")
     try:
@@ -267,6 +271,10 @@ def _image_path(path: Path, lines: dict[str, int], image_name: str) -> Path:
     image_path = Path(image_name)
     if not image_path.is_absolute():
         image_path = path.parent / image_path
+    if image_path.is_dir():
+        raise IsADirectoryError(
+            f"{_where(path, lines, 'image')}: {image_name!r} is a folder, not an image file"
+        )
     if not image_path.is_file():
         raise FileNotFoundError(
             f"{_where(path, lines, 'image')}: image file {image_name!r} not found "
