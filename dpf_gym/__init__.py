@@ -20,6 +20,7 @@ def _register_envs() -> None:
     """Register every id once; importing the package again is a no-op."""
     from gymnasium.envs.registration import WrapperSpec, register, registry
 
+    from dpf_gym.envs.registered import entry_point_of
     from dpf_gym.maps.presets import MAX_EPISODE_STEPS
 
     for env_id, preset in ENV_IDS.items():
@@ -27,8 +28,8 @@ def _register_envs() -> None:
             continue
         register(
             id=env_id,
-            entry_point="dpf_gym.envs.dynamic_grid_env:DynamicGridEnv",
-            kwargs={"preset": preset},
+            # the id's preset is fixed by its entry point: a preset= option is refused
+            entry_point=entry_point_of(env_id),
             max_episode_steps=MAX_EPISODE_STEPS[preset],
             # outside TimeLimit: stepping a finished episode raises until reset()
             additional_wrappers=(

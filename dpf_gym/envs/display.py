@@ -18,7 +18,8 @@ _NON_INTERACTIVE_BACKENDS = frozenset({"agg", "pdf", "pgf", "ps", "svg", "cairo"
 
 NO_DISPLAY_WARNING = (
     'render_mode="human" needs a display, and none is available here (no DISPLAY '
-    "or WAYLAND_DISPLAY, or a file-only MPLBACKEND): nothing will be shown. Use "
+    "or WAYLAND_DISPLAY, one that matplotlib cannot open, or a file-only MPLBACKEND): "
+    "nothing will be shown. Use "
     'render_mode="rgb_array" and save the frames env.render() returns.'
 )
 
@@ -26,15 +27,22 @@ NO_DISPLAY_WARNING = (
 def display_available() -> bool:
     """Whether ``render_mode="human"`` can open a window here.
 
-    False on Linux/BSD without ``DISPLAY`` or ``WAYLAND_DISPLAY``, and wherever ``MPLBACKEND``
-    names a backend that draws into files only (``agg``, ``pdf``, ...).
+    False on Linux/BSD without ``DISPLAY`` or ``WAYLAND_DISPLAY``, wherever ``MPLBACKEND``
+    names a backend that draws into files only (``agg``, ``pdf``, ...), and where
+    matplotlib's own choice of backend falls back to one of those (a ``DISPLAY`` that names
+    no reachable server, or no GUI toolkit installed).
     """
     backend = os.environ.get("MPLBACKEND", "").strip().lower()
     if backend in _NON_INTERACTIVE_BACKENDS or backend.startswith("module://"):
         return False
-    if sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    return True
+    if sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")) and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        return False
+    import matplotlib
+
+    # resolves the automatic choice: a toolkit that cannot open the display gives agg
+    return matplotlib.get_backend().lower() not in _NON_INTERACTIVE_BACKENDS
 
 
 def new_renderer(

@@ -82,6 +82,7 @@ from dpf_gym.envs.checks import check_bodies, check_endpoints
 from dpf_gym.envs.config_checks import check_env_config
 from dpf_gym.envs.display import NO_DISPLAY_WARNING, display_available, draw_world, new_renderer
 from dpf_gym.envs.episode import map_prior, setup_episode, size_source, world_size
+from dpf_gym.envs.ids import ENV_METADATA
 from dpf_gym.envs.observation import (
     cost_at,
     episode_metrics,
@@ -104,7 +105,7 @@ __all__ = ["DynamicGridEnv", "display_available"]
 class DynamicGridEnv(gym.Env):
     """Path planning among moving obstacles (see the module docstring for the full spec)."""
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+    metadata = ENV_METADATA
 
     def __init__(
         self,
@@ -238,8 +239,18 @@ class DynamicGridEnv(gym.Env):
                 f"action must have shape (2,) (a normalised velocity), got shape {np.shape(action)}"
             )
         else:
-            ax, ay = float(action[0]), float(action[1])
-        if not (math.isfinite(ax) and math.isfinite(ay)):
+            try:
+                ax, ay = float(action[0]), float(action[1])
+            except (TypeError, ValueError):
+                ax, ay = action[0], action[1]  # named below
+        try:
+            finite = math.isfinite(ax) and math.isfinite(ay)
+        except TypeError:
+            raise TypeError(
+                f"action {action!r} must hold two numbers (a normalised velocity in [-1, 1]), "
+                f"got {type(ax).__name__} and {type(ay).__name__}"
+            ) from None
+        if not finite:
             raise ValueError(
                 f"action {[ax, ay]} contains NaN or infinity; actions must be finite "
                 "numbers in [-1, 1] (a normalised velocity)"

@@ -6,7 +6,7 @@ them, so every layer that needs the ids reads them here instead of from the root
 
 from __future__ import annotations
 
-__all__ = ["ENV_IDS", "SCENARIO_ENV_ID"]
+__all__ = ["ENV_IDS", "ENV_METADATA", "SCENARIO_ENV_ID"]
 
 #: env id -> preset name (see dpf_gym.maps.presets)
 ENV_IDS: dict[str, str] = {
@@ -18,3 +18,7 @@ ENV_IDS: dict[str, str] = {
 
 #: the id that loads a YAML scenario file: gym.make(SCENARIO_ENV_ID, scenario="world.yaml")
 SCENARIO_ENV_ID = "dpf_gym/Scenario-v0"
+
+#: the render modes and frame rate of every dpf_gym env (``DynamicGridEnv.metadata``, and
+#: what the ids' entry points show ``gym.make`` before an env exists)
+ENV_METADATA: dict = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
