@@ -114,3 +114,25 @@ def test_a_scenario_file_edited_during_a_run_stops_it_and_nothing_mixes(tmp_path
     world.write_text(original)  # restored: the same run finishes
     run_compare(plan, out, workers=1, progress=False, figures=False)
     assert len((out / "records.csv").read_text().splitlines()) == 3
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc and pgrep")
+def test_sigterm_as_the_pool_starts_ends_the_run_in_one_line(tmp_path):
+    # the moment the workers exist and episodes wait in the pool's queue: cancelling those
+    # made the pool's manager thread print an InvalidStateError traceback
+    for attempt in range(3):
+        out = tmp_path / f"run{attempt}"
+        args = [sys.executable, "-m", "dpf_gym.cli", "compare", "--env", DYNAMIC, "--agents"]
+        args += ["astar", "--episodes", "20", "--workers", "2", "--out", str(out), "--quiet"]
+        process = subprocess.Popen(
+            [*args, "--no-figures"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        )
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(children(process.pid)) < 2:
+            time.sleep(0.01)
+        time.sleep(0.05)
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=60)
+        assert process.returncode == 143, err
+        assert "Traceback" not in err and "InvalidStateError" not in err, err
+        assert "run the same command again to resume" in err

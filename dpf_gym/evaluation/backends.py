@@ -250,13 +250,13 @@ class LocalBackend:
                 for future in finished:
                     finish(pending.pop(future), future.result())
         except BaseException:
-            for future in pending:
-                future.cancel()
             # an interrupted run must not leave workers playing their episodes on: end them
-            # (ProcessPoolExecutor has no public way to, hence its _processes)
+            # (ProcessPoolExecutor has no public way to, hence its _processes). No future is
+            # cancelled first: the broken pool then fails each pending one itself, where a
+            # cancelled one made its manager thread print an InvalidStateError traceback.
             for process in list(getattr(executor, "_processes", {}).values()):
                 process.terminate()
-            executor.shutdown(wait=False, cancel_futures=True)
+            executor.shutdown(wait=False)
             raise
         executor.shutdown(wait=True)
 
