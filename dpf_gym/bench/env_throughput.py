@@ -14,7 +14,11 @@ actions almost never achieve: their episodes end after 300 steps and the timing 
 a reset (about 10 ms on the 600x600 map, most of it the goal's cost-to-go field) every 300
 steps. The second row is the stepping rate the benchmark measured before that rule existed.
 
-Usage: ``dpf-gym bench env [--steps N] [--repeats R] [--json]``
+Resets are timed as well: the median of every reset the step timings made (one per episode
+end), per id, and the median of ``--reset-repeats`` seeded resets of ``Random-v0`` at
+600 x 600 cm and 3000 x 3000 cm (a new world every reset, so nothing is reused between them).
+
+Usage: ``dpf-gym bench env [--steps N] [--repeats R] [--reset-repeats N] [--json]``
 """
 
 from __future__ import annotations
@@ -26,9 +30,12 @@ import time
 
 import gymnasium as gym
 
-__all__ = ["StepTimer", "measure", "measure_interleaved", "main"]
+__all__ = ["RESET_SIZES_CM", "StepTimer", "measure", "measure_interleaved", "main", "reset_medians"]
 
 REFERENCE_ID = "CartPole-v1"
+RANDOM_ID = "dpf_gym/Random-v0"
+#: the ``Random-v0`` world sizes (width, height in cm) whose resets are timed apart
+RESET_SIZES_CM: tuple[tuple[float, float], ...] = ((600.0, 600.0), (3000.0, 3000.0))
 
 
 class StepTimer:
@@ -39,19 +46,27 @@ class StepTimer:
         self.env.action_space.seed(seed)
         self.actions = [self.env.action_space.sample() for _ in range(steps)]
         self.seed = seed
+        #: seconds taken by each reset that ended an episode inside :meth:`rate`
+        self.reset_times: list[float] = []
         self.env.reset(seed=seed)
         for _ in range(3):  # warm-up: compiled kernels, caches
             self.env.step(self.actions[0])
 
     def rate(self, repeat: int) -> float:
+        """Steps per second over the pre-drawn actions (resets included); each reset's
+        duration is appended to :attr:`reset_times`."""
         env = self.env
         env.reset(seed=self.seed + repeat)
-        started = time.perf_counter()
+        clock = time.perf_counter
+        reset_times = self.reset_times
+        started = clock()
         for action in self.actions:
             _, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
+                reset_started = clock()
                 env.reset()
-        return len(self.actions) / (time.perf_counter() - started)
+                reset_times.append(clock() - reset_started)
+        return len(self.actions) / (clock() - started)
 
 
 def measure(env_id: str, steps: int, repeats: int, seed: int = 0, **kwargs) -> float:
@@ -85,6 +100,7 @@ def measure_interleaved(
     rows = []
     for env_id, values in rates.items():
         ratios = [v / r for v, r in zip(values, rates[REFERENCE_ID], strict=True)]
+        resets = timers[env_id].reset_times
         rows.append(
             {
                 "env_id": env_id,
@@ -92,6 +108,34 @@ def measure_interleaved(
                 "ratio_cartpole": statistics.median(ratios),
                 "ratio_min": min(ratios),
                 "ratio_max": max(ratios),
+                "resets": len(resets),
+                "reset_ms": 1e3 * statistics.median(resets) if resets else float("nan"),
+            }
+        )
+    return rows
+
+
+def reset_medians(
+    sizes_cm: tuple[tuple[float, float], ...] = RESET_SIZES_CM, repeats: int = 5, seed: int = 0
+) -> list[dict[str, float | str]]:
+    """Median reset time (ms) of ``Random-v0`` at each ``(width, height)`` in ``sizes_cm``,
+    over ``repeats`` resets with seeds ``seed + 1 ...`` (after one untimed reset that loads
+    the compiled kernels)."""
+    rows = []
+    for width, height in sizes_cm:
+        env = gym.make(RANDOM_ID, width_cm=width, height_cm=height)
+        env.reset(seed=seed)
+        times = []
+        for repeat in range(repeats):
+            started = time.perf_counter()
+            env.reset(seed=seed + 1 + repeat)
+            times.append(time.perf_counter() - started)
+        env.close()
+        rows.append(
+            {
+                "env_id": f"{RANDOM_ID} {width:g}x{height:g} cm",
+                "resets": repeats,
+                "reset_ms": 1e3 * statistics.median(times),
             }
         )
     return rows
@@ -103,15 +147,25 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="dpf-gym bench env", description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="steps per timing")
     parser.add_argument("--repeats", type=int, default=9, help="interleaved rounds (median)")
+    parser.add_argument(
+        "--reset-repeats", type=int, default=5, help="timed resets of Random-v0 per size (median)"
+    )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = parser.parse_args(argv)
-    if args.steps < 1 or args.repeats < 1:
-        parser.error("--steps and --repeats must be >= 1")
+    if args.steps < 1 or args.repeats < 1 or args.reset_repeats < 1:
+        parser.error("--steps, --repeats and --reset-repeats must be >= 1")
 
     rows = measure_interleaved(list(dpf_gym.ENV_IDS), args.steps, args.repeats)
+    reset_rows = reset_medians(repeats=args.reset_repeats)
     if args.json:
-        print(json.dumps(rows))
+        print(json.dumps([*rows, *reset_rows]))
         return 0
+    _print_tables(args, rows, reset_rows)
+    return 0
+
+
+def _print_tables(args: argparse.Namespace, rows: list[dict], reset_rows: list[dict]) -> None:
+    """The step table, the reset table and the goal lines."""
     from rich.console import Console
     from rich.table import Table
 
@@ -124,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     table.add_column("x CartPole-v1", justify="right")
     table.add_column("range", justify="right")
     table.add_column("us/step", justify="right")
+    table.add_column("resets", justify="right")
+    table.add_column("reset ms (median)", justify="right")
     for row in rows:
         table.add_row(
             str(row["env_id"]),
@@ -131,12 +187,26 @@ def main(argv: list[str] | None = None) -> int:
             f"{row['ratio_cartpole']:.2f}",
             f"{row['ratio_min']:.2f}-{row['ratio_max']:.2f}",
             f"{1e6 / float(row['steps_per_s']):.1f}",
+            str(row["resets"]),
+            f"{row['reset_ms']:.2f}",
         )
-    Console().print(table)
+    console = Console()
+    console.print(table)
+    resets = Table(title=f"reset time (median of {args.reset_repeats} seeded resets)")
+    resets.add_column("world")
+    resets.add_column("reset ms (median)", justify="right")
+    for row in reset_rows:
+        resets.add_row(str(row["env_id"]), f"{row['reset_ms']:.1f}")
+    console.print(resets)
     for label in ("dpf_gym/Dynamic600x600-v0", "dpf_gym/Dynamic600x600-v0" + NO_STUCK[0]):
         goal = next(r for r in rows if r["env_id"] == label)
         print(f"goal: {label} >= 0.40x CartPole-v1 -> {goal['ratio_cartpole']:.2f}x")
-    return 0
+    limits = {"dpf_gym/Dynamic600x600-v0": 3.0, f"{RANDOM_ID} 600x600 cm": 15.0}
+    limits[f"{RANDOM_ID} 3000x3000 cm"] = 300.0
+    for row in [*rows, *reset_rows]:
+        if row["env_id"] in limits:
+            limit = limits[str(row["env_id"])]
+            print(f"goal: {row['env_id']} reset <= {limit:g} ms -> {row['reset_ms']:.2f} ms")
 
 
 if __name__ == "__main__":  # pragma: no cover
