@@ -17,10 +17,12 @@ The map prior that the env hands agents at reset (``info["map_prior"]``) is buil
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 #: the most grid cells a world may have (width x height in cells): about 40 bytes per cell
@@ -33,6 +35,7 @@ __all__ = [
     "rasterize_rects",
     "clearance_grid",
     "inflate",
+    "inflate_rects",
     "make_map_prior",
     "cm_to_cell",
     "cells_to_cm",
@@ -72,18 +75,36 @@ def rasterize_rects(
     cell centre lies inside (or on the edge of) a rectangle. Each rectangle is written as one
     slice, so the cost is one numpy assignment per rectangle, never a loop over cells.
     """
+    n_rows, n_cols = _grid_shape(width_cm, height_cm, resolution_cm)
+    occupancy = np.zeros((n_rows, n_cols), dtype=bool)
+    for r0, r1, c0, c1 in _cell_rects(rects_cm, n_rows, n_cols, resolution_cm).tolist():
+        occupancy[r0 : r1 + 1, c0 : c1 + 1] = True
+    return occupancy
+
+
+def _grid_shape(width_cm: float, height_cm: float, resolution_cm: float) -> tuple[int, int]:
+    """``(rows, cols)`` of the grid of a world."""
     n_rows = int(np.ceil(height_cm / resolution_cm - 1e-9))
     n_cols = int(np.ceil(width_cm / resolution_cm - 1e-9))
-    occupancy = np.zeros((n_rows, n_cols), dtype=bool)
-    for xmin, ymin, xmax, ymax in rects_cm:
-        # centre (c + 0.5) * res in [xmin, xmax]  <=>  c in [xmin/res - 0.5, xmax/res - 0.5]
-        c0 = max(int(np.ceil(xmin / resolution_cm - 0.5)), 0)
-        c1 = min(int(np.floor(xmax / resolution_cm - 0.5)), n_cols - 1)
-        r0 = max(int(np.ceil(ymin / resolution_cm - 0.5)), 0)
-        r1 = min(int(np.floor(ymax / resolution_cm - 0.5)), n_rows - 1)
-        if c0 <= c1 and r0 <= r1:
-            occupancy[r0 : r1 + 1, c0 : c1 + 1] = True
-    return occupancy
+    return n_rows, n_cols
+
+
+def _cell_rects(
+    rects_cm: Iterable[tuple[float, float, float, float]],
+    n_rows: int,
+    n_cols: int,
+    resolution_cm: float,
+) -> np.ndarray:
+    """The cells each rectangle covers, ``(n, 4)`` int64 rows ``(r0, r1, c0, c1)`` inclusive
+    and clipped into the grid; rectangles that cover no cell centre are left out."""
+    rects = np.asarray(list(rects_cm), dtype=np.float64).reshape(-1, 4)
+    # centre (c + 0.5) * res in [xmin, xmax]  <=>  c in [xmin/res - 0.5, xmax/res - 0.5]
+    c0 = np.maximum(np.ceil(rects[:, 0] / resolution_cm - 0.5), 0)
+    c1 = np.minimum(np.floor(rects[:, 2] / resolution_cm - 0.5), n_cols - 1)
+    r0 = np.maximum(np.ceil(rects[:, 1] / resolution_cm - 0.5), 0)
+    r1 = np.minimum(np.floor(rects[:, 3] / resolution_cm - 0.5), n_rows - 1)
+    cells = np.stack([r0, r1, c0, c1], axis=1).astype(np.int64)
+    return cells[(cells[:, 2] <= cells[:, 3]) & (cells[:, 0] <= cells[:, 1])]
 
 
 def clearance_grid(occupancy: np.ndarray, resolution_cm: float) -> np.ndarray:
@@ -108,6 +129,79 @@ def inflate(occupancy: np.ndarray, radius_cm: float, resolution_cm: float) -> np
     return occupancy | (clearance_grid(occupancy, resolution_cm) < radius_cm)
 
 
+def inflate_rects(
+    rects_cm: Iterable[tuple[float, float, float, float]],
+    width_cm: float,
+    height_cm: float,
+    resolution_cm: float,
+    radius_cm: float,
+) -> np.ndarray:
+    """``inflate(rasterize_rects(rects_cm, ...), radius_cm, resolution_cm)``, computed from
+    the rectangles instead of a distance transform of the whole grid: the same cells.
+
+    A free cell is inflated when the distance ``d`` (in cells) from its centre to the
+    nearest occupied cell's centre (the map edge: a ring of occupied cells around the grid)
+    has ``(d - 0.5) * resolution_cm < radius_cm``, the rule of :func:`inflate`. Squared
+    distances between cell centres are integers, so the rule is one integer bound on
+    ``d**2``, and each rectangle (and each side of the edge) is painted as a rounded
+    rectangle, row by row. The cost grows with the painted area, not the map's.
+    """
+    n_rows, n_cols = _grid_shape(width_cm, height_cm, resolution_cm)
+    cells = _cell_rects(rects_cm, n_rows, n_cols, resolution_cm)
+    edge = np.array(
+        [
+            [-1, -1, -1, n_cols],
+            [n_rows, n_rows, -1, n_cols],
+            [-1, n_rows, -1, -1],
+            [-1, n_rows, n_cols, n_cols],
+        ],
+        dtype=np.int64,
+    )
+    inflated = np.zeros((n_rows, n_cols), dtype=bool)
+    _paint_rounded(
+        inflated, np.concatenate([cells, edge]), _inflation_bound(radius_cm, resolution_cm)
+    )
+    return inflated
+
+
+def _inflation_bound(radius_cm: float, resolution_cm: float) -> int:
+    """The largest squared cell distance ``d2`` that :func:`inflate` blocks: the last
+    integer with ``(sqrt(d2) - 0.5) * resolution_cm < radius_cm``, evaluated with the same
+    float64 operations (the rule is monotone in ``d2``, so the blocked ones are a prefix)."""
+    reach = int(math.ceil(radius_cm / resolution_cm + 0.5)) + 1
+    candidates = np.arange((reach + 1) ** 2 + 1, dtype=np.float64)
+    blocked = (np.sqrt(candidates) - 0.5) * resolution_cm < radius_cm
+    return int(np.count_nonzero(blocked)) - 1
+
+
+@njit(cache=True, nogil=True)
+def _paint_rounded(out: np.ndarray, cells: np.ndarray, d2_max: int) -> None:
+    """Set every cell of ``out`` whose squared distance (in cells) to a cell of one of the
+    inclusive cell rectangles ``(r0, r1, c0, c1)`` is at most ``d2_max``."""
+    n_rows, n_cols = out.shape
+    reach = _isqrt(d2_max) if d2_max >= 0 else -1
+    for k in range(cells.shape[0]):
+        r0, r1, c0, c1 = cells[k, 0], cells[k, 1], cells[k, 2], cells[k, 3]
+        for row in range(max(r0 - reach, 0), min(r1 + reach, n_rows - 1) + 1):
+            dy = r0 - row if row < r0 else (row - r1 if row > r1 else 0)
+            rest = d2_max - dy * dy
+            if rest < 0:
+                continue
+            dx = _isqrt(rest)
+            out[row, max(c0 - dx, 0) : min(c1 + dx, n_cols - 1) + 1] = True
+
+
+@njit(cache=True, nogil=True)
+def _isqrt(value: int) -> int:
+    """The largest integer whose square is at most ``value`` (``value >= 0``)."""
+    root = int(math.sqrt(value))
+    while root * root > value:
+        root -= 1
+    while (root + 1) * (root + 1) <= value:
+        root += 1
+    return root
+
+
 def make_map_prior(
     rects_cm: Iterable[tuple[float, float, float, float]],
     width_cm: float,
@@ -116,8 +210,9 @@ def make_map_prior(
     robot_radius_cm: float,
 ) -> dict[str, Any]:
     """The static map as an agent may know it a priori: plain arrays and numbers only."""
+    rects_cm = tuple(rects_cm)
     occupancy = rasterize_rects(rects_cm, width_cm, height_cm, resolution_cm)
-    inflated = inflate(occupancy, robot_radius_cm, resolution_cm)
+    inflated = inflate_rects(rects_cm, width_cm, height_cm, resolution_cm, robot_radius_cm)
     return {
         "occupancy": occupancy,
         "inflated": inflated,

@@ -15,10 +15,10 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+from numba import njit
 
 from dpf_gym.config import MovingBodyConfig, RandomWorldConfig, Rect
-from dpf_gym.grid import cells_to_cm, inflate, rasterize_rects
+from dpf_gym.grid import inflate_rects
 from dpf_gym.maps.rects import grid_to_rects
 
 __all__ = [
@@ -182,24 +182,17 @@ def generate_random_layout(
             if fixed_free is not None
             else _random_rects(options, width_cm, height_cm, rng)
         )
-        occupancy = rasterize_rects(rects, width_cm, height_cm, resolution_cm)
         # a margin beyond the radius keeps start and goal off the blocks' very edge
-        free = ~inflate(occupancy, robot_radius_cm + 2.0, resolution_cm)
-        labels, n_labels = ndimage.label(free)
-        if n_labels == 0:
+        free = ~inflate_rects(rects, width_cm, height_cm, resolution_cm, robot_radius_cm + 2.0)
+        cells = ComponentCells(free, resolution_cm)
+        if cells.count == 0:
             no_free += 1
             continue
-        sizes = np.bincount(labels.ravel())
-        sizes[0] = 0
-        component = labels == int(np.argmax(sizes))
-        cells = np.argwhere(component)
-        prior = {"resolution_cm": resolution_cm, "origin_cm": np.zeros(2), "occupancy": occupancy}
-        points = cells_to_cm(cells, prior)
-        start = points[rng.integers(len(points))]
-        distance = np.hypot(*(points - start).T)
-        far = np.flatnonzero(distance >= min(options.min_start_goal_distance_cm, distance.max()))
-        goal = points[far[rng.integers(len(far))]]
-        bodies = _random_bodies(options, points, start, goal, robot_radius_cm, rng)
+        start = cells.point(int(rng.integers(cells.count)))
+        threshold = min(options.min_start_goal_distance_cm, cells.max_distance(start))
+        near_start = cells.near(start, threshold, strict=True)
+        goal = cells.point_outside(int(rng.integers(cells.count_outside(near_start))), near_start)
+        bodies = _random_bodies(options, cells, start, goal, robot_radius_cm, rng)
         if bodies is None:
             crowded += 1
             continue
@@ -233,7 +226,7 @@ def generate_random_layout(
 
 def _random_bodies(
     options: RandomWorldConfig,
-    free_points: np.ndarray,
+    cells: ComponentCells,
     start: np.ndarray,
     goal: np.ndarray,
     robot_radius_cm: float,
@@ -243,24 +236,24 @@ def _random_bodies(
     None where no free point keeps a body off the robot at start and goal."""
     bodies = []
     keep_away_cm = 4.0 * robot_radius_cm + options.moving_radius_cm_range[1]
-    away = (np.hypot(*(free_points - start).T) > keep_away_cm) & (
-        np.hypot(*(free_points - goal).T) > keep_away_cm
-    )
-    if not away.any() and options.n_moving > 1:
+    near = (cells.near(start, keep_away_cm), cells.near(goal, keep_away_cm))
+    n_away = cells.count_outside(*near)
+    if not n_away and options.n_moving > 1:
         # a small world: settle for bodies that merely do not touch the robot at start or goal
         touching_cm = robot_radius_cm + min(options.moving_radius_cm_range[1], robot_radius_cm + 2)
-        away = (np.hypot(*(free_points - start).T) > touching_cm + 1.0) & (
-            np.hypot(*(free_points - goal).T) > touching_cm + 1.0
-        )
-        if not away.any():
+        near = (cells.near(start, touching_cm + 1.0), cells.near(goal, touching_cm + 1.0))
+        n_away = cells.count_outside(*near)
+        if not n_away:
             return None  # no room: the caller draws another layout
-    candidates = free_points[away] if away.any() else free_points
+    if not n_away:
+        near = ()  # every free point is a candidate
+        n_away = cells.count
     low, high = options.moving_speed_cm_s_range
     for index in range(max(options.n_moving - 1, 0)):
         radius = float(rng.uniform(*options.moving_radius_cm_range))
         # keep the body's disc inside the free region the robot's disc fits in
         radius = min(radius, robot_radius_cm + 2.0)
-        position = candidates[rng.integers(len(candidates))]
+        position = cells.point_outside(int(rng.integers(n_away)), *near)
         bodies.append(
             MovingBodyConfig(
                 motion=_FREE_MOTIONS[index % len(_FREE_MOTIONS)],
@@ -311,3 +304,237 @@ def crossing_segment(
     if math.hypot(*(ends[0] - ends[1])) < 2 * body_radius_cm:
         return None
     return (float(ends[0][0]), float(ends[0][1])), (float(ends[1][0]), float(ends[1][1]))
+
+
+class ComponentCells:
+    """The cells of the largest 4-connected component of a free grid, as the points
+    ``cells_to_cm`` gives their centres (origin 0), in row-major order, without listing
+    them: the component is held as runs of free cells, one row at a time.
+
+    Where the draws need "the k-th point" or "the points within a distance", these answer
+    from the runs (binary searches along each run on the distance, which is monotone on
+    either side of the point), with the same float64 arithmetic the whole point array
+    would use (``np.hypot`` of the coordinate differences), so a seed draws the same world
+    at any map size in time that grows with the number of runs, not of cells. Ties of
+    component size go to the component met first in row-major order, as with
+    ``scipy.ndimage.label`` and ``argmax`` of its sizes.
+    """
+
+    def __init__(self, free: np.ndarray, resolution_cm: float) -> None:
+        rows, starts, ends = _largest_component_runs(np.ascontiguousarray(free, dtype=bool))
+        self.rows, self.starts, self.ends = rows, starts, ends
+        self.resolution_cm = float(resolution_cm)
+        self.count = int((ends - starts + 1).sum())
+
+    def point(self, index: int) -> np.ndarray:
+        """Centre (cm) of the ``index``-th cell."""
+        return self.point_outside(index)
+
+    def max_distance(self, point: np.ndarray) -> float:
+        """Largest distance (cm) from ``point`` to a cell centre."""
+        return float(
+            _max_distance(
+                self.rows,
+                self.starts,
+                self.ends,
+                float(point[0]),
+                float(point[1]),
+                self.resolution_cm,
+            )
+        )
+
+    def near(self, point: np.ndarray, distance_cm: float, strict: bool = False) -> np.ndarray:
+        """Per run, the inclusive column interval ``(first, last)`` of cells whose centre lies
+        within ``distance_cm`` of ``point`` (closer than it with ``strict``); ``first > last``
+        where none does."""
+        return _near_intervals(
+            self.rows, self.starts, self.ends, float(point[0]), float(point[1]),
+            self.resolution_cm, float(distance_cm), strict,
+        )  # fmt: skip
+
+    def count_outside(self, *near: np.ndarray) -> int:
+        """How many cells lie outside every interval of ``near`` (one or two from :meth:`near`)."""
+        first, second = _two(near, len(self.rows))
+        return int(_count_outside(self.starts, self.ends, first, second))
+
+    def point_outside(self, index: int, *near: np.ndarray) -> np.ndarray:
+        """Centre (cm) of the ``index``-th cell outside every interval of ``near``."""
+        first, second = _two(near, len(self.rows))
+        row, col = _cell_outside(self.rows, self.starts, self.ends, first, second, index)
+        resolution = self.resolution_cm
+        return np.array([0.0 + (col + 0.5) * resolution, 0.0 + (row + 0.5) * resolution])
+
+
+def _two(near: tuple[np.ndarray, ...], n_runs: int) -> tuple[np.ndarray, np.ndarray]:
+    """Exactly two interval arrays (empty intervals for those not given)."""
+    empty = np.tile(np.array([[1, 0]], dtype=np.int64), (n_runs, 1))
+    padded = [*near, empty, empty]
+    return padded[0], padded[1]
+
+
+@njit(cache=True, nogil=True)
+def _largest_component_runs(free: np.ndarray):
+    """``(rows, starts, ends)`` of the runs of the largest 4-connected free component."""
+    n_rows, n_cols = free.shape
+    capacity = 1024
+    rows = np.empty(capacity, np.int64)
+    starts = np.empty(capacity, np.int64)
+    ends = np.empty(capacity, np.int64)
+    row_first = np.zeros(n_rows + 1, np.int64)
+    n = 0
+    for r in range(n_rows):
+        row_first[r] = n
+        c = 0
+        while c < n_cols:
+            if not free[r, c]:
+                c += 1
+                continue
+            first = c
+            while c < n_cols and free[r, c]:
+                c += 1
+            if n == capacity:
+                capacity *= 2
+                rows = _grown(rows, capacity)
+                starts = _grown(starts, capacity)
+                ends = _grown(ends, capacity)
+            rows[n], starts[n], ends[n] = r, first, c - 1
+            n += 1
+    row_first[n_rows] = n
+    parent = np.arange(n)
+    for r in range(1, n_rows):
+        i, i_end = row_first[r - 1], row_first[r]
+        j, j_end = row_first[r], row_first[r + 1]
+        while i < i_end and j < j_end:
+            if starts[i] <= ends[j] and starts[j] <= ends[i]:
+                _union(parent, i, j)
+            if ends[i] < ends[j]:
+                i += 1
+            else:
+                j += 1
+    size = np.zeros(n, np.int64)
+    for k in range(n):
+        size[_find(parent, k)] += ends[k] - starts[k] + 1
+    best = -1
+    for k in range(n):  # roots in order of their first run: ties go to the first met
+        root = _find(parent, k)
+        if best < 0 or size[root] > size[best]:
+            best = root
+    keep = np.zeros(n, np.bool_)
+    for k in range(n):
+        keep[k] = _find(parent, k) == best
+    return rows[:n][keep], starts[:n][keep], ends[:n][keep]
+
+
+@njit(cache=True, nogil=True)
+def _grown(values: np.ndarray, capacity: int) -> np.ndarray:
+    out = np.empty(capacity, values.dtype)
+    out[: len(values)] = values
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _find(parent: np.ndarray, k: int) -> int:
+    root = k
+    while parent[root] != root:
+        root = parent[root]
+    while parent[k] != root:  # path compression
+        parent[k], k = root, parent[k]
+    return root
+
+
+@njit(cache=True, nogil=True)
+def _union(parent: np.ndarray, a: int, b: int) -> None:
+    root_a, root_b = _find(parent, a), _find(parent, b)
+    if root_a != root_b:  # the smaller index stays the root
+        parent[max(root_a, root_b)] = min(root_a, root_b)
+
+
+@njit(cache=True, nogil=True)
+def _distance(row: int, col: int, px: float, py: float, resolution: float) -> float:
+    """Distance from ``(px, py)`` to the centre of a cell, as ``np.hypot`` of the
+    differences with ``cells_to_cm``'s centre."""
+    return math.hypot(0.0 + (col + 0.5) * resolution - px, 0.0 + (row + 0.5) * resolution - py)
+
+
+@njit(cache=True, nogil=True)
+def _max_distance(rows, starts, ends, px, py, resolution):
+    """Largest distance to a cell: along a run it peaks at an end."""
+    best = 0.0
+    for k in range(len(rows)):
+        best = max(best, _distance(rows[k], starts[k], px, py, resolution))
+        best = max(best, _distance(rows[k], ends[k], px, py, resolution))
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _is_near(row, col, px, py, resolution, limit, strict) -> bool:
+    d = _distance(row, col, px, py, resolution)
+    return d < limit if strict else d <= limit
+
+
+@njit(cache=True, nogil=True)
+def _near_intervals(rows, starts, ends, px, py, resolution, limit, strict):
+    """Per run, the interval of cells near the point (see ComponentCells.near)."""
+    out = np.empty((len(rows), 2), np.int64)
+    for k in range(len(rows)):
+        row, a, b = rows[k], starts[k], ends[k]
+        # the distance falls towards the cell under px and rises after it
+        m = min(max(int(math.floor(px / resolution)), a), b)
+        if not _is_near(row, m, px, py, resolution, limit, strict):
+            out[k, 0], out[k, 1] = 1, 0
+            continue
+        lo, hi = a, m
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if _is_near(row, mid, px, py, resolution, limit, strict):
+                hi = mid
+            else:
+                lo = mid + 1
+        out[k, 0] = lo
+        lo, hi = m, b
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if _is_near(row, mid, px, py, resolution, limit, strict):
+                lo = mid
+            else:
+                hi = mid - 1
+        out[k, 1] = lo
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _outside_run(a, b, first, second, k) -> tuple[int, int]:
+    """How many cells of the run ``[a, b]`` lie outside both intervals of run ``k``, and
+    (when ``target >= 0``) nothing else: the helper of the two kernels below."""
+    lo1, hi1 = max(first[k, 0], a), min(first[k, 1], b)
+    lo2, hi2 = max(second[k, 0], a), min(second[k, 1], b)
+    covered = max(hi1 - lo1 + 1, 0) + max(hi2 - lo2 + 1, 0)
+    lo, hi = max(lo1, lo2), min(hi1, hi2)
+    if lo1 <= hi1 and lo2 <= hi2 and lo <= hi:
+        covered -= hi - lo + 1
+    return b - a + 1 - covered, 0
+
+
+@njit(cache=True, nogil=True)
+def _count_outside(starts, ends, first, second):
+    total = 0
+    for k in range(len(starts)):
+        total += _outside_run(starts[k], ends[k], first, second, k)[0]
+    return total
+
+
+@njit(cache=True, nogil=True)
+def _cell_outside(rows, starts, ends, first, second, index):
+    """``(row, col)`` of the ``index``-th cell (row-major) outside both intervals."""
+    for k in range(len(rows)):
+        n = _outside_run(starts[k], ends[k], first, second, k)[0]
+        if index >= n:
+            index -= n
+            continue
+        for col in range(starts[k], ends[k] + 1):
+            inside = first[k, 0] <= col <= first[k, 1] or second[k, 0] <= col <= second[k, 1]
+            if not inside:
+                if index == 0:
+                    return rows[k], col
+                index -= 1
+    return -1, -1
