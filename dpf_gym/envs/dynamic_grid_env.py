@@ -80,7 +80,7 @@ from gymnasium import spaces
 from dpf_gym.config import EnvConfig
 from dpf_gym.envs.checks import check_bodies, check_endpoints
 from dpf_gym.envs.display import NO_DISPLAY_WARNING, display_available, draw_world, new_renderer
-from dpf_gym.envs.episode import map_prior, setup_episode, size_source, world_size
+from dpf_gym.envs.episode import MapData, map_data, setup_episode, size_source, world_size
 from dpf_gym.envs.observation import (
     cost_at,
     episode_metrics,
@@ -139,15 +139,15 @@ class DynamicGridEnv(gym.Env):
         self._time_term = -cfg.reward.time_penalty_per_s * cfg.episode.control_dt_s
         self._beam_angles = beam_angles(cfg.sensors.n_beams)
         self._beam_directions = beam_directions(cfg.sensors.n_beams)
-        self._prior_cache: dict[tuple, dict[str, Any]] = {}
+        self._map_cache: dict[tuple, MapData] = {}
 
         world_width, world_height = world_size(cfg)
         check_grid_size(world_width, world_height, cfg.episode.resolution_cm, size_source(cfg))
         if cfg.world.random is None:
             # Fail at construction, not at the first reset, for impossible geometry.
-            prior = self._map_prior(
+            prior = self._map_data(
                 cfg.world.static_rects_cm, cfg.world.width_cm, cfg.world.height_cm
-            )
+            ).prior
             check_endpoints(prior, np.array(cfg.world.start_cm), np.array(cfg.world.goal_cm))
             check_bodies(cfg.world.static_rects_cm, cfg.world.moving_bodies, prior)
         width, height = world_size(cfg)
@@ -157,8 +157,8 @@ class DynamicGridEnv(gym.Env):
         self._renderer = None
         self._overlay: dict[str, Any] = {}
 
-    def _map_prior(self, rects: tuple, width: float, height: float) -> dict[str, Any]:
-        return map_prior(self._prior_cache, self.config, rects, width, height)
+    def _map_data(self, rects: tuple, width: float, height: float) -> MapData:
+        return map_data(self._map_cache, self.config, rects, width, height)
 
     # -- Gymnasium API ---------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -167,7 +167,7 @@ class DynamicGridEnv(gym.Env):
             raise ValueError(f"reset options are not supported, got {sorted(options)}")
         cfg = self.config
         rng = self.np_random
-        episode = setup_episode(cfg, rng, self._map_prior)
+        episode = setup_episode(cfg, rng, self._map_data)
         prior, start, goal = episode.prior, episode.start, episode.goal
         self._cost_to_go_cm = episode.cost_to_go_cm
         self._resolution = prior["resolution_cm"]

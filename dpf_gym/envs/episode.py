@@ -20,9 +20,22 @@ from dpf_gym.envs.bodies import auto_crossing, keep_bodies_off, sample_bodies
 from dpf_gym.grid import cells_to_cm, cm_to_cell, make_map_prior
 from dpf_gym.maps.random_world import generate_random_layout
 from dpf_gym.physics import WorldLayout, wall_rects
-from dpf_gym.planning import distance_field, path_from_field, polyline_length, shortcut_path
+from dpf_gym.planning import path_from_field, polyline_length, shortcut_path
+from dpf_gym.planning.goal_field import GoalFieldMaker
 
-__all__ = ["Episode", "map_prior", "setup_episode", "size_source", "world_size"]
+__all__ = ["Episode", "MapData", "map_data", "setup_episode", "size_source", "world_size"]
+
+
+@dataclass(frozen=True)
+class MapData:
+    """What an episode derives from its static layer alone (read-only arrays): kept
+    across resets of a fixed map, built afresh for a generated one."""
+
+    prior: dict[str, Any]
+    #: ``~prior["inflated"]``: the cells a robot centre may occupy
+    free: np.ndarray
+    #: the cost-to-go fields of goals on ``free``
+    fields: GoalFieldMaker
 
 
 @dataclass
@@ -65,44 +78,48 @@ def size_source(config: EnvConfig) -> str:
     return "width_cm/height_cm"
 
 
-def map_prior(
-    cache: dict[tuple, dict[str, Any]], config: EnvConfig, rects: tuple, width: float, height: float
-) -> dict[str, Any]:
-    """The map prior of a static layer (read-only arrays); a fixed map's is kept in
-    ``cache`` and rasterised once."""
+def map_data(
+    cache: dict[tuple, MapData], config: EnvConfig, rects: tuple, width: float, height: float
+) -> MapData:
+    """The map prior of a static layer and what the search needs of it (read-only
+    arrays); a fixed map's is kept in ``cache`` (keyed on its rectangles and size) and
+    rasterised once."""
     key = (rects, width, height)
-    prior = cache.get(key)
-    if prior is None:
+    data = cache.get(key)
+    if data is None:
         prior = make_map_prior(
             rects, width, height, config.episode.resolution_cm, config.robot.robot_radius_cm
         )
         for value in prior.values():
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False  # the cached copy: nobody may edit it
+        free = ~prior["inflated"]
+        free.flags.writeable = False
+        data = MapData(prior=prior, free=free, fields=GoalFieldMaker(free))
         random = config.world.random
         if random is None or random.movingai_map is not None or random.ros_map is not None:
-            cache[key] = prior  # a fixed map: rasterise once
-    return prior
+            cache[key] = data  # a fixed map: rasterise once
+    return data
 
 
 def setup_episode(
     config: EnvConfig,
     rng: np.random.Generator,
-    prior_of: Callable[[tuple, float, float], dict[str, Any]],
+    data_of: Callable[[tuple, float, float], MapData],
 ) -> Episode:
-    """Draw and derive one episode's world (see the module docstring); ``prior_of`` gives
-    the map prior of ``(rects, width, height)``."""
+    """Draw and derive one episode's world (see the module docstring); ``data_of`` gives
+    the :class:`MapData` of ``(rects, width, height)``."""
     world_cfg = config.world
     rects, width, height, start_nominal, goal_nominal, body_configs, n_crossing_auto, jitter = (
         _static_layer(config, rng)
     )
-    prior = prior_of(rects, width, height)
-    free = ~prior["inflated"]
+    data = data_of(rects, width, height)
+    prior, free = data.prior, data.free
     start = _jitter(start_nominal, jitter, free, prior, rng)
     goal = _jitter(goal_nominal, jitter, free, prior, rng)
     goal_cell = tuple(cm_to_cell(goal, prior))
     start_cell = tuple(cm_to_cell(start, prior))
-    field = distance_field(free, goal_cell)
+    field = data.fields.field(goal_cell)
     if not math.isfinite(field[start_cell]):
         raise ValueError(f"start {start} and goal {goal} are disconnected in the inflated map")
     # cells -> cm (read only; at 1 cm cells the field itself, without a 3 MB copy)
