@@ -99,15 +99,25 @@ def test_envs_on_different_maps_keep_their_own_map_data() -> None:
     )
 
 
-def test_the_goal_field_is_the_optimal_cost_to_go() -> None:
+def test_the_goal_field_is_the_optimal_cost_to_go_wherever_it_is_read() -> None:
     rng = np.random.default_rng(0)
     for _ in range(40):
-        free = rng.random(tuple(rng.integers(1, 60, 2))) < rng.uniform(0.3, 1.0)
+        shape = tuple(int(v) for v in rng.integers(1, 60, 2))
+        free = rng.random(shape) < rng.uniform(0.3, 1.0)
         cells = np.argwhere(free)
         if len(cells) == 0:
             continue
         goal = tuple(int(v) for v in cells[rng.integers(len(cells))])
-        assert np.array_equal(GoalFieldMaker(free).field(goal), distance_field(free, goal))
+        expected = distance_field(free, goal)
+        field = GoalFieldMaker(free).field(goal, scale=2.5)
+        for cell in rng.integers(0, shape, (4, 2)):
+            cell = (int(cell[0]), int(cell[1]))
+            assert field.settle(cell) == expected[cell]  # inf where the goal is out of reach
+            settled = np.isfinite(field.cells)
+            assert np.array_equal(field.cells[settled], expected[settled])
+            assert np.array_equal(field.values[settled], expected[settled] * 2.5)
+        field.finish()
+        assert np.array_equal(field.cells, expected)
 
 
 def test_the_goal_field_refuses_a_blocked_or_outside_goal() -> None:

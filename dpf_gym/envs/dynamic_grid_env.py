@@ -84,6 +84,7 @@ from dpf_gym.envs.episode import MapData, map_data, setup_episode, size_source, 
 from dpf_gym.envs.observation import (
     cost_at,
     episode_metrics,
+    grid_cell,
     new_metric_state,
     observation_params,
     observation_space,
@@ -170,6 +171,7 @@ class DynamicGridEnv(gym.Env):
         episode = setup_episode(cfg, rng, self._map_data)
         prior, start, goal = episode.prior, episode.start, episode.goal
         self._cost_to_go_cm = episode.cost_to_go_cm
+        self._goal_field = episode.goal_field
         self._resolution = prior["resolution_cm"]
         self._width, self._height = episode.width_cm, episode.height_cm
         self._params = observation_params(cfg, self._resolution, self._width, self._height)
@@ -289,7 +291,12 @@ class DynamicGridEnv(gym.Env):
 
     # -- internals -------------------------------------------------------------------
     def _cost_at(self, position: Any) -> float:
-        """Static cost-to-go (cm) at a position."""
+        """Static cost-to-go (cm) at a position: the search settles its cell first; off
+        the free grid (contact pushed the centre into the inflated margin), the nearest
+        cell's value is read from the whole field."""
+        field = self._goal_field
+        if field.settle(grid_cell(self._cost_to_go_cm, position, self._resolution)) == math.inf:
+            field.finish()
         return cost_at(self._cost_to_go_cm, position, self._resolution)
 
     def _observe(self, previous_xy: tuple[float, float] | None = None) -> tuple[dict, float]:

@@ -21,7 +21,7 @@ from dpf_gym.grid import cells_to_cm, cm_to_cell, make_map_prior
 from dpf_gym.maps.random_world import generate_random_layout
 from dpf_gym.physics import WorldLayout, wall_rects
 from dpf_gym.planning import path_from_field, polyline_length, shortcut_path
-from dpf_gym.planning.goal_field import GoalFieldMaker
+from dpf_gym.planning.goal_field import GoalField, GoalFieldMaker
 
 __all__ = ["Episode", "MapData", "map_data", "setup_episode", "size_source", "world_size"]
 
@@ -45,8 +45,11 @@ class Episode:
     prior: dict[str, Any]
     start: np.ndarray
     goal: np.ndarray
-    #: static cost-to-go (cm) of every cell (inf inside the inflated margin), read only
+    #: static cost-to-go (cm) of every settled cell (inf inside the inflated margin and on
+    #: cells not settled yet: see ``goal_field``), read only
     cost_to_go_cm: np.ndarray
+    #: the search behind ``cost_to_go_cm``, settled as far as the start's cell
+    goal_field: GoalField
     shortest_path_cm: np.ndarray
     #: any-angle length (cm) of the static shortest path, for SPL
     shortest_length_cm: float
@@ -119,13 +122,12 @@ def setup_episode(
     goal = _jitter(goal_nominal, jitter, free, prior, rng)
     goal_cell = tuple(cm_to_cell(goal, prior))
     start_cell = tuple(cm_to_cell(start, prior))
-    field = data.fields.field(goal_cell)
-    if not math.isfinite(field[start_cell]):
+    # cells -> cm as the search settles them (at 1 cm cells the same array)
+    goal_field = data.fields.field(goal_cell, scale=prior["resolution_cm"])
+    if not math.isfinite(goal_field.settle(start_cell)):
         raise ValueError(f"start {start} and goal {goal} are disconnected in the inflated map")
-    # cells -> cm (read only; at 1 cm cells the field itself, without a 3 MB copy)
-    resolution = prior["resolution_cm"]
-    cost_to_go_cm = field if resolution == 1.0 else field * resolution
-    shortest_cm = cells_to_cm(path_from_field(field, free, start_cell), prior)
+    # every cell the descent compares against is settled once the start is (see goal_field)
+    shortest_cm = cells_to_cm(path_from_field(goal_field.cells, free, start_cell), prior)
     shortest_length_cm = _any_angle_length(shortest_cm, start, goal, free, prior)
 
     static_rects = np.array(rects, dtype=np.float64).reshape(-1, 4)
@@ -160,7 +162,8 @@ def setup_episode(
         prior=prior,
         start=start,
         goal=goal,
-        cost_to_go_cm=cost_to_go_cm,
+        cost_to_go_cm=goal_field.values,
+        goal_field=goal_field,
         shortest_path_cm=shortest_cm,
         shortest_length_cm=shortest_length_cm,
         static_rects=static_rects,

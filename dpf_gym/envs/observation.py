@@ -17,6 +17,7 @@ __all__ = [
     "VELOCITY_BOUND_CM_S",
     "cost_at",
     "episode_metrics",
+    "grid_cell",
     "new_metric_state",
     "observation_params",
     "observation_space",
@@ -156,11 +157,17 @@ def episode_metrics(
     }
 
 
-def cost_at(cost_to_go_cm: np.ndarray, position: Any, resolution_cm: float) -> float:
-    """Static cost-to-go (cm) at a position: a scalar lookup, no array conversion."""
-    n_rows, n_cols = cost_to_go_cm.shape
+def grid_cell(grid: np.ndarray, position: Any, resolution_cm: float) -> tuple[int, int]:
+    """``(row, col)`` of the cell of ``grid`` under a position (clipped into the grid)."""
+    n_rows, n_cols = grid.shape
     row = min(max(int(position[1] // resolution_cm), 0), n_rows - 1)
     col = min(max(int(position[0] // resolution_cm), 0), n_cols - 1)
+    return row, col
+
+
+def cost_at(cost_to_go_cm: np.ndarray, position: Any, resolution_cm: float) -> float:
+    """Static cost-to-go (cm) at a position: a scalar lookup, no array conversion."""
+    row, col = grid_cell(cost_to_go_cm, position, resolution_cm)
     value = float(cost_to_go_cm[row, col])
     if value == math.inf:
         value = _nearest_finite(cost_to_go_cm, row, col, resolution_cm)

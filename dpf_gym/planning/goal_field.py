@@ -1,13 +1,20 @@
 """The env's static cost-to-go to a goal: the field of :func:`~dpf_gym.planning.distance_field`
-(without extra cost), bit for bit, computed with less memory and less set-up per goal.
+(without extra cost), bit for bit, computed only as far as it is read.
 
-The env computes one field per episode, on a map that often stays the same from one
-episode to the next. :class:`GoalFieldMaker` keeps what depends on the map only (the padded
-cell states, the neighbour offsets) and computes each goal's field with the same heap-free
-two-queue Dijkstra as ``distance_field`` (one FIFO queue per move cost, popped in the same
-order, so every value is the same float), into queues that are ring buffers sized by the
-search front rather than by four entries per cell: about 17 bytes per cell in all (cell
-states, tentative costs, the field) where ``distance_field`` holds about 120.
+Dijkstra from the goal settles cells in order of their cost-to-go, and a value once settled
+is final. :class:`GoalField` runs the same heap-free two-queue Dijkstra as
+``distance_field`` (one FIFO queue per move cost, popped in the same order, so every value
+is the same float) but stops as soon as the cell asked for is settled, and resumes from
+where it stopped when a cell not yet settled is asked for: the env settles the start's
+cell at reset (which settles every cell the shortest path descends through) and further
+cells only when the robot reaches them. Values read are exact, and a robot that heads for
+the goal never makes the search go much past the start's cost.
+
+:class:`GoalFieldMaker` keeps what depends on the map only: the padded cell states (free
+or blocked, with a blocked one-cell border). Each search holds its own cell states,
+tentative costs and settled field (17 bytes per cell, 25 with a scale other than 1) and two
+ring-buffer queues sized by the search front (grown when full), where ``distance_field``
+reserves four queue entries per cell and move cost.
 """
 
 from __future__ import annotations
@@ -17,9 +24,13 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["GoalFieldMaker"]
+__all__ = ["GoalField", "GoalFieldMaker"]
 
 _SQRT2 = math.sqrt(2.0)
+# slots of GoalField._counters
+_S_HEAD, _S_TAIL, _D_HEAD, _D_TAIL = range(4)
+# what a run of _search ended on
+_REACHED, _DONE, _FULL = range(3)
 
 
 class GoalFieldMaker:
@@ -27,6 +38,9 @@ class GoalFieldMaker:
 
     Args:
         free: 2-D bool grid, ``[row, col]``; read once (later changes to it are not seen).
+
+    Raises:
+        ValueError: ``free`` is not 2-D.
     """
 
     def __init__(self, free: np.ndarray) -> None:
@@ -34,14 +48,14 @@ class GoalFieldMaker:
         if free.ndim != 2:
             raise ValueError(f"free must be a 2-D bool grid, got shape {free.shape}")
         self.shape: tuple[int, int] = (int(free.shape[0]), int(free.shape[1]))
-        padded = np.zeros((free.shape[0] + 2, free.shape[1] + 2), dtype=np.uint8)
-        padded[:] = 3  # blocked border (and blocked cells)
-        padded[1:-1, 1:-1][free] = 0
-        self._state = padded.ravel()
+        self._free = free.copy()
+        self._free.flags.writeable = False
+        self._state = _padded_state(self._free)
         self._state.flags.writeable = False
 
-    def field(self, goal: tuple[int, int]) -> np.ndarray:
-        """Cost-to-go (cells) of every cell to ``goal``: ``distance_field(free, goal)``.
+    def field(self, goal: tuple[int, int], scale: float = 1.0) -> GoalField:
+        """The (lazily computed) cost-to-go to ``goal``; values are multiplied by ``scale``
+        (cm per cell) in :attr:`GoalField.values`.
 
         Raises:
             ValueError: ``goal`` is outside the grid or on a blocked cell.
@@ -50,41 +64,120 @@ class GoalFieldMaker:
         n_rows, n_cols = self.shape
         if not (0 <= row < n_rows and 0 <= col < n_cols):
             raise ValueError(f"goal {(row, col)} is outside the grid of shape {self.shape}")
-        if self._state[(row + 1) * (n_cols + 2) + col + 1] != 0:
+        if not self._free[row, col]:
             raise ValueError(f"goal {(row, col)} is a blocked cell of the grid")
-        return _field_kernel(self._state, n_rows, n_cols, row, col)
+        return GoalField(self._state, self.shape, (row, col), float(scale))
 
 
-# kernel length: one search loop; splitting it would pass the queues through calls per cell
+class GoalField:
+    """Cost-to-go to one goal, settled on demand (see the module docstring).
+
+    :attr:`cells` holds the cost in cells and :attr:`values` the cost times the scale
+    (the same array when the scale is 1): settled cells carry their final value, every
+    other cell ``inf`` until settled. Both are views that the search fills in place.
+    """
+
+    def __init__(
+        self, state: np.ndarray, shape: tuple[int, int], goal: tuple[int, int], scale: float
+    ) -> None:
+        n_rows, n_cols = shape
+        self.shape = shape
+        self.scale = scale
+        self._width = n_cols + 2
+        self._state = state.copy()  # 0 free and unseen, 1 pushed, 2 settled, 3 blocked
+        self._dist = np.full(state.size, np.inf)
+        self._cells = np.full(state.size, np.inf)
+        self._values = self._cells if scale == 1.0 else np.full(state.size, np.inf)
+        self.cells = self._cells.reshape(n_rows + 2, n_cols + 2)[1:-1, 1:-1]
+        self.values = self._values.reshape(n_rows + 2, n_cols + 2)[1:-1, 1:-1]
+        capacity = 1
+        while capacity < 4 * (n_rows + n_cols) + 64:
+            capacity *= 2
+        self._queues = [
+            np.empty(capacity, np.int32),
+            np.empty(capacity, np.float64),
+            np.empty(capacity, np.int32),
+            np.empty(capacity, np.float64),
+        ]
+        self._counters = np.zeros(4, np.int64)
+        source = (goal[0] + 1) * self._width + goal[1] + 1
+        self._dist[source] = 0.0
+        self._state[source] = 1
+        self._queues[0][0] = source
+        self._queues[1][0] = 0.0
+        self._counters[_S_TAIL] = 1
+        self.complete = False
+
+    def settle(self, cell: tuple[int, int]) -> float:
+        """Search on until ``cell`` is settled (or, for a cell the goal cannot be reached
+        from, to the end); its cost in cells (``inf`` for such a cell)."""
+        row, col = int(cell[0]), int(cell[1])
+        value = self.cells[row, col]
+        if value < math.inf or self.complete:
+            return float(value)
+        self._run((row + 1) * self._width + col + 1)
+        return float(self.cells[row, col])
+
+    def finish(self) -> None:
+        """Settle every reachable cell (the field then equals ``distance_field``'s)."""
+        if not self.complete:
+            self._run(-1)
+
+    def _run(self, target: int) -> None:
+        while True:
+            status = _search(
+                self._dist, self._state, self._width, self._cells, self._values, self.scale,
+                *self._queues, self._counters, target,
+            )  # fmt: skip
+            if status != _FULL:
+                break
+            self._grow()
+        self.complete = status == _DONE
+
+    def _grow(self) -> None:
+        """Both queues at twice the capacity, their live entries moved to the front."""
+        capacity = len(self._queues[0])
+        counters = self._counters
+        for queue, (head, tail) in ((0, (_S_HEAD, _S_TAIL)), (2, (_D_HEAD, _D_TAIL))):
+            live = np.arange(counters[head], counters[tail]) & (capacity - 1)
+            for part in (queue, queue + 1):
+                grown = np.empty(2 * capacity, self._queues[part].dtype)
+                grown[: len(live)] = self._queues[part][live]
+                self._queues[part] = grown
+            counters[head], counters[tail] = 0, len(live)
+
+
+def _padded_state(free: np.ndarray) -> np.ndarray:
+    """Flat cell states with a blocked one-cell border: 0 free, 3 blocked."""
+    state = np.full((free.shape[0] + 2, free.shape[1] + 2), 3, dtype=np.uint8)
+    state[1:-1, 1:-1][free] = 0
+    return state.ravel()
+
+
+# kernel length: one search loop, resumable; splitting it would pass the queues per cell
 @njit(cache=True, nogil=True)
-def _field_kernel(template: np.ndarray, n_rows: int, n_cols: int, goal_r: int, goal_c: int):
-    """Two-queue Dijkstra from the goal (the algorithm and pop order of
-    ``planning.search._two_queue_field``) with ring-buffer queues; returns the unpadded
-    field, inf on blocked and unreachable cells."""
-    width = n_cols + 2
-    state = template.copy()  # 0 free and unseen, 1 pushed, 2 settled, 3 blocked
-    dist = np.full(template.size, np.inf, np.float64)
+def _search(
+    dist, state, width, cells, values, scale, s_node, s_key, d_node, d_key, counters, target
+):  # fmt: skip
+    """Two-queue Dijkstra (the pop order of ``planning.search._two_queue_field``: the
+    smaller head first, the straight queue on a tie) until ``target`` (a padded index) is
+    settled, to the end with ``target = -1``, or until a queue could overflow. Returns
+    :data:`_REACHED`, :data:`_DONE` or :data:`_FULL`; the heads and tails are kept in
+    ``counters``."""
+    s_head, s_tail = counters[_S_HEAD], counters[_S_TAIL]
+    d_head, d_tail = counters[_D_HEAD], counters[_D_TAIL]
     offsets = np.array(
         [-width, width, -1, 1, -width - 1, -width + 1, width - 1, width + 1], np.int64
     )
     side_a = np.array([0, 0, 0, 0, -width, -width, width, width], np.int64)
     side_b = np.array([0, 0, 0, 0, -1, 1, -1, 1], np.int64)
-    capacity = 1
-    while capacity < 4 * (n_rows + n_cols) + 64:
-        capacity *= 2
-    s_node = np.empty(capacity, np.int32)
-    s_key = np.empty(capacity, np.float64)
-    d_node = np.empty(capacity, np.int32)
-    d_key = np.empty(capacity, np.float64)
-    s_head = s_tail = d_head = d_tail = 0  # counts; slot = count & (capacity - 1)
-    source = (goal_r + 1) * width + goal_c + 1
-    dist[source] = 0.0
-    s_node[0] = source
-    s_key[0] = 0.0
-    s_tail = 1
-    state[source] = 1
+    capacity = len(s_node)
+    mask = capacity - 1
+    status = _DONE
     while s_head < s_tail or d_head < d_tail:
-        mask = capacity - 1
+        if s_tail - s_head + 4 > capacity or d_tail - d_head + 4 > capacity:
+            status = _FULL  # the caller grows the queues and calls again
+            break
         if d_head >= d_tail or (s_head < s_tail and s_key[s_head & mask] <= d_key[d_head & mask]):
             u = s_node[s_head & mask]
             key = s_key[s_head & mask]
@@ -96,11 +189,8 @@ def _field_kernel(template: np.ndarray, n_rows: int, n_cols: int, goal_r: int, g
         if state[u] == 2 or key > dist[u]:
             continue  # stale
         state[u] = 2
-        if s_tail - s_head + 4 > capacity or d_tail - d_head + 4 > capacity:
-            s_node, s_key, s_head, s_tail, d_node, d_key, d_head, d_tail, capacity = _grow(
-                s_node, s_key, s_head, s_tail, d_node, d_key, d_head, d_tail, capacity
-            )
-            mask = capacity - 1
+        cells[u] = key
+        values[u] = key * scale
         for k in range(8):
             v = u + offsets[k]
             if state[v] >= 2:
@@ -124,24 +214,11 @@ def _field_kernel(template: np.ndarray, n_rows: int, n_cols: int, goal_r: int, g
                 d_key[d_tail & mask] = g_v
                 d_tail += 1
             state[v] = 1
-    return dist.reshape(n_rows + 2, width)[1:-1, 1:-1].copy()
-
-
-@njit(cache=True, nogil=True)
-def _grow(s_node, s_key, s_head, s_tail, d_node, d_key, d_head, d_tail, capacity):
-    """Both ring buffers at twice the capacity, their live entries moved to the front."""
-    new = capacity * 2
-    mask = capacity - 1
-    s_node2 = np.empty(new, np.int32)
-    s_key2 = np.empty(new, np.float64)
-    d_node2 = np.empty(new, np.int32)
-    d_key2 = np.empty(new, np.float64)
-    for i in range(s_tail - s_head):
-        s_node2[i] = s_node[(s_head + i) & mask]
-        s_key2[i] = s_key[(s_head + i) & mask]
-    for i in range(d_tail - d_head):
-        d_node2[i] = d_node[(d_head + i) & mask]
-        d_key2[i] = d_key[(d_head + i) & mask]
-    return (
-        s_node2, s_key2, 0, s_tail - s_head, d_node2, d_key2, 0, d_tail - d_head, new,
-    )  # fmt: skip
+        if u == target:
+            status = _REACHED
+            break
+    counters[_S_HEAD], counters[_S_TAIL] = s_head, s_tail
+    counters[_D_HEAD], counters[_D_TAIL] = d_head, d_tail
+    if status == _REACHED and not (s_head < s_tail or d_head < d_tail):
+        status = _DONE
+    return status
