@@ -423,4 +423,5 @@ class DynamicGridEnv(gym.Env):
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         if self._world is not None:  # the world unpickles into fresh arrays: look them up again
+            self._cost_to_go_cm = self._goal_field.values  # the view the search fills
             self._bind_observe_arrays()

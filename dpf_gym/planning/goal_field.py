@@ -88,8 +88,7 @@ class GoalField:
         self._dist = np.full(state.size, np.inf)
         self._cells = np.full(state.size, np.inf)
         self._values = self._cells if scale == 1.0 else np.full(state.size, np.inf)
-        self.cells = self._cells.reshape(n_rows + 2, n_cols + 2)[1:-1, 1:-1]
-        self.values = self._values.reshape(n_rows + 2, n_cols + 2)[1:-1, 1:-1]
+        self._bind_views()
         capacity = 1
         while capacity < 4 * (n_rows + n_cols) + 64:
             capacity *= 2
@@ -107,6 +106,26 @@ class GoalField:
         self._queues[1][0] = 0.0
         self._counters[_S_TAIL] = 1
         self.complete = False
+
+    def _bind_views(self) -> None:
+        """:attr:`cells` and :attr:`values`: the padded arrays without their border."""
+        n_rows, n_cols = self.shape
+        self.cells = self._cells.reshape(n_rows + 2, n_cols + 2)[1:-1, 1:-1]
+        self.values = self._values.reshape(n_rows + 2, n_cols + 2)[1:-1, 1:-1]
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        # views would unpickle as copies, cut off from the arrays the search fills
+        del state["cells"], state["values"]
+        if self._values is self._cells:
+            del state["_values"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if "_values" not in state:
+            self._values = self._cells
+        self._bind_views()
 
     def settle(self, cell: tuple[int, int]) -> float:
         """Search on until ``cell`` is settled (or, for a cell the goal cannot be reached
