@@ -26,7 +26,9 @@ from numba import njit
 from scipy import ndimage
 
 #: the most grid cells a world may have (width x height in cells): about 40 bytes per cell
-#: live at once (occupancy, inflation, distance field, cost-to-go), so 16M cells ~ 0.7 GB
+#: live at once (occupancy, inflation and free grids, the goal search's cell states,
+#: tentative costs and cost-to-go), so 16M cells ~ 0.7 GB (a reset of a 20,000 x 20,000 cm
+#: ``Random-v0`` at 5 cm peaks at 0.66 GB resident, 0.62 GB above the imports)
 MAX_GRID_CELLS = 16_000_000
 
 __all__ = [

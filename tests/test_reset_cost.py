@@ -14,7 +14,7 @@ from dpf_gym.config import EnvConfig, StaticBlock, WorldConfig
 from dpf_gym.envs.dynamic_grid_env import DynamicGridEnv
 from dpf_gym.grid import inflate, inflate_rects, rasterize_rects
 from dpf_gym.maps.random_world import ComponentCells
-from dpf_gym.planning import distance_field
+from dpf_gym.planning import distance_field, path_from_field
 from dpf_gym.planning.goal_field import GoalFieldMaker
 
 
@@ -118,6 +118,22 @@ def test_the_goal_field_is_the_optimal_cost_to_go_wherever_it_is_read() -> None:
             assert np.array_equal(field.values[settled], expected[settled] * 2.5)
         field.finish()
         assert np.array_equal(field.cells, expected)
+
+
+def test_the_shortest_path_is_the_descent_of_the_whole_field() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        shape = tuple(int(v) for v in rng.integers(2, 60, 2))
+        free = rng.random(shape) < rng.uniform(0.5, 1.0)
+        cells = np.argwhere(free)
+        goal, start = (tuple(int(v) for v in cells[i]) for i in rng.integers(len(cells), size=2))
+        whole = distance_field(free, goal)
+        field = GoalFieldMaker(free).field(goal)
+        if not np.isfinite(whole[start]):
+            with pytest.raises(ValueError, match="cannot reach the goal"):
+                field.path_from(start)
+            continue
+        assert np.array_equal(field.path_from(start), path_from_field(whole, free, start))
 
 
 def test_the_goal_field_refuses_a_blocked_or_outside_goal() -> None:

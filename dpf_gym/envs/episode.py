@@ -20,7 +20,7 @@ from dpf_gym.envs.bodies import auto_crossing, keep_bodies_off, sample_bodies
 from dpf_gym.grid import cells_to_cm, cm_to_cell, make_map_prior
 from dpf_gym.maps.random_world import generate_random_layout
 from dpf_gym.physics import WorldLayout, wall_rects
-from dpf_gym.planning import path_from_field, polyline_length, shortcut_path
+from dpf_gym.planning import polyline_length, shortcut_path
 from dpf_gym.planning.goal_field import GoalField, GoalFieldMaker
 
 __all__ = ["Episode", "MapData", "map_data", "setup_episode", "size_source", "world_size"]
@@ -126,8 +126,7 @@ def setup_episode(
     goal_field = data.fields.field(goal_cell, scale=prior["resolution_cm"])
     if not math.isfinite(goal_field.settle(start_cell)):
         raise ValueError(f"start {start} and goal {goal} are disconnected in the inflated map")
-    # every cell the descent compares against is settled once the start is (see goal_field)
-    shortest_cm = cells_to_cm(path_from_field(goal_field.cells, free, start_cell), prior)
+    shortest_cm = cells_to_cm(goal_field.path_from(start_cell), prior)
     shortest_length_cm = _any_angle_length(shortest_cm, start, goal, free, prior)
 
     static_rects = np.array(rects, dtype=np.float64).reshape(-1, 4)

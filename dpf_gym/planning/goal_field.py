@@ -84,6 +84,7 @@ class GoalField:
         self.shape = shape
         self.scale = scale
         self._width = n_cols + 2
+        self._template = state  # the map's, read only
         self._state = state.copy()  # 0 free and unseen, 1 pushed, 2 settled, 3 blocked
         self._dist = np.full(state.size, np.inf)
         self._cells = np.full(state.size, np.inf)
@@ -136,6 +137,22 @@ class GoalField:
             return float(value)
         self._run((row + 1) * self._width + col + 1)
         return float(self.cells[row, col])
+
+    def path_from(self, start: tuple[int, int]) -> np.ndarray:
+        """The shortest path ``(N, 2)`` of cells from ``start`` to the goal:
+        ``path_from_field(field, free, start)`` of the finished field, read from the cells
+        settled so far (settling ``start`` settles every cell it compares).
+
+        Raises:
+            ValueError: the goal cannot be reached from ``start``.
+        """
+        if self.settle(start) == math.inf:
+            raise ValueError(f"start {tuple(start)} cannot reach the goal")
+        width = self._width
+        path, count = _descend(
+            self._cells, self._template, width, (start[0] + 1) * width + start[1] + 1
+        )
+        return path[:count]
 
     def finish(self) -> None:
         """Settle every reachable cell (the field then equals ``distance_field``'s)."""
@@ -241,3 +258,48 @@ def _search(
     if status == _REACHED and not (s_head < s_tail or d_head < d_tail):
         status = _DONE
     return status
+
+
+@njit(cache=True, nogil=True)
+def _descend(cells, template, width, start):
+    """Greedy descent of the settled field from the padded index ``start`` to the goal:
+    the rule of ``planning.search.descend_into`` (the legal neighbour with the smallest
+    ``step + cost``, the first in move order on a tie). Returns the unpadded cells and
+    their count."""
+    offsets = np.array(
+        [-width, width, -1, 1, -width - 1, -width + 1, width - 1, width + 1], np.int64
+    )
+    side_a = np.array([0, 0, 0, 0, -width, -width, width, width], np.int64)
+    side_b = np.array([0, 0, 0, 0, -1, 1, -1, 1], np.int64)
+    capacity = 1024
+    path = np.empty((capacity, 2), np.int64)
+    u = start
+    count = 0
+    here = cells[u]
+    while True:
+        if count == capacity:
+            grown = np.empty((2 * capacity, 2), np.int64)
+            grown[:count] = path
+            path = grown
+            capacity *= 2
+        path[count, 0] = u // width - 1
+        path[count, 1] = u % width - 1
+        count += 1
+        if here == 0.0:
+            return path, count
+        best = np.inf
+        best_k = -1
+        for k in range(8):
+            v = u + offsets[k]
+            if template[v] == 3:
+                continue
+            if k >= 4 and (template[u + side_a[k]] == 3 or template[u + side_b[k]] == 3):
+                continue
+            total = (1.0 if k < 4 else _SQRT2) + cells[v]
+            if total < best:
+                best = total
+                best_k = k
+        if best_k < 0 or not cells[u + offsets[best_k]] < here:
+            raise ValueError("the field cannot be descended: not a cost-to-go field")
+        u = u + offsets[best_k]
+        here = cells[u]
