@@ -11,8 +11,8 @@ CartPole-v1 timing. The table reports the median steps/s and the median ratio ov
 Each id is timed twice: with its defaults, and with ``stuck_window_s=0``. The env-side
 stuck rule ends an episode whose cost-to-go has not fallen by 10 cm in 30 s, which random
 actions almost never achieve: their episodes end after 300 steps and the timing then counts
-a reset (about 10 ms on the 600x600 map, most of it the goal's cost-to-go field) every 300
-steps. The second row is the stepping rate the benchmark measured before that rule existed.
+a reset (about 9 ms on the 600x600 map, most of it the goal's cost-to-go field, which has
+to settle nearly every cell there: start and goal lie in opposite corners) every 300 steps. The second row is the stepping rate the benchmark measured before that rule existed.
 
 Resets are timed as well: the median of every reset the step timings made (one per episode
 end), per id, and the median of ``--reset-repeats`` seeded resets of ``Random-v0`` at
