@@ -503,23 +503,22 @@ def _near_intervals(rows, starts, ends, px, py, resolution, limit, strict):
 
 
 @njit(cache=True, nogil=True)
-def _outside_run(a, b, first, second, k) -> tuple[int, int]:
-    """How many cells of the run ``[a, b]`` lie outside both intervals of run ``k``, and
-    (when ``target >= 0``) nothing else: the helper of the two kernels below."""
+def _outside_run(a, b, first, second, k) -> int:
+    """How many cells of the run ``[a, b]`` (run ``k``) lie outside both of its intervals."""
     lo1, hi1 = max(first[k, 0], a), min(first[k, 1], b)
     lo2, hi2 = max(second[k, 0], a), min(second[k, 1], b)
     covered = max(hi1 - lo1 + 1, 0) + max(hi2 - lo2 + 1, 0)
     lo, hi = max(lo1, lo2), min(hi1, hi2)
     if lo1 <= hi1 and lo2 <= hi2 and lo <= hi:
         covered -= hi - lo + 1
-    return b - a + 1 - covered, 0
+    return b - a + 1 - covered
 
 
 @njit(cache=True, nogil=True)
 def _count_outside(starts, ends, first, second):
     total = 0
     for k in range(len(starts)):
-        total += _outside_run(starts[k], ends[k], first, second, k)[0]
+        total += _outside_run(starts[k], ends[k], first, second, k)
     return total
 
 
@@ -527,7 +526,7 @@ def _count_outside(starts, ends, first, second):
 def _cell_outside(rows, starts, ends, first, second, index):
     """``(row, col)`` of the ``index``-th cell (row-major) outside both intervals."""
     for k in range(len(rows)):
-        n = _outside_run(starts[k], ends[k], first, second, k)[0]
+        n = _outside_run(starts[k], ends[k], first, second, k)
         if index >= n:
             index -= n
             continue
