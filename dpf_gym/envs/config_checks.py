@@ -8,17 +8,42 @@ import warnings
 
 from dpf_gym.config import EnvConfig, EpisodeConfig, RobotConfig, WorldConfig
 
-__all__ = ["check_body_speeds", "check_env_config", "check_goal_tolerance"]
+__all__ = ["check_body_speeds", "check_env_config", "check_extents", "check_goal_tolerance"]
 
 
-def check_env_config(config: EnvConfig) -> None:
-    """Every cross-section check of ``config``.
+def check_env_config(config: EnvConfig, width_cm: float, height_cm: float) -> None:
+    """Every cross-section check of ``config``, in a world ``width_cm`` x ``height_cm``
+    (a MovingAI or ROS map's own size on ``Random-v0``).
 
     Raises:
-        ValueError: a goal tolerance that reaches from the start to the goal.
+        ValueError: a goal tolerance that reaches from the start to the goal, a start/goal
+            jitter the world cannot hold, or a start-goal distance no two points of it have.
     """
     check_goal_tolerance(config.world, config.episode)
     check_body_speeds(config.world, config.robot, config.episode)
+    check_extents(config.world, width_cm, height_cm)
+
+
+def check_extents(world: WorldConfig, width_cm: float, height_cm: float) -> None:
+    """Refuse a start/goal jitter whose square does not fit in the world (every draw would
+    land outside it and the jitter silently fall back to none), and a random world's
+    ``min_start_goal_distance_cm`` beyond the world's diagonal (no start and goal are ever
+    that far apart; shorter distances than asked are taken, per episode, only where the
+    drawn start has no free point that far)."""
+    half_side = min(width_cm, height_cm) / 2.0
+    if world.random is None and world.start_goal_jitter_cm >= half_side:
+        raise ValueError(
+            f"WorldConfig.start_goal_jitter_cm={world.start_goal_jitter_cm!r} is invalid: must "
+            f"be below half the world's shorter side ({half_side:g} cm), or the jittered "
+            "start and goal fall outside the world"
+        )
+    diagonal = math.hypot(width_cm, height_cm)
+    if world.random is not None and world.random.min_start_goal_distance_cm >= diagonal:
+        raise ValueError(
+            "RandomWorldConfig.min_start_goal_distance_cm="
+            f"{world.random.min_start_goal_distance_cm!r} is invalid: must be below the "
+            f"world's diagonal ({diagonal:g} cm), the farthest any start and goal can be"
+        )
 
 
 def check_goal_tolerance(world: WorldConfig, episode: EpisodeConfig) -> None:

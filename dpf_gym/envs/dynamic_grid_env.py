@@ -122,7 +122,6 @@ class DynamicGridEnv(gym.Env):
             )
         base = config if config is not None else get_preset(preset)
         self.config: EnvConfig = base.with_overrides(overrides)
-        check_env_config(self.config)
         self.preset = preset
         self.render_mode = render_mode
         # human mode without a display: say so once, then draw nothing and never sleep
@@ -147,6 +146,7 @@ class DynamicGridEnv(gym.Env):
 
         world_width, world_height = world_size(cfg)
         check_grid_size(world_width, world_height, cfg.episode.resolution_cm, size_source(cfg))
+        check_env_config(cfg, world_width, world_height)
         if cfg.world.random is None:
             # Fail at construction, not at the first reset, for impossible geometry.
             prior = self._map_data(
