@@ -104,3 +104,10 @@ def test_a_jitter_or_a_start_goal_distance_the_world_cannot_hold_is_refused():
             "dpf_gym/Random-v0", movingai_map="arena", cell_cm=5, min_start_goal_distance_cm=400
         )
     gym.make("dpf_gym/Random-v0", movingai_map="arena", cell_cm=5, min_start_goal_distance_cm=300)
+
+
+def test_a_map_too_small_for_the_robot_says_what_sets_its_size():
+    with pytest.raises(
+        ValueError, match=r"set by the MovingAI map den312d at cell_cm=0.1\), too small"
+    ):
+        gym.make("dpf_gym/Random-v0", movingai_map="den312d", cell_cm=0.1)

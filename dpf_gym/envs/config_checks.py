@@ -11,14 +11,23 @@ from dpf_gym.config import EnvConfig, EpisodeConfig, RobotConfig, WorldConfig
 __all__ = ["check_body_speeds", "check_env_config", "check_extents", "check_goal_tolerance"]
 
 
-def check_env_config(config: EnvConfig, width_cm: float, height_cm: float) -> None:
+def check_env_config(
+    config: EnvConfig, width_cm: float, height_cm: float, size_source: str = "width_cm/height_cm"
+) -> None:
     """Every cross-section check of ``config``, in a world ``width_cm`` x ``height_cm``
-    (a MovingAI or ROS map's own size on ``Random-v0``).
+    (a MovingAI or ROS map's own size on ``Random-v0``, which ``size_source`` names).
 
     Raises:
         ValueError: a goal tolerance that reaches from the start to the goal, a start/goal
             jitter the world cannot hold, or a start-goal distance no two points of it have.
     """
+    diameter_cm = 2.0 * config.robot.robot_radius_cm
+    if min(width_cm, height_cm) <= diameter_cm:
+        raise ValueError(
+            f"the world is {width_cm:g} x {height_cm:g} cm (set by {size_source}), too small for "
+            f"the robot ({diameter_cm:g} cm across); make it larger"
+            + (" (raise cell_cm)" if "cell_cm" in size_source else "")
+        )
     check_goal_tolerance(config.world, config.episode)
     check_body_speeds(config.world, config.robot, config.episode)
     check_extents(config.world, width_cm, height_cm)

@@ -146,7 +146,7 @@ class DynamicGridEnv(gym.Env):
 
         world_width, world_height = world_size(cfg)
         check_grid_size(world_width, world_height, cfg.episode.resolution_cm, size_source(cfg))
-        check_env_config(cfg, world_width, world_height)
+        check_env_config(cfg, world_width, world_height, size_source(cfg))
         if cfg.world.random is None:
             # Fail at construction, not at the first reset, for impossible geometry.
             prior = self._map_data(
