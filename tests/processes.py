@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import subprocess
+import time
+from pathlib import Path
 
 
 def children(pid: int) -> list[int]:
@@ -18,3 +20,12 @@ def alive(pid: int) -> bool:
             return handle.read().split()[2] != "Z"
     except FileNotFoundError:
         return False
+
+
+def wait_for_episodes(records: Path, episodes: int, timeout_s: float = 120.0) -> None:
+    """Wait until the ``records.csv`` at ``records`` holds ``episodes`` rows, or the time is up."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if records.exists() and len(records.read_text().splitlines()) > episodes:
+            return
+        time.sleep(0.2)

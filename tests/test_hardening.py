@@ -12,7 +12,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from processes import alive, children
+from processes import alive, children, wait_for_episodes
 
 import dpf_gym.rl  # noqa: F401 - registers the "rl" agent (and the env ids)
 from dpf_gym.cli import main
@@ -349,7 +349,9 @@ def test_booleans_are_refused_where_a_number_is_expected(overrides) -> None:
 @pytest.mark.parametrize("size_cm", [(100.0, 100.0), (80.0, 80.0), (120.0, 60.0)])
 def test_no_moving_body_starts_on_the_robot_or_the_goal_in_small_random_worlds(size_cm) -> None:
     width, height = size_cm
-    env = gym.make("dpf_gym/Random-v0", width_cm=width, height_cm=height).unwrapped
+    with warnings.catch_warnings():  # the default start-goal distance exceeds the diagonal
+        warnings.simplefilter("ignore", UserWarning)
+        env = gym.make("dpf_gym/Random-v0", width_cm=width, height_cm=height).unwrapped
     radius = env.config.robot.robot_radius_cm
     valid = 0
     for seed in range(20):
@@ -367,9 +369,8 @@ def test_no_moving_body_starts_on_the_robot_or_the_goal_in_small_random_worlds(s
 
 
 def test_a_world_too_small_for_the_robot_names_the_size_not_static_density() -> None:
-    env = gym.make("dpf_gym/Random-v0", width_cm=20.0, height_cm=20.0)
-    with pytest.raises(ValueError, match="no free cell.*width_cm/height_cm"):
-        env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"set by width_cm/height_cm\), too small for the robot"):
+        gym.make("dpf_gym/Random-v0", width_cm=20.0, height_cm=20.0)
 
 
 # -- 3. resources checked before they are spent -----------------------------------------------------
@@ -420,11 +421,7 @@ def test_sigterm_ends_every_worker_and_the_run_resumes(tmp_path):
     args += ["--quiet", "--no-figures"]
     process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     records = out / "records.csv"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if records.exists() and len(records.read_text().splitlines()) >= 3:
-            break
-        time.sleep(0.2)
+    wait_for_episodes(records, 2)
     workers = [c for c in children(process.pid) if alive(c)]
     assert workers, "the compare never started its workers"
     process.send_signal(signal.SIGTERM)

@@ -93,17 +93,18 @@ def test_bodies_too_fast_for_the_physics_are_named_in_a_warning():
         gym.make("dpf_gym/Random-v0", moving_speed_cm_s_range=(4, 20))
 
 
-def test_a_jitter_or_a_start_goal_distance_the_world_cannot_hold_is_refused():
+def test_a_jitter_the_world_cannot_hold_is_refused_and_an_unreachable_distance_named():
     with pytest.raises(ValueError, match=r"start_goal_jitter_cm=1000000.0 is invalid: .*75 cm"):
         gym.make("dpf_gym/Static300x150-v0", start_goal_jitter_cm=1e6)
-    with pytest.raises(ValueError, match=r"min_start_goal_distance_cm=1000000.0 is invalid"):
+    with pytest.warns(UserWarning, match=r"min_start_goal_distance_cm=1e\+06 is beyond"):
         gym.make("dpf_gym/Random-v0", min_start_goal_distance_cm=1e6)
     # a MovingAI map sets the world's size: its diagonal is the bound
-    with pytest.raises(ValueError, match=r"world's diagonal \(346.48"):
-        gym.make(
-            "dpf_gym/Random-v0", movingai_map="arena", cell_cm=5, min_start_goal_distance_cm=400
-        )
-    gym.make("dpf_gym/Random-v0", movingai_map="arena", cell_cm=5, min_start_goal_distance_cm=300)
+    arena = {"movingai_map": "arena", "cell_cm": 5}
+    with pytest.warns(UserWarning, match=r"this world's diagonal \(346.48"):
+        gym.make("dpf_gym/Random-v0", **arena, min_start_goal_distance_cm=400)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym.make("dpf_gym/Random-v0", **arena, min_start_goal_distance_cm=300)
 
 
 def test_a_map_too_small_for_the_robot_says_what_sets_its_size():

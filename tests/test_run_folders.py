@@ -11,7 +11,7 @@ import sys
 import time
 
 import pytest
-from processes import alive, children
+from processes import alive, children, wait_for_episodes
 
 from dpf_gym.cli import main
 from dpf_gym.evaluation.errors import EvaluationError
@@ -80,11 +80,7 @@ def test_sigkill_of_compare_leaves_no_worker_behind(tmp_path):
     args += ["--no-figures"]
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     records = out / "records.csv"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if records.exists() and len(records.read_text().splitlines()) >= 3:
-            break
-        time.sleep(0.2)
+    wait_for_episodes(records, 2)
     spawned = [c for c in children(process.pid) if alive(c)]
     assert spawned, "the compare never started its workers"
     os.kill(process.pid, signal.SIGKILL)

@@ -35,7 +35,9 @@ def test_a_number_in_exponent_form_is_a_number(tmp_path):
 
 def test_a_key_given_twice_is_refused_naming_both_lines(tmp_path):
     path = write(tmp_path, extra="max_episode_steps: 300\nmax_episode_steps: 400")
-    with pytest.raises(ScenarioError, match=r"line 6: .*'max_episode_steps' appears twice .*line 5"):
+    with pytest.raises(
+        ScenarioError, match=r"line 6: .*'max_episode_steps' appears twice .*line 5"
+    ):
         load_scenario(path)
 
 

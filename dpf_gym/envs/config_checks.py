@@ -18,8 +18,8 @@ def check_env_config(
     (a MovingAI or ROS map's own size on ``Random-v0``, which ``size_source`` names).
 
     Raises:
-        ValueError: a goal tolerance that reaches from the start to the goal, a start/goal
-            jitter the world cannot hold, or a start-goal distance no two points of it have.
+        ValueError: a world too small for the robot, a goal tolerance that reaches from the
+            start to the goal, or a start/goal jitter the world cannot hold.
     """
     diameter_cm = 2.0 * config.robot.robot_radius_cm
     if min(width_cm, height_cm) <= diameter_cm:
@@ -35,10 +35,10 @@ def check_env_config(
 
 def check_extents(world: WorldConfig, width_cm: float, height_cm: float) -> None:
     """Refuse a start/goal jitter whose square does not fit in the world (every draw would
-    land outside it and the jitter silently fall back to none), and a random world's
-    ``min_start_goal_distance_cm`` beyond the world's diagonal (no start and goal are ever
-    that far apart; shorter distances than asked are taken, per episode, only where the
-    drawn start has no free point that far)."""
+    land outside it and the jitter silently fall back to none), and warn about a random
+    world's ``min_start_goal_distance_cm`` beyond the world's diagonal (no start and goal
+    are ever that far apart, so every episode takes less: shorter distances than asked are
+    otherwise taken only where a drawn start has no free point that far)."""
     half_side = min(width_cm, height_cm) / 2.0
     if world.random is None and world.start_goal_jitter_cm >= half_side:
         raise ValueError(
@@ -48,10 +48,13 @@ def check_extents(world: WorldConfig, width_cm: float, height_cm: float) -> None
         )
     diagonal = math.hypot(width_cm, height_cm)
     if world.random is not None and world.random.min_start_goal_distance_cm >= diagonal:
-        raise ValueError(
+        warnings.warn(
             "RandomWorldConfig.min_start_goal_distance_cm="
-            f"{world.random.min_start_goal_distance_cm!r} is invalid: must be below the "
-            f"world's diagonal ({diagonal:g} cm), the farthest any start and goal can be"
+            f"{world.random.min_start_goal_distance_cm:g} is beyond this world's diagonal "
+            f"({diagonal:g} cm), the farthest any start and goal can be: each episode's start "
+            "and goal are drawn as far apart as its map allows; lower it to silence this",
+            UserWarning,
+            stacklevel=4,
         )
 
 
