@@ -90,8 +90,7 @@ descent's end: through a 25 cm door the chord to the end cuts the door's corner,
 robot has 2.5 cm on each side. Following the route through the safety filter on 50 tune seeds
 of room-32-32-4 at 25 cm cells (``scripts/probe_route_follower.py --route-line-of-sight``),
 that took 22/50 to 37/50, and changed nothing on the same seeds of Dynamic600x600,
-Dynamic300x150, Random-v0, den312d and the dense blocks (README, "What limits the general
-policy").
+Dynamic300x150, Random-v0, den312d and the dense blocks (docs/rl.md, "On the test split").
 
 ### Version 5: version 4 whose action is a correction to the route
 

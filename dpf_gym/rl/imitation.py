@@ -2,7 +2,7 @@
 ``dpf_plus``, saved as an SB3 PPO model that the ``rl`` agent plays like any other.
 
 Why: six million PPO steps over four worlds on 2 cores left the general policy at 21% on
-Dynamic300x150 and 64% on Dynamic600x600 (README, issue 16): it never learnt to yield to a
+Dynamic300x150 and 64% on Dynamic600x600 (docs/rl.md): it never learnt to yield to a
 crossing body from a reward that pays progress far more than it charges one collision at the
 end of an episode. A planner that yields already exists; CrowdNav trains its RL policies the
 same way (imitation first, from ORCA demonstrations). Plain behaviour cloning of ``dpf_plus``
