@@ -112,3 +112,10 @@ def test_a_map_too_small_for_the_robot_says_what_sets_its_size():
         ValueError, match=r"set by the MovingAI map den312d at cell_cm=0.1\), too small"
     ):
         gym.make("dpf_gym/Random-v0", movingai_map="den312d", cell_cm=0.1)
+
+
+def test_a_goal_tolerance_beyond_a_small_random_worlds_diagonal_is_refused():
+    with warnings.catch_warnings():  # the default start-goal distance exceeds the diagonal
+        warnings.simplefilter("ignore", UserWarning)
+        with pytest.raises(ValueError, match=r"must be below the map's diagonal \(141.42"):
+            gym.make("dpf_gym/Random-v0", width_cm=100, height_cm=100, goal_tolerance_cm=145)

@@ -60,6 +60,11 @@ def check_sizes(free: np.ndarray, scenarios: Sequence[Scenario]) -> None:
 def check_fits(free: np.ndarray, scenarios: Sequence[Scenario]) -> None:
     """Raise ValueError if a scenario does not belong to the map (size, blocked endpoint)."""
     check_sizes(free, scenarios)
+    check_endpoints(free, scenarios)
+
+
+def check_endpoints(free: np.ndarray, scenarios: Sequence[Scenario]) -> None:
+    """Raise ValueError if a scenario's start or goal is a blocked cell of ``free``."""
     for index, scenario in enumerate(scenarios):
         for name, (row, col) in (("start", scenario.start), ("goal", scenario.goal)):
             if not free[row, col]:
@@ -166,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
         check_sizes(free, scenarios)
         if not args.ignore_map_name:
             check_map_name(Path(args.map), scenarios)
-        check_fits(free, scenarios)
+        check_endpoints(free, scenarios)
         outcomes = solve_scenarios(free, scenarios, args.method)
     except (OSError, ValueError) as error:
         print(f"dpf-gym movingai: error: {error}", file=sys.stderr)

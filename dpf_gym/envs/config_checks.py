@@ -28,7 +28,7 @@ def check_env_config(
             f"the robot ({diameter_cm:g} cm across); make it larger"
             + (" (raise cell_cm)" if "cell_cm" in size_source else "")
         )
-    check_goal_tolerance(config.world, config.episode)
+    check_goal_tolerance(config.world, config.episode, math.hypot(width_cm, height_cm))
     check_body_speeds(config.world, config.robot, config.episode)
     check_extents(config.world, width_cm, height_cm)
 
@@ -58,15 +58,16 @@ def check_extents(world: WorldConfig, width_cm: float, height_cm: float) -> None
         )
 
 
-def check_goal_tolerance(world: WorldConfig, episode: EpisodeConfig) -> None:
+def check_goal_tolerance(world: WorldConfig, episode: EpisodeConfig, diagonal_cm: float) -> None:
     """Refuse a goal tolerance that reaches from the start to the goal: every episode would
-    succeed before the robot moves."""
+    succeed before the robot moves. A random world's start and goal lie at least
+    ``min_start_goal_distance_cm`` apart, but never farther than its ``diagonal_cm``."""
     tolerance = episode.goal_tolerance_cm
     if world.random is not None:
         reach = world.random.min_start_goal_distance_cm
         what = f"RandomWorldConfig.min_start_goal_distance_cm={reach:g}"
-        if reach <= 0:
-            reach = math.hypot(world.width_cm, world.height_cm)
+        if reach <= 0 or reach > diagonal_cm:
+            reach = diagonal_cm
             what = f"the map's diagonal ({reach:g} cm)"
     else:
         reach = math.dist(world.start_cm, world.goal_cm)

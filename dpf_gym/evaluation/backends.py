@@ -38,7 +38,7 @@ from typing import Any, Protocol
 from dpf_gym.evaluation.env_specs import env_short_name
 from dpf_gym.evaluation.errors import EvaluationError, SweepInterrupted
 from dpf_gym.evaluation.folder_lock import hold_folder, release_folder
-from dpf_gym.evaluation.plan import Job, agent_params_for
+from dpf_gym.evaluation.plan import Job, agent_params_for, scenario_file_digest
 from dpf_gym.evaluation.records import (
     EpisodeRecord,
     RecordWriter,
@@ -126,8 +126,6 @@ def _check_world_file(job: Job) -> None:
     the records would mix two worlds under one configuration."""
     if job.world_digest is None:
         return
-    from dpf_gym.evaluation.plan import scenario_file_digest
-
     now = scenario_file_digest(job.env_id)
     if now != job.world_digest:
         raise EvaluationError(
@@ -178,9 +176,18 @@ def worker_init() -> None:
     _exit_with_parent()
 
 
+#: whether this process already watches its parent (a Ray worker runs many chunks)
+_WATCHING_PARENT = False
+
+
 def _exit_with_parent(period_s: float = 0.5) -> None:
     """End this worker when the process that started it is gone (SIGKILL of ``compare``
-    leaves no signal handler to end the pool, and orphans would play on forever)."""
+    leaves no signal handler to end the pool, and orphans would play on forever). One
+    watcher per process, however often it is set up."""
+    global _WATCHING_PARENT
+    if _WATCHING_PARENT:
+        return
+    _WATCHING_PARENT = True
     parent = os.getppid()
 
     def watch() -> None:

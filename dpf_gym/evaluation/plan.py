@@ -240,15 +240,13 @@ def make_plan(
             f"warning: seeds of the {split!r} split ({SPLITS[split].purpose}); report "
             f"numbers on the {DEFAULT_SPLIT!r} split"
         )
+    skip_notes: list[str] = []  # said once the plan is known to run, not before a refusal
     all_agents, agents_by_env, skipped, policies = _agents_by_env(
-        resolved_envs, resolved_agents, with_ablations, note
+        resolved_envs, resolved_agents, with_ablations, skip_notes.append
     )
-    world_files = {
-        env_id: digest
-        for env_id in resolved_envs
-        if (digest := scenario_file_digest(env_id)) is not None
-    }
     check_runnable(agents is not None, resolved_agents, agents_by_env, skipped)
+    for line in skip_notes:
+        note(line)
     return ComparePlan(
         env_ids=tuple(resolved_envs),
         agents=tuple(all_agents),
@@ -258,8 +256,15 @@ def make_plan(
         skipped=skipped,
         split=split,
         policies=policies,
-        world_files=world_files,
+        world_files=_world_files(resolved_envs),
     )
+
+
+def _world_files(env_ids: Sequence[str]) -> dict[str, str]:
+    """``env_id -> "sha256:..."`` of the scenario file each env spec plays (none for others)."""
+    return {
+        env_id: digest for env_id in env_ids if (digest := scenario_file_digest(env_id)) is not None
+    }
 
 
 def _note_to_stderr(line: str) -> None:

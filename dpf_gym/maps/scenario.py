@@ -69,7 +69,7 @@ from dpf_gym.config import (
     StaticBlock,
     WorldConfig,
 )
-from dpf_gym.maps.scenario_reader import KeyPath, ScenarioError, _kind, _line_table, _Reader
+from dpf_gym.maps.scenario_reader import KeyPath, Reader, ScenarioError, kind_of, line_table
 from dpf_gym.maps.yaml_loader import strict_loader
 
 __all__ = ["ScenarioError", "ScenarioSpec", "load_scenario", "parse_scenario", "DEFAULT_MAX_STEPS"]
@@ -156,7 +156,7 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
         problem = getattr(error, "problem", None) or str(error)
         raise ScenarioError(f"{where}: not valid YAML: {problem}") from None
     return parse_scenario(
-        data, source=str(path), lines=_line_table(node), folder=path.parent, default_name=path.stem
+        data, source=str(path), lines=line_table(node), folder=path.parent, default_name=path.stem
     )
 
 
@@ -172,7 +172,7 @@ def parse_scenario(
     ``source`` names it in errors, ``lines`` maps key paths to lines, ``folder`` is where
     relative paths resolve.
     """
-    reader = _Reader(source, lines or {}, folder)
+    reader = Reader(source, lines or {}, folder)
     if isinstance(data, dict) and {"image", "resolution"} <= set(data):
         raise reader.error(
             (),
@@ -209,7 +209,7 @@ def parse_scenario(
     )
     moving = top.get("moving", [])
     if not isinstance(moving, list):
-        raise reader.error(("moving",), f"must be a list of bodies, found {_kind(moving)}")
+        raise reader.error(("moving",), f"must be a list of bodies, found {kind_of(moving)}")
     bodies = tuple(_read_body(reader, item, ("moving", i)) for i, item in enumerate(moving))
     steps = reader.integer(top.get("max_episode_steps", DEFAULT_MAX_STEPS), ("max_episode_steps",))
     sections = {}
@@ -241,7 +241,7 @@ def parse_scenario(
     )
 
 
-def _build(reader: _Reader, key_path: KeyPath, cls: type, kwargs: dict[str, Any]) -> Any:
+def _build(reader: Reader, key_path: KeyPath, cls: type, kwargs: dict[str, Any]) -> Any:
     """Construct a config dataclass; its own range checks become errors at ``key_path``."""
     try:
         return cls(**kwargs)
@@ -249,7 +249,7 @@ def _build(reader: _Reader, key_path: KeyPath, cls: type, kwargs: dict[str, Any]
         raise reader.error(key_path, str(error)) from None
 
 
-def _read_map(reader: _Reader, raw: Any, top: dict[str, Any]):
+def _read_map(reader: Reader, raw: Any, top: dict[str, Any]):
     raw = reader.mapping(raw, ("map",), _MAP_KEYS)
     sources = [key for key in ("size_cm", "movingai", "ros_map") if key in raw]
     if len(sources) != 1:
@@ -304,7 +304,9 @@ def _read_map(reader: _Reader, raw: Any, top: dict[str, Any]):
             blocks.append(StaticBlock(rects_cm=rects, name="ros_map"))
     raw_blocks = raw.get("blocks", [])
     if not isinstance(raw_blocks, list):
-        raise reader.error(("map", "blocks"), f"must be a list of boxes, found {_kind(raw_blocks)}")
+        raise reader.error(
+            ("map", "blocks"), f"must be a list of boxes, found {kind_of(raw_blocks)}"
+        )
     for index, item in enumerate(raw_blocks):
         key_path = ("map", "blocks", index)
         if isinstance(item, dict):
@@ -324,7 +326,7 @@ def _read_map(reader: _Reader, raw: Any, top: dict[str, Any]):
     return width_cm, height_cm, tuple(blocks)
 
 
-def _check_apart(reader: _Reader, start, goal, top: dict[str, Any]) -> None:
+def _check_apart(reader: Reader, start, goal, top: dict[str, Any]) -> None:
     """A goal within the goal tolerance of the start would end every episode at once."""
     episode = top.get("episode")
     tolerance = EpisodeConfig.goal_tolerance_cm
@@ -340,7 +342,7 @@ def _check_apart(reader: _Reader, start, goal, top: dict[str, Any]) -> None:
         )
 
 
-def _box(reader: _Reader, value: Any, key_path: KeyPath) -> tuple[float, float, float, float]:
+def _box(reader: Reader, value: Any, key_path: KeyPath) -> tuple[float, float, float, float]:
     x0, y0, x1, y1 = reader.numbers(value, key_path, 4, "a box [x_min, y_min, x_max, y_max] (cm)")
     if not (x0 < x1 and y0 < y1):
         raise reader.error(key_path, f"box needs x_min < x_max and y_min < y_max, found {value!r}")
@@ -364,7 +366,7 @@ def _check_point(reader, key_path, point, width_cm, height_cm, blocks) -> None:
                 )
 
 
-def _read_body(reader: _Reader, raw: Any, key_path: KeyPath) -> MovingBodyConfig:
+def _read_body(reader: Reader, raw: Any, key_path: KeyPath) -> MovingBodyConfig:
     raw = reader.mapping(raw, key_path, _BODY_KEYS)
     motion = reader.required(raw, "motion", key_path)
     if motion not in MOTION_MODELS:
@@ -395,7 +397,7 @@ def _read_body(reader: _Reader, raw: Any, key_path: KeyPath) -> MovingBodyConfig
     return _build(reader, key_path, MovingBodyConfig, kwargs)
 
 
-def _read_body_shape(reader: _Reader, raw: dict, key_path: KeyPath) -> dict[str, Any]:
+def _read_body_shape(reader: Reader, raw: dict, key_path: KeyPath) -> dict[str, Any]:
     """A body's ``shape`` and its size (``radius_cm`` of a circle, ``size_cm`` of a box)."""
     shape = raw.get("shape", "circle")
     if shape not in ("circle", "box"):
@@ -421,7 +423,7 @@ def _read_body_shape(reader: _Reader, raw: dict, key_path: KeyPath) -> dict[str,
 
 
 def _read_waypoints(
-    reader: _Reader, raw: dict, key_path: KeyPath, motion: str
+    reader: Reader, raw: dict, key_path: KeyPath, motion: str
 ) -> tuple[tuple[float, float], ...]:
     """The ``waypoints_cm`` of a path body (patrol: at least 2, crossing: exactly 2)."""
     waypoints = reader.required(raw, "waypoints_cm", key_path)
@@ -438,7 +440,7 @@ def _read_waypoints(
     return tuple(reader.point(p, (*key_path, "waypoints_cm", i)) for i, p in enumerate(waypoints))
 
 
-def _read_body_speed(reader: _Reader, raw: dict, key_path: KeyPath) -> dict[str, Any]:
+def _read_body_speed(reader: Reader, raw: dict, key_path: KeyPath) -> dict[str, Any]:
     """Speed and heading (``velocity_cm_s``, or ``speed_cm_s``/``heading_deg`` as values or
     ranges) and the noise and jitter options of a body."""
     kwargs: dict[str, Any] = {}
@@ -469,7 +471,7 @@ def _read_body_speed(reader: _Reader, raw: dict, key_path: KeyPath) -> dict[str,
     return kwargs
 
 
-def _read_section(reader: _Reader, raw: Any, section: str, cls: type) -> Any:
+def _read_section(reader: Reader, raw: Any, section: str, cls: type) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     raw = reader.mapping(raw, (section,), set(fields))
     kwargs: dict[str, Any] = {}

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["KeyPath", "ScenarioError"]
+__all__ = ["KeyPath", "Reader", "ScenarioError", "kind_of", "line_table"]
 
 KeyPath = tuple[Any, ...]
 
@@ -24,7 +24,7 @@ def _dotted(key_path: KeyPath) -> str:
     return text or "(top level)"
 
 
-class _Reader:
+class Reader:
     """Schema checks with error messages that carry the file, line and key path."""
 
     def __init__(self, source: str, lines: Mapping[KeyPath, int], folder: Path | None) -> None:
@@ -43,7 +43,7 @@ class _Reader:
 
     def mapping(self, value: Any, key_path: KeyPath, allowed: set[str]) -> dict[str, Any]:
         if not isinstance(value, dict):
-            raise self.error(key_path, f"must be a mapping (key: value), found {_kind(value)}")
+            raise self.error(key_path, f"must be a mapping (key: value), found {kind_of(value)}")
         unknown = sorted(str(k) for k in value if k not in allowed)
         if unknown:
             raise self.error(
@@ -58,7 +58,7 @@ class _Reader:
 
     def number(self, value: Any, key_path: KeyPath, low: float | None = None) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key_path, f"must be a number, found {_kind(value)} {value!r}")
+            raise self.error(key_path, f"must be a number, found {kind_of(value)} {value!r}")
         if not math.isfinite(value):
             raise self.error(key_path, f"must be finite, found {value!r}")
         if low is not None and value < low:
@@ -102,13 +102,13 @@ class _Reader:
         return value
 
 
-def _kind(value: Any) -> str:
+def kind_of(value: Any) -> str:
     return {dict: "a mapping", list: "a list", str: "text", type(None): "nothing"}.get(
         type(value), type(value).__name__
     )
 
 
-def _line_table(node: Any) -> dict[KeyPath, int]:
+def line_table(node: Any) -> dict[KeyPath, int]:
     """Key path -> 1-based line, from the YAML node tree (marks survive only there)."""
     import yaml
 
